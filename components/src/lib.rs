@@ -1,0 +1,21 @@
+//! Plain-data components, resources and messages of the pedrisk engine.
+//!
+//! Nothing here does I/O or holds an algorithm: stages in `pedrisk-systems`
+//! read and write these types, sources and sinks in `pedrisk-plugins` fill
+//! and drain them. Units are SI; positions and velocities of tracked objects
+//! live in the 2D ego frame (x forward along the wearer's heading, y left,
+//! origin at the wearer), relative to the wearer, as the device sees them.
+
+pub mod assess;
+pub mod frame;
+pub mod params;
+pub mod track;
+pub mod truth;
+pub mod warn;
+
+pub use assess::{Assessment, DistanceAssessment, Method, MethodAssessment, RiskAssessment, TtcAssessment};
+pub use frame::{FrameClock, StreamEnd};
+pub use params::{DistanceParams, HysteresisCounts, HysteresisParams, RiskParams, TtcParams};
+pub use track::{ObjectState, TrackId};
+pub use truth::{Confusion, GroundTruthFrame, MetricParams, TruthObject, WarningScores};
+pub use warn::{FilteredVariant, HysteresisCounter, MostRelevant, Variant, Warning};

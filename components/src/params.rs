@@ -1,0 +1,132 @@
+//! Parameters of the assessment and warning stages, as they appear in
+//! `pedrisk.toml`. Every field has a default; `pedrisk config
+//! --print-defaults` prints them. The defaults were chosen from the brief's
+//! starting ranges and checked on the built-in scenes (see the README).
+
+use bevy_ecs::resource::Resource;
+use serde::{Deserialize, Serialize};
+
+use crate::assess::Method;
+
+/// Distance baseline (NOA's current method).
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DistanceParams {
+    /// Warn when the object is at most this far (m).
+    pub threshold_m: f64,
+    /// ...and inside this forward field of view, centred on x (degrees).
+    pub fov_deg: f64,
+}
+
+impl Default for DistanceParams {
+    fn default() -> Self {
+        Self { threshold_m: 2.0, fov_deg: 170.0 }
+    }
+}
+
+/// Time and distance of closest encounter (TTCE / DCE).
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TtcParams {
+    /// Warn when the distance at closest encounter is at most this (m)...
+    pub distance_threshold_m: f64,
+    /// ...and the time to closest encounter at most this (s).
+    pub time_threshold_s: f64,
+}
+
+impl Default for TtcParams {
+    fn default() -> Self {
+        Self { distance_threshold_m: 1.0, time_threshold_s: 3.0 }
+    }
+}
+
+/// The survival-analysis risk model (BRIEF §4.3).
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RiskParams {
+    /// Warn when R_i reaches this.
+    pub threshold: f64,
+    /// s_max, the prediction horizon ("trajectory length"), s.
+    pub horizon_s: f64,
+    /// Δs, the sampling interval of the prediction ("trajectory interval"), s.
+    pub interval_s: f64,
+    /// τ0⁻¹, the rate at which a collision event is escaped, 1/s.
+    pub escape_rate_hz: f64,
+    /// Δt, the duration over which a collision event is considered, s.
+    pub event_duration_s: f64,
+    /// σ0 of an object's position at s = 0, per axis, m.
+    pub sigma0_m: f64,
+    /// σ growth along the object's motion per metre travelled (σ_lon += g_lon·|v|·s).
+    pub growth_lon: f64,
+    /// σ growth across the object's motion per metre travelled.
+    pub growth_lat: f64,
+    /// σ growth of every axis with prediction time regardless of speed, m/s.
+    pub growth_base_mps: f64,
+    /// σ0 of the wearer's own position, m (the wearer is at the origin, v = 0).
+    pub user_sigma0_m: f64,
+    /// σ growth of the wearer's position with prediction time, m/s.
+    pub user_growth_mps: f64,
+    /// Cap on every σ, m.
+    pub sigma_max_m: f64,
+}
+
+impl Default for RiskParams {
+    fn default() -> Self {
+        Self {
+            threshold: 0.2,
+            horizon_s: 3.0,
+            interval_s: 0.1,
+            escape_rate_hz: 1.0,
+            event_duration_s: 0.5,
+            sigma0_m: 0.25,
+            growth_lon: 0.1,
+            growth_lat: 0.05,
+            growth_base_mps: 0.05,
+            user_sigma0_m: 0.25,
+            user_growth_mps: 0.05,
+            sigma_max_m: 2.0,
+        }
+    }
+}
+
+impl RiskParams {
+    /// Number of prediction steps K + 1 (s_0 = 0 … s_K = s_max).
+    pub fn steps(&self) -> usize {
+        (self.horizon_s / self.interval_s).round() as usize + 1
+    }
+}
+
+/// Consecutive-frame counts of one method's hysteresis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HysteresisCounts {
+    /// Consecutive raw detections before the warning switches on (N_on ≥ 1).
+    pub on_frames: u32,
+    /// Consecutive clear frames before it switches off (N_off ≥ 1).
+    pub off_frames: u32,
+}
+
+impl Default for HysteresisCounts {
+    fn default() -> Self {
+        Self { on_frames: 2, off_frames: 8 }
+    }
+}
+
+/// Hysteresis counts per method (each method is tuned on its own).
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HysteresisParams {
+    pub risk: HysteresisCounts,
+    pub ttc: HysteresisCounts,
+    pub distance: HysteresisCounts,
+}
+
+impl HysteresisParams {
+    pub fn for_method(&self, m: Method) -> HysteresisCounts {
+        match m {
+            Method::Risk => self.risk,
+            Method::Ttc => self.ttc,
+            Method::Distance => self.distance,
+        }
+    }
+}

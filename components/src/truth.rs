@@ -1,0 +1,99 @@
+use bevy_ecs::resource::Resource;
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::{assess::Method, warn::Variant};
+
+/// One ground-truth object in the current frame, in the 2D ego frame, with
+/// its ideal warning W_i (computed beforehand from the full trajectory).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TruthObject {
+    pub id: u32,
+    pub p: DVec2,
+    pub ideal: bool,
+}
+
+/// Ground truth of the current frame, where the source has it.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct GroundTruthFrame {
+    pub available: bool,
+    pub objects: Vec<TruthObject>,
+}
+
+/// Definition of the ideal warning and of track attribution (BRIEF §3,
+/// ARCHITECTURE "Files a run writes").
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MetricParams {
+    /// The safety bubble: entering it is a potential collision, m.
+    pub bubble_m: f64,
+    /// The warning stays on until the object is farther than this, m.
+    pub release_m: f64,
+    /// The warning starts this long before the entry, s.
+    pub lead_s: f64,
+    /// Tracks farther than this from every ground-truth object match none, m.
+    pub match_gate_m: f64,
+}
+
+impl Default for MetricParams {
+    fn default() -> Self {
+        Self { bubble_m: 1.0, release_m: 2.0, lead_s: 3.0, match_gate_m: 1.0 }
+    }
+}
+
+/// TP / FP / FN counts over frames × objects (true negatives are ignored).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Confusion {
+    pub tp: u64,
+    pub fp: u64,
+    #[serde(rename = "fn")]
+    pub fn_: u64,
+}
+
+impl Confusion {
+    pub fn add(&mut self, ideal: bool, warned: bool) {
+        match (ideal, warned) {
+            (true, true) => self.tp += 1,
+            (false, true) => self.fp += 1,
+            (true, false) => self.fn_ += 1,
+            (false, false) => {}
+        }
+    }
+
+    pub fn merge(&mut self, other: &Confusion) {
+        self.tp += other.tp;
+        self.fp += other.fp;
+        self.fn_ += other.fn_;
+    }
+
+    /// IoU = TP / (TP + FP + FN); 1 when there is nothing to warn about and
+    /// nothing was warned (an empty union is a perfect match).
+    pub fn iou(&self) -> f64 {
+        let union = self.tp + self.fp + self.fn_;
+        if union == 0 { 1.0 } else { self.tp as f64 / union as f64 }
+    }
+}
+
+/// Warning scores of a run, per method and variant, accumulated per frame.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WarningScores {
+    pub counts: [[Confusion; 3]; 3],
+    pub frames: u64,
+}
+
+impl WarningScores {
+    pub fn get(&self, m: Method, v: Variant) -> Confusion {
+        self.counts[m.index()][v as usize]
+    }
+
+    pub fn get_mut(&mut self, m: Method, v: Variant) -> &mut Confusion {
+        &mut self.counts[m.index()][v as usize]
+    }
+
+    pub fn merge(&mut self, other: &WarningScores) {
+        for (a, b) in self.counts.iter_mut().flatten().zip(other.counts.iter().flatten()) {
+            a.merge(b);
+        }
+        self.frames += other.frames;
+    }
+}

@@ -1,0 +1,82 @@
+use bevy_ecs::{component::Component, entity::Entity, resource::Resource};
+use serde::{Deserialize, Serialize};
+
+use crate::assess::Method;
+
+/// Which block of Table I a warning belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Variant {
+    /// The method's raw decision.
+    Plain,
+    /// Hysteresis over the raw decision.
+    Hysteresis,
+    /// Hysteresis on tracks stabilised by the particle filter + JPDA.
+    Jpdaf,
+}
+
+impl Variant {
+    pub const ALL: [Variant; 3] = [Variant::Plain, Variant::Hysteresis, Variant::Jpdaf];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Variant::Plain => "plain",
+            Variant::Hysteresis => "hysteresis",
+            Variant::Jpdaf => "jpdaf",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Variant> {
+        Self::ALL.into_iter().find(|v| v.as_str() == s)
+    }
+}
+
+/// Hysteresis state of one method on one track: the warning switches on
+/// after `n_on` consecutive raw detections and off after `n_off` consecutive
+/// clear frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HysteresisCounter {
+    pub on: bool,
+    /// Consecutive raw frames disagreeing with `on` so far.
+    pub run: u32,
+}
+
+/// The warning state of one track, per method (indexed by `Method::index`).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Warning {
+    pub raw: [bool; 3],
+    pub hysteresis: [HysteresisCounter; 3],
+}
+
+impl Warning {
+    pub fn raw(&self, m: Method) -> bool {
+        self.raw[m.index()]
+    }
+
+    pub fn filtered(&self, m: Method) -> bool {
+        self.hysteresis[m.index()].on
+    }
+}
+
+/// The object the cue stage should announce: the warned track of highest
+/// risk (by the method chosen for cues), if any.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct MostRelevant {
+    pub track: Option<(Entity, u32)>,
+    pub method: Option<Method>,
+    pub azimuth_rad: f64,
+    pub distance_m: f64,
+    pub value: f64,
+}
+
+/// The variant label of this run's filtered (hysteresis) output:
+/// `Hysteresis` on the tracker's own tracks, `Jpdaf` when the tracks were
+/// stabilised by the particle filter + JPDA.
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FilteredVariant(pub Variant);
+
+impl Default for FilteredVariant {
+    fn default() -> Self {
+        Self(Variant::Hysteresis)
+    }
+}

@@ -1,0 +1,42 @@
+//! The Assess stage: one system per method, each writing its own
+//! per-track assessment component.
+
+pub mod distance;
+pub mod risk;
+pub mod ttc;
+
+use bevy_ecs::prelude::*;
+use pedrisk_components::{
+    Assessment, DistanceAssessment, DistanceParams, ObjectState, RiskAssessment, RiskParams, TtcAssessment, TtcParams,
+};
+
+pub use risk::RiskScratch;
+
+pub fn assess_distance(params: Res<DistanceParams>, mut tracks: Query<(&ObjectState, &mut DistanceAssessment)>) {
+    for (state, mut out) in &mut tracks {
+        out.0 = distance::assess(&params, state);
+    }
+}
+
+pub fn assess_ttc(params: Res<TtcParams>, mut tracks: Query<(&ObjectState, &mut TtcAssessment)>) {
+    for (state, mut out) in &mut tracks {
+        out.0 = ttc::assess(&params, state);
+    }
+}
+
+/// The risk model couples all objects through one survival function, so the
+/// states are gathered first (into reused scratch), assessed together, and
+/// written back in the same query order.
+pub fn assess_risk(
+    params: Res<RiskParams>,
+    mut scratch: ResMut<RiskScratch>,
+    mut tracks: Query<(&ObjectState, &mut RiskAssessment)>,
+) {
+    let scratch = &mut *scratch;
+    scratch.states.clear();
+    scratch.states.extend(tracks.iter().map(|(s, _)| *s));
+    risk::assess_all(&params, scratch);
+    for ((_, mut out), &r) in tracks.iter_mut().zip(scratch.risks.iter()) {
+        out.0 = Assessment { warn: r >= params.threshold, value: r };
+    }
+}

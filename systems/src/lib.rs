@@ -1,0 +1,114 @@
+//! The pedrisk stages.
+//!
+//! Each stage is a module of plain functions over plain data (testable
+//! without a `World`) plus the thin bevy_ecs systems that read components
+//! and call them. [`CorePlugin`] puts the systems into the [`PedriskSet`]s,
+//! chained in data-flow order; sources and sinks (in `pedrisk-plugins`) add
+//! their own systems to the first and last sets.
+
+pub mod assess;
+pub mod assign;
+pub mod hysteresis;
+pub mod metrics;
+pub mod warn;
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use pedrisk_components::{
+    DistanceParams, FilteredVariant, FrameClock, GroundTruthFrame, HysteresisParams, MetricParams, MostRelevant,
+    RiskParams, StreamEnd, TtcParams, WarningScores,
+};
+
+/// The stages of one frame, in data-flow order (ARCHITECTURE.md).
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PedriskSet {
+    /// Sources bring in depth frames, IMU samples or object states.
+    Ingest,
+    /// Three clouds into one ego-frame cloud.
+    Fuse,
+    /// Ground, holes and objects.
+    Segment,
+    /// Object points into clusters.
+    Cluster,
+    /// Clusters into tracks with states.
+    Track,
+    /// Optional particle filter + JPDA over the tracks.
+    Stabilise,
+    /// Distance, TTC and risk per track.
+    Assess,
+    /// Hysteresis and the most relevant object.
+    Warn,
+    /// Audio cue commands.
+    Cue,
+    /// Metrics against ground truth, where there is ground truth.
+    Score,
+    /// Recorders and writers.
+    Sink,
+}
+
+impl PedriskSet {
+    pub const ORDER: [PedriskSet; 11] = [
+        PedriskSet::Ingest,
+        PedriskSet::Fuse,
+        PedriskSet::Segment,
+        PedriskSet::Cluster,
+        PedriskSet::Track,
+        PedriskSet::Stabilise,
+        PedriskSet::Assess,
+        PedriskSet::Warn,
+        PedriskSet::Cue,
+        PedriskSet::Score,
+        PedriskSet::Sink,
+    ];
+}
+
+/// The stages with the parameters they run with. Parameters are inserted
+/// as resources by the host (the engine inserts them from `pedrisk.toml`);
+/// missing ones get their defaults.
+#[derive(Default)]
+pub struct CorePlugin;
+
+impl Plugin for CorePlugin {
+    fn build(&self, app: &mut App) {
+        app.configure_sets(
+            Update,
+            (
+                PedriskSet::Ingest,
+                PedriskSet::Fuse,
+                PedriskSet::Segment,
+                PedriskSet::Cluster,
+                PedriskSet::Track,
+                PedriskSet::Stabilise,
+                PedriskSet::Assess,
+                PedriskSet::Warn,
+                PedriskSet::Cue,
+                PedriskSet::Score,
+                PedriskSet::Sink,
+            )
+                .chain(),
+        );
+        app.init_resource::<FrameClock>()
+            .init_resource::<StreamEnd>()
+            .init_resource::<DistanceParams>()
+            .init_resource::<TtcParams>()
+            .init_resource::<RiskParams>()
+            .init_resource::<HysteresisParams>()
+            .init_resource::<MetricParams>()
+            .init_resource::<FilteredVariant>()
+            .init_resource::<MostRelevant>()
+            .init_resource::<warn::CueMethod>()
+            .init_resource::<assess::RiskScratch>()
+            .init_resource::<GroundTruthFrame>()
+            .init_resource::<WarningScores>()
+            .init_resource::<metrics::MetricsScratch>();
+        app.add_systems(
+            Update,
+            (assess::assess_distance, assess::assess_ttc, assess::assess_risk).in_set(PedriskSet::Assess),
+        );
+        app.add_systems(
+            Update,
+            (hysteresis::apply_hysteresis, warn::select_most_relevant).chain().in_set(PedriskSet::Warn),
+        );
+        app.add_systems(Update, metrics::score_warnings.in_set(PedriskSet::Score));
+    }
+}

@@ -1,0 +1,142 @@
+//! Per-frame scoring of warnings against the ideal warning. Tracks are
+//! attributed to ground-truth objects by minimum-cost assignment of
+//! positions with a gate; a warning on a track that matches no object is a
+//! false positive, and an object no track matches was not warned.
+
+use glam::DVec2;
+use pedrisk_components::{Confusion, Method, TruthObject, Variant, WarningScores};
+
+use crate::assign::{self, AssignScratch, FORBIDDEN};
+
+/// What scoring needs of one track in one frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrackSample {
+    pub p: DVec2,
+    /// Raw decision per method (`Method::index`).
+    pub raw: [bool; 3],
+    /// Filtered decision per method.
+    pub filtered: [bool; 3],
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct ScoreScratch {
+    cost: Vec<f64>,
+    assign: AssignScratch,
+    truth_to_track: Vec<Option<usize>>,
+    track_matched: Vec<bool>,
+}
+
+/// Attributes tracks to truth objects; returns, per truth object, the index
+/// of its track. Ties and order are resolved deterministically by the solver.
+pub fn attribute<'a>(
+    truth: &[TruthObject],
+    tracks: &[TrackSample],
+    gate_m: f64,
+    s: &'a mut ScoreScratch,
+) -> &'a [Option<usize>] {
+    let (n, m) = (truth.len(), tracks.len());
+    s.cost.clear();
+    for o in truth {
+        for t in tracks {
+            let d = o.p.distance(t.p);
+            s.cost.push(if d <= gate_m { d } else { FORBIDDEN });
+        }
+    }
+    assign::solve(&s.cost, n, m, &mut s.assign, &mut s.truth_to_track);
+    for (o, slot) in s.truth_to_track.iter_mut().enumerate() {
+        if let Some(t) = *slot
+            && s.cost[o * m + t] >= FORBIDDEN
+        {
+            *slot = None;
+        }
+    }
+    &s.truth_to_track
+}
+
+/// Adds one frame to `scores`; `filtered_variant` labels the filtered output.
+pub fn score_frame(
+    truth: &[TruthObject],
+    tracks: &[TrackSample],
+    gate_m: f64,
+    filtered_variant: Variant,
+    scratch: &mut ScoreScratch,
+    scores: &mut WarningScores,
+) {
+    attribute(truth, tracks, gate_m, scratch);
+    let s = scratch;
+    s.track_matched.clear();
+    s.track_matched.resize(tracks.len(), false);
+    for (o, slot) in truth.iter().zip(s.truth_to_track.iter()) {
+        let t = slot.map(|t| {
+            s.track_matched[t] = true;
+            &tracks[t]
+        });
+        for m in Method::ALL {
+            let i = m.index();
+            scores.get_mut(m, Variant::Plain).add(o.ideal, t.is_some_and(|t| t.raw[i]));
+            scores.get_mut(m, filtered_variant).add(o.ideal, t.is_some_and(|t| t.filtered[i]));
+        }
+    }
+    for (t, _) in tracks.iter().zip(s.track_matched.iter()).filter(|(_, matched)| !**matched) {
+        for m in Method::ALL {
+            let i = m.index();
+            add_fp(scores.get_mut(m, Variant::Plain), t.raw[i]);
+            add_fp(scores.get_mut(m, filtered_variant), t.filtered[i]);
+        }
+    }
+    scores.frames += 1;
+}
+
+fn add_fp(c: &mut Confusion, warned: bool) {
+    c.add(false, warned);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn truth(id: u32, x: f64, ideal: bool) -> TruthObject {
+        TruthObject { id, p: DVec2::new(x, 0.0), ideal }
+    }
+
+    fn track(x: f64, warn: bool) -> TrackSample {
+        TrackSample { p: DVec2::new(x, 0.0), raw: [warn; 3], filtered: [warn; 3] }
+    }
+
+    #[test]
+    fn iou_arithmetic() {
+        let mut c = Confusion::default();
+        for (i, w) in [(true, true), (true, true), (true, false), (false, true), (false, false)] {
+            c.add(i, w);
+        }
+        assert_eq!((c.tp, c.fp, c.fn_), (2, 1, 1));
+        assert!((c.iou() - 0.5).abs() < 1e-15);
+        assert_eq!(Confusion::default().iou(), 1.0);
+    }
+
+    #[test]
+    fn unmatched_warning_is_fp_and_unmatched_ideal_is_fn() {
+        let mut scores = WarningScores::default();
+        let mut s = ScoreScratch::default();
+        // Object 1 at 2 m wants a warning and gets one; object 2 at 5 m wants
+        // one, its only nearby track is 1.5 m off (outside the gate); a
+        // warning at 9 m matches nothing.
+        let t = [truth(1, 2.0, true), truth(2, 5.0, true)];
+        let k = [track(2.2, true), track(6.5, false), track(9.0, true)];
+        score_frame(&t, &k, 1.0, Variant::Hysteresis, &mut s, &mut scores);
+        let c = scores.get(Method::Risk, Variant::Plain);
+        assert_eq!((c.tp, c.fp, c.fn_), (1, 1, 1));
+        assert_eq!(scores.get(Method::Ttc, Variant::Hysteresis), c);
+        assert_eq!(scores.get(Method::Ttc, Variant::Jpdaf), Confusion::default());
+        assert_eq!(scores.frames, 1);
+    }
+
+    #[test]
+    fn assignment_is_one_to_one_and_minimum_cost() {
+        let mut s = ScoreScratch::default();
+        let t = [truth(1, 0.0, false), truth(2, 0.9, false)];
+        // Greedy nearest would give both objects the track at 0.5.
+        let k = [track(0.5, false), track(1.3, false)];
+        assert_eq!(attribute(&t, &k, 1.0, &mut s), &[Some(0), Some(1)]);
+    }
+}
