@@ -1,1 +1,13 @@
+//! Scenes: the TOML scene format, the built-in catalogue, and real
+//! pedestrian trajectories, sampled at 15 Hz into ego-frame ground truth
+//! ([`Episode`]). The sensor simulator will render these scenes too.
 
+pub mod catalogue;
+pub mod episode;
+pub mod path;
+pub mod scene;
+pub mod trajectories;
+
+pub use episode::{EgoFrame, EgoFromWorld, EgoObject, Episode};
+pub use scene::{DEVICE_FPS, ObjectKind, Obstacle, ObstacleShape, Scene, SceneError, SceneObject};
+pub use trajectories::{TrajectorySet, TrackSegment};

@@ -1,0 +1,454 @@
+//! The scene format (TOML): the wearer's path, moving objects with
+//! waypoints, speeds, pauses and arcs, and static obstacles. Errors name the
+//! file and line.
+
+use std::path::Path as FsPath;
+
+use glam::DVec2;
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::path::{Path, Piece, TimedPiece};
+
+/// Frame rate of the device's depth cameras and of sampled scenes.
+pub const DEVICE_FPS: f64 = 15.0;
+/// Footprint radius of the wearer, used to reject objects that start inside them.
+pub const USER_RADIUS_M: f64 = 0.25;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{file}:{line}: {msg}")]
+    Invalid { file: String, line: usize, msg: String },
+    #[error("{file}: {msg}")]
+    Io { file: String, msg: String },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectKind {
+    Person,
+    Cyclist,
+    Cart,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum ObstacleShape {
+    Pole { at: DVec2, radius: f64 },
+    Wall { from: DVec2, to: DVec2 },
+    Box { center: DVec2, half: DVec2, yaw: f64 },
+}
+
+impl ObstacleShape {
+    /// The point of the footprint closest to `q` (q itself when inside).
+    pub fn closest_point(&self, q: DVec2) -> DVec2 {
+        match *self {
+            ObstacleShape::Pole { at, radius } => {
+                let d = q - at;
+                let len = d.length();
+                if len <= radius { q } else { at + d * (radius / len) }
+            }
+            ObstacleShape::Wall { from, to } => {
+                let ab = to - from;
+                let u = ((q - from).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+                from + ab * u
+            }
+            ObstacleShape::Box { center, half, yaw } => {
+                let rot = DVec2::from_angle(yaw);
+                let inv = DVec2::from_angle(-yaw);
+                let l = inv.rotate(q - center);
+                let c = l.clamp(-half, half);
+                center + rot.rotate(c)
+            }
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mover {
+    pub path: Path,
+    pub appear_s: f64,
+    pub vanish_s: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneObject {
+    pub id: u32,
+    pub kind: ObjectKind,
+    pub radius_m: f64,
+    pub mover: Mover,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Obstacle {
+    pub id: u32,
+    pub shape: ObstacleShape,
+    pub height_m: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    pub name: String,
+    pub intent: String,
+    pub duration_s: f64,
+    pub fps: f64,
+    pub user: Mover,
+    pub objects: Vec<SceneObject>,
+    pub obstacles: Vec<Obstacle>,
+}
+
+// ---- file format -------------------------------------------------------
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    name: String,
+    intent: String,
+    duration_s: Spanned<f64>,
+    #[serde(default)]
+    fps: Option<Spanned<f64>>,
+    user: Spanned<UserFile>,
+    #[serde(default)]
+    objects: Vec<Spanned<ObjectFile>>,
+    #[serde(default)]
+    obstacles: Vec<Spanned<ObstacleFile>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UserFile {
+    start: [f64; 2],
+    heading_deg: Option<f64>,
+    #[serde(default)]
+    path: Vec<Spanned<SegmentFile>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObjectFile {
+    id: u32,
+    #[serde(default = "default_kind")]
+    kind: ObjectKind,
+    #[serde(default = "default_radius")]
+    radius_m: f64,
+    start: [f64; 2],
+    heading_deg: Option<f64>,
+    #[serde(default)]
+    appear_s: f64,
+    vanish_s: Option<f64>,
+    #[serde(default)]
+    path: Vec<Spanned<SegmentFile>>,
+}
+
+fn default_kind() -> ObjectKind {
+    ObjectKind::Person
+}
+fn default_radius() -> f64 {
+    0.3
+}
+
+/// One path segment: `{ to, speed }` walks straight, `{ pause_s }` stands,
+/// `{ turn_deg, radius_m, speed }` follows an arc (positive = left).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SegmentFile {
+    to: Option<[f64; 2]>,
+    speed: Option<f64>,
+    pause_s: Option<f64>,
+    turn_deg: Option<f64>,
+    radius_m: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObstacleFile {
+    id: u32,
+    kind: Spanned<String>,
+    at: Option<[f64; 2]>,
+    radius_m: Option<f64>,
+    from: Option<[f64; 2]>,
+    to: Option<[f64; 2]>,
+    center: Option<[f64; 2]>,
+    size: Option<[f64; 2]>,
+    #[serde(default)]
+    yaw_deg: f64,
+    height_m: Option<f64>,
+}
+
+/// Largest speed accepted in a scene, m/s (a fast cyclist).
+const MAX_SPEED: f64 = 15.0;
+/// Longest scene accepted, s.
+const MAX_DURATION: f64 = 3600.0;
+
+struct Ctx<'a> {
+    file: &'a str,
+    text: &'a str,
+}
+
+impl Ctx<'_> {
+    fn line(&self, offset: usize) -> usize {
+        self.text[..offset.min(self.text.len())].bytes().filter(|&b| b == b'\n').count() + 1
+    }
+
+    fn err<T>(&self, span: std::ops::Range<usize>, msg: impl Into<String>) -> Result<T, SceneError> {
+        Err(SceneError::Invalid { file: self.file.to_string(), line: self.line(span.start), msg: msg.into() })
+    }
+}
+
+fn finite2(a: [f64; 2]) -> Option<DVec2> {
+    let v = DVec2::from(a);
+    v.is_finite().then_some(v)
+}
+
+impl Scene {
+    /// Reads a scene file from disk.
+    pub fn load(path: &FsPath) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SceneError::Io { file: path.display().to_string(), msg: e.to_string() })?;
+        Scene::parse(&path.display().to_string(), &text)
+    }
+
+    /// Parses scene text; `file` names it in errors.
+    pub fn parse(file: &str, text: &str) -> Result<Scene, SceneError> {
+        let cx = Ctx { file, text };
+        let raw: SceneFile = toml::from_str(text).map_err(|e| SceneError::Invalid {
+            file: file.to_string(),
+            line: e.span().map_or(1, |s| cx.line(s.start)),
+            msg: e.message().trim().to_string(),
+        })?;
+        let duration = *raw.duration_s.get_ref();
+        if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION) {
+            return cx.err(raw.duration_s.span(), format!("duration_s must be in (0, {MAX_DURATION}] s, got {duration}"));
+        }
+        let fps = match &raw.fps {
+            None => DEVICE_FPS,
+            Some(f) if f.get_ref().is_finite() && *f.get_ref() >= 1.0 && *f.get_ref() <= 1000.0 => *f.get_ref(),
+            Some(f) => return cx.err(f.span(), format!("fps must be in [1, 1000], got {}", f.get_ref())),
+        };
+
+        let uspan = raw.user.span();
+        let u = raw.user.into_inner();
+        let Some(start) = finite2(u.start) else {
+            return cx.err(uspan, "user.start must be two finite numbers");
+        };
+        let user = Mover {
+            path: build_path(&cx, uspan.clone(), start, u.heading_deg, 0.0, &u.path)?,
+            appear_s: 0.0,
+            vanish_s: duration,
+        };
+
+        let mut ids = std::collections::BTreeSet::new();
+        let mut objects = Vec::new();
+        for o in raw.objects {
+            let span = o.span();
+            let o = o.into_inner();
+            if !ids.insert(o.id) {
+                return cx.err(span, format!("object id {} is used twice", o.id));
+            }
+            if !(o.radius_m.is_finite() && o.radius_m > 0.0 && o.radius_m < 5.0) {
+                return cx.err(span, format!("object {}: radius_m must be in (0, 5) m", o.id));
+            }
+            if !(o.appear_s.is_finite() && o.appear_s >= 0.0) {
+                return cx.err(span, format!("object {}: appear_s must be ≥ 0", o.id));
+            }
+            let vanish_s = o.vanish_s.unwrap_or(duration);
+            if !(vanish_s.is_finite() && vanish_s > o.appear_s) {
+                return cx.err(span, format!("object {}: vanish_s must come after appear_s", o.id));
+            }
+            let Some(start) = finite2(o.start) else {
+                return cx.err(span, format!("object {}: start must be two finite numbers", o.id));
+            };
+            let path = build_path(&cx, span.clone(), start, o.heading_deg, o.appear_s, &o.path)?;
+            let mover = Mover { path, appear_s: o.appear_s, vanish_s };
+            let at_appear = user.path.sample(o.appear_s).p;
+            if mover.path.sample(o.appear_s).p.distance(at_appear) < o.radius_m + USER_RADIUS_M {
+                return cx.err(span, format!("object {} starts inside the wearer", o.id));
+            }
+            objects.push(SceneObject { id: o.id, kind: o.kind, radius_m: o.radius_m, mover });
+        }
+
+        let mut obstacles = Vec::new();
+        for ob in raw.obstacles {
+            let span = ob.span();
+            let ob = ob.into_inner();
+            if !ids.insert(ob.id) {
+                return cx.err(span, format!("id {} is used twice", ob.id));
+            }
+            let kind_span = ob.kind.span();
+            let shape = match ob.kind.get_ref().as_str() {
+                "pole" => {
+                    let (Some(at), Some(r)) = (ob.at.and_then(finite2), ob.radius_m) else {
+                        return cx.err(span, "a pole needs `at` and `radius_m`");
+                    };
+                    if !(r.is_finite() && r > 0.0 && r < 5.0) {
+                        return cx.err(span, "pole radius_m must be in (0, 5) m");
+                    }
+                    ObstacleShape::Pole { at, radius: r }
+                }
+                "wall" => {
+                    let (Some(from), Some(to)) = (ob.from.and_then(finite2), ob.to.and_then(finite2)) else {
+                        return cx.err(span, "a wall needs finite `from` and `to`");
+                    };
+                    if from.distance(to) < 1e-3 {
+                        return cx.err(span, "a wall needs `from` and `to` apart");
+                    }
+                    ObstacleShape::Wall { from, to }
+                }
+                "box" => {
+                    let (Some(center), Some(size)) = (ob.center.and_then(finite2), ob.size.and_then(finite2)) else {
+                        return cx.err(span, "a box needs finite `center` and `size`");
+                    };
+                    if size.min_element() <= 0.0 || !ob.yaw_deg.is_finite() {
+                        return cx.err(span, "a box needs a positive `size` and a finite `yaw_deg`");
+                    }
+                    ObstacleShape::Box { center, half: size * 0.5, yaw: ob.yaw_deg.to_radians() }
+                }
+                other => return cx.err(kind_span, format!("unknown obstacle kind `{other}` (pole, wall or box)")),
+            };
+            let height_m = ob.height_m.unwrap_or(match shape {
+                ObstacleShape::Pole { .. } => 2.5,
+                ObstacleShape::Wall { .. } => 2.5,
+                ObstacleShape::Box { .. } => 0.8,
+            });
+            if !(height_m.is_finite() && height_m > 0.0) {
+                return cx.err(span, "height_m must be positive");
+            }
+            obstacles.push(Obstacle { id: ob.id, shape, height_m });
+        }
+
+        Ok(Scene { name: raw.name, intent: raw.intent, duration_s: duration, fps, user, objects, obstacles })
+    }
+}
+
+fn build_path(
+    cx: &Ctx,
+    span: std::ops::Range<usize>,
+    start: DVec2,
+    heading_deg: Option<f64>,
+    t_start: f64,
+    segments: &[Spanned<SegmentFile>],
+) -> Result<Path, SceneError> {
+    let mut heading = match heading_deg {
+        Some(h) if h.is_finite() => h.to_radians(),
+        Some(_) => return cx.err(span, "heading_deg must be finite"),
+        // Face the first waypoint, or +x.
+        None => segments
+            .iter()
+            .find_map(|s| s.get_ref().to.and_then(finite2))
+            .map(|to| to - start)
+            .filter(|d| d.length() > 1e-9)
+            .map_or(0.0, |d| d.y.atan2(d.x)),
+    };
+    let start_heading = heading;
+    let mut pos = start;
+    let mut t = t_start;
+    let mut pieces = Vec::new();
+    let speed_ok = |v: f64| v.is_finite() && v > 0.0 && v <= MAX_SPEED;
+    for seg in segments {
+        let s = seg.get_ref();
+        let bad = |msg: &str| cx.err::<Path>(seg.span(), msg.to_string());
+        let (piece, duration) = match (s.to, s.speed, s.pause_s, s.turn_deg, s.radius_m) {
+            (Some(to), Some(v), None, None, None) => {
+                let Some(to) = finite2(to) else { return bad("`to` must be two finite numbers") };
+                if !speed_ok(v) {
+                    return bad(&format!("speed must be in (0, {MAX_SPEED}] m/s, got {v}"));
+                }
+                let d = to - pos;
+                if d.length() < 1e-9 {
+                    return bad("waypoint equals the previous position");
+                }
+                heading = d.y.atan2(d.x);
+                (Piece::Line { from: pos, to }, d.length() / v)
+            }
+            (None, None, Some(p), None, None) => {
+                if !(p.is_finite() && p > 0.0) {
+                    return bad("pause_s must be positive");
+                }
+                (Piece::Pause { at: pos, heading }, p)
+            }
+            (None, Some(v), None, Some(turn), Some(r)) => {
+                if !speed_ok(v) || !(r.is_finite() && r > 0.0) || !(turn.is_finite() && turn != 0.0 && turn.abs() <= 720.0) {
+                    return bad("an arc needs speed in (0, 15] m/s, radius_m > 0 and turn_deg in [-720, 720], not 0");
+                }
+                let sweep = turn.to_radians();
+                let left = DVec2::from_angle(heading).perp();
+                let center = pos + left * r * sweep.signum();
+                let r0 = pos - center;
+                let piece = Piece::Arc { center, radius: r, a0: r0.y.atan2(r0.x), sweep };
+                heading += sweep;
+                (piece, r * sweep.abs() / v)
+            }
+            _ => return bad("a segment is `{ to, speed }`, `{ pause_s }` or `{ turn_deg, radius_m, speed }`"),
+        };
+        let (end, _) = piece.end();
+        pieces.push(TimedPiece { t0: t, duration, piece });
+        pos = end;
+        t += duration;
+    }
+    Ok(Path { start, start_heading, t_start, pieces })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OK: &str = r#"
+name = "t"
+intent = "test"
+duration_s = 10
+[user]
+start = [0, 0]
+path = [{ to = [10, 0], speed = 1.0 }]
+[[objects]]
+id = 1
+start = [8, 0]
+path = [{ to = [4, 0], speed = 1.0 }, { pause_s = 1 }, { turn_deg = 90, radius_m = 1, speed = 1 }]
+[[obstacles]]
+id = 2
+kind = "pole"
+at = [5, 1]
+radius_m = 0.1
+"#;
+
+    #[test]
+    fn parses_paths() {
+        let s = Scene::parse("ok.toml", OK).unwrap();
+        assert_eq!(s.objects.len(), 1);
+        let o = &s.objects[0].mover.path;
+        assert!((o.sample(2.0).p - DVec2::new(6.0, 0.0)).length() < 1e-12);
+        assert!((o.sample(4.5).p - DVec2::new(4.0, 0.0)).length() < 1e-12);
+        // Heading −x, turning left (towards −y) by 90° on radius 1.
+        let end = o.sample(100.0).p;
+        assert!((end - DVec2::new(3.0, -1.0)).length() < 1e-9, "{end}");
+    }
+
+    fn err(text: &str) -> String {
+        Scene::parse("bad.toml", text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn errors_name_file_and_line() {
+        let e = err(&OK.replace("speed = 1.0 }, { pause_s", "speed = -1.0 }, { pause_s"));
+        assert!(e.starts_with("bad.toml:11:") && e.contains("speed"), "{e}");
+        let e = err(&OK.replace("intent = \"test\"", "intent = \"test\"\ncolour = 3"));
+        assert!(e.starts_with("bad.toml:4:") && e.contains("colour"), "{e}");
+        let e = err(&OK.replace("kind = \"pole\"", "kind = \"tree\""));
+        assert!(e.contains("unknown obstacle kind") && e.starts_with("bad.toml:14:"), "{e}");
+        let e = err(&OK.replace("start = [8, 0]", "start = [0.2, 0]"));
+        assert!(e.contains("inside the wearer"), "{e}");
+        let e = err(&OK.replace("duration_s = 10", "duration_s = nan"));
+        assert!(e.contains("duration_s"), "{e}");
+        let e = err("name = \"x\"\nintent = [");
+        assert!(e.starts_with("bad.toml:2:"), "{e}");
+    }
+
+    #[test]
+    fn closest_points() {
+        let q = DVec2::new(0.0, 0.0);
+        let pole = ObstacleShape::Pole { at: DVec2::new(2.0, 0.0), radius: 0.5 };
+        assert!((pole.closest_point(q) - DVec2::new(1.5, 0.0)).length() < 1e-12);
+        let wall = ObstacleShape::Wall { from: DVec2::new(-5.0, 0.6), to: DVec2::new(5.0, 0.6) };
+        assert!((wall.closest_point(q) - DVec2::new(0.0, 0.6)).length() < 1e-12);
+        let b = ObstacleShape::Box { center: DVec2::new(3.0, 0.0), half: DVec2::new(1.0, 0.5), yaw: std::f64::consts::FRAC_PI_2 };
+        assert!((b.closest_point(q) - DVec2::new(2.5, 0.0)).length() < 1e-12);
+    }
+}
