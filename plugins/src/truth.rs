@@ -1,0 +1,309 @@
+//! Experiment 1's source: ground-truth object states from a sampled
+//! [`Episode`] fed straight into the tracks, optionally corrupted by the
+//! paper's two noise types (BRIEF §7).
+//!
+//! * Position noise: i.i.d. Gaussian N(0, σ²) on each axis of each position.
+//! * ID swaps: in every frame each object, with probability p, exchanges its
+//!   reported id with another object present in that frame (chosen
+//!   uniformly); the exchange persists, as a tracker's swap does. An object
+//!   alone in its frame gets a fresh id instead (a track lost and reborn).
+//! * Velocities: with any noise on (and by default), they are recomputed as
+//!   the device derives them, from the reported positions at two
+//!   consecutive frames under the same reported id; a new id has v = 0 in
+//!   its first frame. `VelocitySource::Truth` keeps the true velocities.
+//!
+//! Every draw comes from a ChaCha8 generator seeded from the run seed and
+//! the episode's name, so each episode's noise is the same whichever thread
+//! runs it.
+
+use std::collections::BTreeMap;
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use glam::DVec2;
+use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, ObjectState, StreamEnd, TrackId, TruthObject};
+use pedrisk_scenes::Episode;
+use pedrisk_systems::{PedriskSet, metrics::ideal_warning};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VelocitySource {
+    /// From consecutive reported positions when noise is on, true otherwise.
+    #[default]
+    Auto,
+    /// Always from consecutive reported positions.
+    Differenced,
+    /// Always the true velocity.
+    Truth,
+}
+
+/// The paper's noise on object states.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StateNoise {
+    /// σ of the position noise per axis, m.
+    pub position_sigma_m: f64,
+    /// Probability per object and frame of an id swap.
+    pub id_swap_p: f64,
+    pub seed: u64,
+    pub velocity: VelocitySource,
+}
+
+impl StateNoise {
+    pub fn is_on(&self) -> bool {
+        self.position_sigma_m > 0.0 || self.id_swap_p > 0.0
+    }
+
+    pub fn differenced(&self) -> bool {
+        match self.velocity {
+            VelocitySource::Auto => self.is_on(),
+            VelocitySource::Differenced => true,
+            VelocitySource::Truth => false,
+        }
+    }
+}
+
+/// One reported object state (what the assessment receives).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReportedState {
+    pub id: u32,
+    pub state: ObjectState,
+}
+
+/// Applies [`StateNoise`] to an episode frame by frame.
+pub struct NoiseModel {
+    noise: StateNoise,
+    rng: ChaCha8Rng,
+    normal: Normal<f64>,
+    /// Ground-truth id → reported id.
+    reported: BTreeMap<u32, u32>,
+    /// Reported id → last reported position, from the previous frame.
+    last: BTreeMap<u32, DVec2>,
+    next_fresh: u32,
+    fps: f64,
+    scratch: Vec<u32>,
+}
+
+fn fnv1a(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}
+
+impl NoiseModel {
+    pub fn new(noise: StateNoise, episode: &Episode) -> Self {
+        let max_id = episode.frames.iter().flat_map(|f| f.objects.iter().map(|o| o.id)).max().unwrap_or(0);
+        Self {
+            noise,
+            rng: ChaCha8Rng::seed_from_u64(noise.seed ^ fnv1a(&episode.name)),
+            normal: Normal::new(0.0, noise.position_sigma_m.max(0.0)).expect("σ ≥ 0 is valid"),
+            reported: BTreeMap::new(),
+            last: BTreeMap::new(),
+            next_fresh: max_id.saturating_add(1_000_000),
+            fps: episode.fps,
+            scratch: Vec::new(),
+        }
+    }
+
+    /// The reported states of frame `f` into `out` (sorted by reported id).
+    pub fn frame(&mut self, episode: &Episode, f: usize, out: &mut Vec<ReportedState>) {
+        out.clear();
+        let frame = &episode.frames[f];
+        for o in &frame.objects {
+            self.reported.entry(o.id).or_insert(o.id);
+        }
+        if self.noise.id_swap_p > 0.0 {
+            self.scratch.clear();
+            self.scratch.extend(frame.objects.iter().map(|o| o.id));
+            for k in 0..self.scratch.len() {
+                if !self.rng.random_bool(self.noise.id_swap_p.clamp(0.0, 1.0)) {
+                    continue;
+                }
+                let a = self.scratch[k];
+                if self.scratch.len() == 1 {
+                    self.reported.insert(a, self.next_fresh);
+                    self.next_fresh = self.next_fresh.wrapping_add(1);
+                } else {
+                    let mut j = self.rng.random_range(0..self.scratch.len() - 1);
+                    if j >= k {
+                        j += 1;
+                    }
+                    let b = self.scratch[j];
+                    let (ra, rb) = (self.reported[&a], self.reported[&b]);
+                    self.reported.insert(a, rb);
+                    self.reported.insert(b, ra);
+                }
+            }
+        }
+        let differenced = self.noise.differenced();
+        for o in &frame.objects {
+            let mut p = o.p;
+            if self.noise.position_sigma_m > 0.0 {
+                p += DVec2::new(self.normal.sample(&mut self.rng), self.normal.sample(&mut self.rng));
+            }
+            let id = self.reported[&o.id];
+            let v = if differenced { self.last.get(&id).map_or(DVec2::ZERO, |last| (p - *last) * self.fps) } else { o.v };
+            out.push(ReportedState { id, state: ObjectState { p, v } });
+        }
+        out.sort_by_key(|r| r.id);
+        self.last.clear();
+        self.last.extend(out.iter().map(|r| (r.id, r.state.p)));
+    }
+}
+
+/// Ideal warnings of every object in every frame, aligned with
+/// `episode.frames[f].objects`.
+pub fn ideal_warnings(episode: &Episode, params: &MetricParams) -> Vec<Vec<bool>> {
+    let series = episode.distances();
+    let flags: BTreeMap<u32, Vec<bool>> =
+        series.iter().map(|(id, d)| (*id, ideal_warning(d, episode.fps, params))).collect();
+    episode
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(f, frame)| frame.objects.iter().map(|o| flags[&o.id][f]).collect())
+        .collect()
+}
+
+/// The episode being replayed, and its per-frame cursor.
+#[derive(Resource)]
+pub struct TruthSource {
+    pub episode: Episode,
+    pub ideal: Vec<Vec<bool>>,
+    pub next_frame: usize,
+    noise: NoiseModel,
+    reported: Vec<ReportedState>,
+    entities: BTreeMap<u32, Entity>,
+}
+
+impl TruthSource {
+    pub fn new(episode: Episode, noise: StateNoise, metric: &MetricParams) -> Self {
+        let ideal = ideal_warnings(&episode, metric);
+        let noise = NoiseModel::new(noise, &episode);
+        Self { episode, ideal, next_frame: 0, noise, reported: Vec::new(), entities: BTreeMap::new() }
+    }
+
+    pub fn frames(&self) -> usize {
+        self.episode.frames.len()
+    }
+}
+
+/// Feeds ground-truth (or noisy) object states into the tracks each frame.
+pub struct TruthSourcePlugin;
+
+impl Plugin for TruthSourcePlugin {
+    fn build(&self, app: &mut App) {
+        app.add_systems(Update, ingest_truth_states.in_set(PedriskSet::Ingest));
+    }
+}
+
+pub fn ingest_truth_states(
+    mut commands: Commands,
+    mut source: ResMut<TruthSource>,
+    mut clock: ResMut<FrameClock>,
+    mut end: ResMut<StreamEnd>,
+    mut truth: ResMut<GroundTruthFrame>,
+    mut tracks: Query<&mut ObjectState, With<TrackId>>,
+) {
+    let src = &mut *source;
+    let f = src.next_frame;
+    if f >= src.episode.frames.len() {
+        end.0 = true;
+        return;
+    }
+    src.next_frame += 1;
+    end.0 = src.next_frame >= src.episode.frames.len();
+    let frame = &src.episode.frames[f];
+    *clock = FrameClock { index: f as u64, t_ns: (frame.t_s * 1e9).round() as u64, dt_s: 1.0 / src.episode.fps };
+
+    truth.available = true;
+    truth.objects.clear();
+    truth.objects.extend(
+        frame.objects.iter().zip(&src.ideal[f]).map(|(o, &ideal)| TruthObject { id: o.id, p: o.p, ideal }),
+    );
+
+    src.noise.frame(&src.episode, f, &mut src.reported);
+    // Tracks whose id is not reported this frame end; new ids start tracks.
+    let reported = &src.reported;
+    src.entities.retain(|id, e| {
+        let keep = reported.binary_search_by_key(id, |r| r.id).is_ok();
+        if !keep {
+            commands.entity(*e).despawn();
+        }
+        keep
+    });
+    for r in reported {
+        match src.entities.get(&r.id) {
+            Some(&e) => {
+                if let Ok(mut st) = tracks.get_mut(e) {
+                    *st = r.state;
+                }
+            }
+            None => {
+                let e = commands.spawn((TrackId(r.id), r.state)).id();
+                src.entities.insert(r.id, e);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pedrisk_scenes::{EgoFrame, EgoObject};
+
+    fn episode() -> Episode {
+        let frames = (0..30)
+            .map(|f| EgoFrame {
+                t_s: f as f64 / 15.0,
+                objects: (1..=3)
+                    .map(|id| EgoObject { id, p: DVec2::new(id as f64, f as f64 * 0.1), v: DVec2::new(0.0, 1.5), is_static: false })
+                    .collect(),
+            })
+            .collect();
+        Episode { name: "t".into(), intent: String::new(), fps: 15.0, frames, user: vec![] }
+    }
+
+    fn run(noise: StateNoise) -> Vec<Vec<ReportedState>> {
+        let ep = episode();
+        let mut m = NoiseModel::new(noise, &ep);
+        (0..ep.frames.len())
+            .map(|f| {
+                let mut out = Vec::new();
+                m.frame(&ep, f, &mut out);
+                out
+            })
+            .collect()
+    }
+
+    #[test]
+    fn clean_states_pass_through() {
+        let r = run(StateNoise::default());
+        assert_eq!(r[5][1].state, ObjectState::new(2.0, 0.5, 0.0, 1.5));
+    }
+
+    #[test]
+    fn velocities_are_differenced_from_noisy_positions() {
+        let r = run(StateNoise { position_sigma_m: 0.1, seed: 3, ..Default::default() });
+        assert_eq!(r[0][0].state.v, DVec2::ZERO);
+        let v = (r[7][0].state.p - r[6][0].state.p) * 15.0;
+        assert!((r[7][0].state.v - v).length() < 1e-12);
+        // Noise is there, and it is the same with the same seed.
+        assert!((r[7][0].state.p - DVec2::new(1.0, 0.7)).length() > 1e-6);
+        assert_eq!(r, run(StateNoise { position_sigma_m: 0.1, seed: 3, ..Default::default() }));
+        assert_ne!(r, run(StateNoise { position_sigma_m: 0.1, seed: 4, ..Default::default() }));
+    }
+
+    #[test]
+    fn id_swaps_permute_reported_ids() {
+        let r = run(StateNoise { id_swap_p: 0.2, seed: 1, ..Default::default() });
+        let swapped = r.iter().any(|frame| frame.iter().any(|s| s.id as f64 != s.state.p.x));
+        assert!(swapped);
+        for frame in &r {
+            let mut ids: Vec<u32> = frame.iter().map(|s| s.id).collect();
+            ids.sort();
+            assert_eq!(ids, vec![1, 2, 3], "a swap keeps the id set");
+        }
+    }
+}
