@@ -1,1 +1,21 @@
+//! pedrisk: a collision-warning engine for wearable assist devices for
+//! people with vision impairment.
+//!
+//! This crate assembles the engine from the workspace's crates:
+//! `pedrisk-components` (plain data), `pedrisk-systems` (the stages and
+//! their `SystemSet`s), `pedrisk-scenes` (scenes and trajectories) and
+//! `pedrisk-plugins` (sources and sinks). It holds configuration loading
+//! ([`config`]), the app assembly and headless runner ([`app`]), the
+//! experiment harness ([`experiment`]), reports ([`report`]) and the CLI
+//! ([`cli`]).
 
+pub mod app;
+pub mod cli;
+pub mod config;
+pub mod error;
+pub mod experiment;
+pub mod report;
+
+pub use app::{engine_app, run_headless};
+pub use config::Config;
+pub use error::EngineError;

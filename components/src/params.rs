@@ -20,7 +20,10 @@ pub struct DistanceParams {
 
 impl Default for DistanceParams {
     fn default() -> Self {
-        Self { threshold_m: 2.0, fov_deg: 170.0 }
+        Self {
+            threshold_m: 2.0,
+            fov_deg: 170.0,
+        }
     }
 }
 
@@ -36,7 +39,10 @@ pub struct TtcParams {
 
 impl Default for TtcParams {
     fn default() -> Self {
-        Self { distance_threshold_m: 1.0, time_threshold_s: 3.0 }
+        Self {
+            distance_threshold_m: 1.0,
+            time_threshold_s: 3.0,
+        }
     }
 }
 
@@ -108,7 +114,10 @@ pub struct HysteresisCounts {
 
 impl Default for HysteresisCounts {
     fn default() -> Self {
-        Self { on_frames: 2, off_frames: 8 }
+        Self {
+            on_frames: 2,
+            off_frames: 8,
+        }
     }
 }
 

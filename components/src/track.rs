@@ -25,7 +25,10 @@ pub struct ObjectState {
 
 impl ObjectState {
     pub fn new(px: f64, py: f64, vx: f64, vy: f64) -> Self {
-        Self { p: DVec2::new(px, py), v: DVec2::new(vx, vy) }
+        Self {
+            p: DVec2::new(px, py),
+            v: DVec2::new(vx, vy),
+        }
     }
 
     pub fn is_finite(&self) -> bool {

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    DistanceAssessment, FilteredVariant, FrameClock, GroundTruthFrame, Method, MethodAssessment, ObjectState,
-    RiskAssessment, TrackId, TtcAssessment, Variant, Warning,
+    DistanceAssessment, FilteredVariant, FrameClock, GroundTruthFrame, Method, MethodAssessment,
+    ObjectState, RiskAssessment, TrackId, TtcAssessment, Variant, Warning,
 };
 use pedrisk_systems::PedriskSet;
 
@@ -47,7 +47,9 @@ impl RunFiles {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let open = |name: &str, header: &str| -> Result<BufWriter<File>, String> {
             let path = dir.join(name);
-            let mut w = BufWriter::new(File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?);
+            let mut w = BufWriter::new(
+                File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?,
+            );
             writeln!(w, "{header}").map_err(|e| format!("{}: {e}", path.display()))?;
             Ok(w)
         };
@@ -63,7 +65,11 @@ impl RunFiles {
 
     /// Flushes the files; returns the first error of the run, if any.
     pub fn finish(&mut self) -> Result<(), String> {
-        for (name, w) in [("truth.csv", &mut self.truth), ("states.csv", &mut self.states), ("warnings.csv", &mut self.warnings)] {
+        for (name, w) in [
+            ("truth.csv", &mut self.truth),
+            ("states.csv", &mut self.states),
+            ("warnings.csv", &mut self.warnings),
+        ] {
             if let Err(e) = w.flush()
                 && self.error.is_none()
             {
@@ -73,7 +79,12 @@ impl RunFiles {
         self.error.take().map_or(Ok(()), Err)
     }
 
-    fn write_frame(&mut self, t: f64, truth: &GroundTruthFrame, variant: Variant) -> std::io::Result<()> {
+    fn write_frame(
+        &mut self,
+        t: f64,
+        truth: &GroundTruthFrame,
+        variant: Variant,
+    ) -> std::io::Result<()> {
         if truth.available {
             for o in &truth.objects {
                 writeln!(self.truth, "{t},{},{},{}", o.id, o.p.x, o.p.y)?;
@@ -82,10 +93,17 @@ impl RunFiles {
         self.rows.sort_by_key(|r| r.id);
         for r in &self.rows {
             let s = r.state;
-            writeln!(self.states, "{t},{},{},{},{},{}", r.id, s.p.x, s.p.y, s.v.x, s.v.y)?;
+            writeln!(
+                self.states,
+                "{t},{},{},{},{},{}",
+                r.id, s.p.x, s.p.y, s.v.x, s.v.y
+            )?;
             for m in Method::ALL {
                 let i = m.index();
-                for (v, warn) in [(Variant::Plain, r.warning.raw[i]), (variant, r.warning.hysteresis[i].on)] {
+                for (v, warn) in [
+                    (Variant::Plain, r.warning.raw[i]),
+                    (variant, r.warning.hysteresis[i].on),
+                ] {
                     writeln!(
                         self.warnings,
                         "{t},{},{},{},{},{},{},{}",
@@ -109,7 +127,12 @@ pub struct RunFilesPlugin;
 
 impl Plugin for RunFilesPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(Update, write_run_files.in_set(PedriskSet::Sink).run_if(resource_exists::<RunFiles>));
+        app.add_systems(
+            Update,
+            write_run_files
+                .in_set(PedriskSet::Sink)
+                .run_if(resource_exists::<RunFiles>),
+        );
     }
 }
 
@@ -119,7 +142,14 @@ pub fn write_run_files(
     clock: Res<FrameClock>,
     truth: Res<GroundTruthFrame>,
     variant: Res<FilteredVariant>,
-    tracks: Query<(&TrackId, &ObjectState, &Warning, &RiskAssessment, &TtcAssessment, &DistanceAssessment)>,
+    tracks: Query<(
+        &TrackId,
+        &ObjectState,
+        &Warning,
+        &RiskAssessment,
+        &TtcAssessment,
+        &DistanceAssessment,
+    )>,
 ) {
     if files.error.is_some() {
         return;
@@ -131,7 +161,12 @@ pub fn write_run_files(
         value[Method::Risk.index()] = r.assessment().value;
         value[Method::Ttc.index()] = t.assessment().value;
         value[Method::Distance.index()] = d.assessment().value;
-        Row { id: id.0, state: *st, value, warning: *w }
+        Row {
+            id: id.0,
+            state: *st,
+            value,
+            warning: *w,
+        }
     }));
     if let Err(e) = files.write_frame(clock.t_s(), &truth, variant.0) {
         files.error = Some(format!("{}: {e}", files.dir.display()));

@@ -28,7 +28,10 @@ pub const BUILTIN: &[(&str, &str)] = builtin!(
 
 /// Parses every built-in scene.
 pub fn builtin_scenes() -> Result<Vec<Scene>, SceneError> {
-    BUILTIN.iter().map(|(name, text)| Scene::parse(&format!("scenes/catalogue/{name}.toml"), text)).collect()
+    BUILTIN
+        .iter()
+        .map(|(name, text)| Scene::parse(&format!("scenes/catalogue/{name}.toml"), text))
+        .collect()
 }
 
 /// Parses the built-in scene of that name.
@@ -68,7 +71,17 @@ mod tests {
 
     #[test]
     fn scenes_do_what_they_say() {
-        for (scene, id) in [("head_on", 1), ("side_left", 1), ("side_right", 1), ("overtake_behind", 1), ("pole_in_path", 50), ("wall_following", 60), ("converging", 1), ("converging", 2), ("curved_paths", 1)] {
+        for (scene, id) in [
+            ("head_on", 1),
+            ("side_left", 1),
+            ("side_right", 1),
+            ("overtake_behind", 1),
+            ("pole_in_path", 50),
+            ("wall_following", 60),
+            ("converging", 1),
+            ("converging", 2),
+            ("curved_paths", 1),
+        ] {
             let d = min_of(scene, id);
             assert!(d < 0.8, "{scene}/{id} comes only to {d:.2} m");
         }
@@ -84,7 +97,9 @@ mod tests {
         assert!(inside >= 2 && inside < crowd.len(), "{crowd:?}");
         // The wall stays at 0.6 m while the wearer walks along it.
         let ep = Episode::from_scene(&builtin_scene("wall_following").unwrap().unwrap());
-        assert!(ep.frames.iter().all(|f| (f.objects.iter().find(|o| o.id == 60).unwrap().p.length() - 0.6).abs() < 1e-9));
+        assert!(ep.frames.iter().all(|f| {
+            (f.objects.iter().find(|o| o.id == 60).unwrap().p.length() - 0.6).abs() < 1e-9
+        }));
     }
 
     #[test]

@@ -10,4 +10,4 @@ pub mod trajectories;
 
 pub use episode::{EgoFrame, EgoFromWorld, EgoObject, Episode};
 pub use scene::{DEVICE_FPS, ObjectKind, Obstacle, ObstacleShape, Scene, SceneError, SceneObject};
-pub use trajectories::{TrajectorySet, TrackSegment};
+pub use trajectories::{TrackSegment, TrajectorySet};

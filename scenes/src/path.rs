@@ -6,11 +6,22 @@ use glam::DVec2;
 /// One piece of a path, starting at `t0` and lasting `duration` seconds.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Piece {
-    Line { from: DVec2, to: DVec2 },
-    Pause { at: DVec2, heading: f64 },
+    Line {
+        from: DVec2,
+        to: DVec2,
+    },
+    Pause {
+        at: DVec2,
+        heading: f64,
+    },
     /// Arc around `center` of `radius`, from angle `a0` sweeping `sweep`
     /// radians (positive = counter-clockwise = turning left).
-    Arc { center: DVec2, radius: f64, a0: f64, sweep: f64 },
+    Arc {
+        center: DVec2,
+        radius: f64,
+        a0: f64,
+        sweep: f64,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -41,11 +52,18 @@ pub struct Path {
 
 impl Path {
     pub fn end_time(&self) -> f64 {
-        self.pieces.last().map_or(self.t_start, |p| p.t0 + p.duration)
+        self.pieces
+            .last()
+            .map_or(self.t_start, |p| p.t0 + p.duration)
     }
 
     pub fn sample(&self, t: f64) -> PathSample {
-        let still = |p: DVec2, heading: f64| PathSample { p, v: DVec2::ZERO, heading, yaw_rate: 0.0 };
+        let still = |p: DVec2, heading: f64| PathSample {
+            p,
+            v: DVec2::ZERO,
+            heading,
+            yaw_rate: 0.0,
+        };
         if t <= self.t_start || self.pieces.is_empty() {
             return still(self.start, self.start_heading);
         }
@@ -67,16 +85,36 @@ impl Piece {
         match *self {
             Piece::Line { from, to } => {
                 let d = to - from;
-                PathSample { p: from + d * u, v: d / duration, heading: d.y.atan2(d.x), yaw_rate: 0.0 }
+                PathSample {
+                    p: from + d * u,
+                    v: d / duration,
+                    heading: d.y.atan2(d.x),
+                    yaw_rate: 0.0,
+                }
             }
-            Piece::Pause { at, heading } => PathSample { p: at, v: DVec2::ZERO, heading, yaw_rate: 0.0 },
-            Piece::Arc { center, radius, a0, sweep } => {
+            Piece::Pause { at, heading } => PathSample {
+                p: at,
+                v: DVec2::ZERO,
+                heading,
+                yaw_rate: 0.0,
+            },
+            Piece::Arc {
+                center,
+                radius,
+                a0,
+                sweep,
+            } => {
                 let a = a0 + sweep * u;
                 let w = sweep / duration;
                 let radial = DVec2::new(a.cos(), a.sin());
                 let v = radial.perp() * radius * w;
                 let heading = a + std::f64::consts::FRAC_PI_2 * sweep.signum();
-                PathSample { p: center + radial * radius, v, heading, yaw_rate: w }
+                PathSample {
+                    p: center + radial * radius,
+                    v,
+                    heading,
+                    yaw_rate: w,
+                }
             }
         }
     }
@@ -94,7 +132,12 @@ mod tests {
     #[test]
     fn arc_quarter_turn_left() {
         // From the origin heading +x, a left turn of radius 2 ends at (2, 2) heading +y.
-        let piece = Piece::Arc { center: DVec2::new(0.0, 2.0), radius: 2.0, a0: -std::f64::consts::FRAC_PI_2, sweep: std::f64::consts::FRAC_PI_2 };
+        let piece = Piece::Arc {
+            center: DVec2::new(0.0, 2.0),
+            radius: 2.0,
+            a0: -std::f64::consts::FRAC_PI_2,
+            sweep: std::f64::consts::FRAC_PI_2,
+        };
         let s0 = piece.eval(0.0, 2.0);
         assert!(s0.p.distance(DVec2::ZERO) < 1e-12 && s0.heading.abs() < 1e-12);
         assert!((s0.v - DVec2::new(std::f64::consts::PI / 2.0, 0.0)).length() < 1e-12);
@@ -109,7 +152,14 @@ mod tests {
             start: DVec2::ZERO,
             start_heading: 0.0,
             t_start: 1.0,
-            pieces: vec![TimedPiece { t0: 1.0, duration: 2.0, piece: Piece::Line { from: DVec2::ZERO, to: DVec2::new(2.0, 0.0) } }],
+            pieces: vec![TimedPiece {
+                t0: 1.0,
+                duration: 2.0,
+                piece: Piece::Line {
+                    from: DVec2::ZERO,
+                    to: DVec2::new(2.0, 0.0),
+                },
+            }],
         };
         assert_eq!(path.sample(0.5).p, DVec2::ZERO);
         assert_eq!(path.sample(2.0).p, DVec2::new(1.0, 0.0));

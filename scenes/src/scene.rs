@@ -18,7 +18,11 @@ pub const USER_RADIUS_M: f64 = 0.25;
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     #[error("{file}:{line}: {msg}")]
-    Invalid { file: String, line: usize, msg: String },
+    Invalid {
+        file: String,
+        line: usize,
+        msg: String,
+    },
     #[error("{file}: {msg}")]
     Io { file: String, msg: String },
 }
@@ -33,9 +37,19 @@ pub enum ObjectKind {
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum ObstacleShape {
-    Pole { at: DVec2, radius: f64 },
-    Wall { from: DVec2, to: DVec2 },
-    Box { center: DVec2, half: DVec2, yaw: f64 },
+    Pole {
+        at: DVec2,
+        radius: f64,
+    },
+    Wall {
+        from: DVec2,
+        to: DVec2,
+    },
+    Box {
+        center: DVec2,
+        half: DVec2,
+        yaw: f64,
+    },
 }
 
 impl ObstacleShape {
@@ -45,7 +59,11 @@ impl ObstacleShape {
             ObstacleShape::Pole { at, radius } => {
                 let d = q - at;
                 let len = d.length();
-                if len <= radius { q } else { at + d * (radius / len) }
+                if len <= radius {
+                    q
+                } else {
+                    at + d * (radius / len)
+                }
             }
             ObstacleShape::Wall { from, to } => {
                 let ab = to - from;
@@ -186,11 +204,23 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn line(&self, offset: usize) -> usize {
-        self.text[..offset.min(self.text.len())].bytes().filter(|&b| b == b'\n').count() + 1
+        self.text[..offset.min(self.text.len())]
+            .bytes()
+            .filter(|&b| b == b'\n')
+            .count()
+            + 1
     }
 
-    fn err<T>(&self, span: std::ops::Range<usize>, msg: impl Into<String>) -> Result<T, SceneError> {
-        Err(SceneError::Invalid { file: self.file.to_string(), line: self.line(span.start), msg: msg.into() })
+    fn err<T>(
+        &self,
+        span: std::ops::Range<usize>,
+        msg: impl Into<String>,
+    ) -> Result<T, SceneError> {
+        Err(SceneError::Invalid {
+            file: self.file.to_string(),
+            line: self.line(span.start),
+            msg: msg.into(),
+        })
     }
 }
 
@@ -202,8 +232,10 @@ fn finite2(a: [f64; 2]) -> Option<DVec2> {
 impl Scene {
     /// Reads a scene file from disk.
     pub fn load(path: &FsPath) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| SceneError::Io { file: path.display().to_string(), msg: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            file: path.display().to_string(),
+            msg: e.to_string(),
+        })?;
         Scene::parse(&path.display().to_string(), &text)
     }
 
@@ -217,12 +249,22 @@ impl Scene {
         })?;
         let duration = *raw.duration_s.get_ref();
         if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION) {
-            return cx.err(raw.duration_s.span(), format!("duration_s must be in (0, {MAX_DURATION}] s, got {duration}"));
+            return cx.err(
+                raw.duration_s.span(),
+                format!("duration_s must be in (0, {MAX_DURATION}] s, got {duration}"),
+            );
         }
         let fps = match &raw.fps {
             None => DEVICE_FPS,
-            Some(f) if f.get_ref().is_finite() && *f.get_ref() >= 1.0 && *f.get_ref() <= 1000.0 => *f.get_ref(),
-            Some(f) => return cx.err(f.span(), format!("fps must be in [1, 1000], got {}", f.get_ref())),
+            Some(f) if f.get_ref().is_finite() && *f.get_ref() >= 1.0 && *f.get_ref() <= 1000.0 => {
+                *f.get_ref()
+            }
+            Some(f) => {
+                return cx.err(
+                    f.span(),
+                    format!("fps must be in [1, 1000], got {}", f.get_ref()),
+                );
+            }
         };
 
         let uspan = raw.user.span();
@@ -245,25 +287,43 @@ impl Scene {
                 return cx.err(span, format!("object id {} is used twice", o.id));
             }
             if !(o.radius_m.is_finite() && o.radius_m > 0.0 && o.radius_m < 5.0) {
-                return cx.err(span, format!("object {}: radius_m must be in (0, 5) m", o.id));
+                return cx.err(
+                    span,
+                    format!("object {}: radius_m must be in (0, 5) m", o.id),
+                );
             }
             if !(o.appear_s.is_finite() && o.appear_s >= 0.0) {
                 return cx.err(span, format!("object {}: appear_s must be ≥ 0", o.id));
             }
             let vanish_s = o.vanish_s.unwrap_or(duration);
             if !(vanish_s.is_finite() && vanish_s > o.appear_s) {
-                return cx.err(span, format!("object {}: vanish_s must come after appear_s", o.id));
+                return cx.err(
+                    span,
+                    format!("object {}: vanish_s must come after appear_s", o.id),
+                );
             }
             let Some(start) = finite2(o.start) else {
-                return cx.err(span, format!("object {}: start must be two finite numbers", o.id));
+                return cx.err(
+                    span,
+                    format!("object {}: start must be two finite numbers", o.id),
+                );
             };
             let path = build_path(&cx, span.clone(), start, o.heading_deg, o.appear_s, &o.path)?;
-            let mover = Mover { path, appear_s: o.appear_s, vanish_s };
+            let mover = Mover {
+                path,
+                appear_s: o.appear_s,
+                vanish_s,
+            };
             let at_appear = user.path.sample(o.appear_s).p;
             if mover.path.sample(o.appear_s).p.distance(at_appear) < o.radius_m + USER_RADIUS_M {
                 return cx.err(span, format!("object {} starts inside the wearer", o.id));
             }
-            objects.push(SceneObject { id: o.id, kind: o.kind, radius_m: o.radius_m, mover });
+            objects.push(SceneObject {
+                id: o.id,
+                kind: o.kind,
+                radius_m: o.radius_m,
+                mover,
+            });
         }
 
         let mut obstacles = Vec::new();
@@ -285,7 +345,9 @@ impl Scene {
                     ObstacleShape::Pole { at, radius: r }
                 }
                 "wall" => {
-                    let (Some(from), Some(to)) = (ob.from.and_then(finite2), ob.to.and_then(finite2)) else {
+                    let (Some(from), Some(to)) =
+                        (ob.from.and_then(finite2), ob.to.and_then(finite2))
+                    else {
                         return cx.err(span, "a wall needs finite `from` and `to`");
                     };
                     if from.distance(to) < 1e-3 {
@@ -294,15 +356,27 @@ impl Scene {
                     ObstacleShape::Wall { from, to }
                 }
                 "box" => {
-                    let (Some(center), Some(size)) = (ob.center.and_then(finite2), ob.size.and_then(finite2)) else {
+                    let (Some(center), Some(size)) =
+                        (ob.center.and_then(finite2), ob.size.and_then(finite2))
+                    else {
                         return cx.err(span, "a box needs finite `center` and `size`");
                     };
                     if size.min_element() <= 0.0 || !ob.yaw_deg.is_finite() {
-                        return cx.err(span, "a box needs a positive `size` and a finite `yaw_deg`");
+                        return cx
+                            .err(span, "a box needs a positive `size` and a finite `yaw_deg`");
                     }
-                    ObstacleShape::Box { center, half: size * 0.5, yaw: ob.yaw_deg.to_radians() }
+                    ObstacleShape::Box {
+                        center,
+                        half: size * 0.5,
+                        yaw: ob.yaw_deg.to_radians(),
+                    }
                 }
-                other => return cx.err(kind_span, format!("unknown obstacle kind `{other}` (pole, wall or box)")),
+                other => {
+                    return cx.err(
+                        kind_span,
+                        format!("unknown obstacle kind `{other}` (pole, wall or box)"),
+                    );
+                }
             };
             let height_m = ob.height_m.unwrap_or(match shape {
                 ObstacleShape::Pole { .. } => 2.5,
@@ -312,10 +386,22 @@ impl Scene {
             if !(height_m.is_finite() && height_m > 0.0) {
                 return cx.err(span, "height_m must be positive");
             }
-            obstacles.push(Obstacle { id: ob.id, shape, height_m });
+            obstacles.push(Obstacle {
+                id: ob.id,
+                shape,
+                height_m,
+            });
         }
 
-        Ok(Scene { name: raw.name, intent: raw.intent, duration_s: duration, fps, user, objects, obstacles })
+        Ok(Scene {
+            name: raw.name,
+            intent: raw.intent,
+            duration_s: duration,
+            fps,
+            user,
+            objects,
+            obstacles,
+        })
     }
 }
 
@@ -348,7 +434,9 @@ fn build_path(
         let bad = |msg: &str| cx.err::<Path>(seg.span(), msg.to_string());
         let (piece, duration) = match (s.to, s.speed, s.pause_s, s.turn_deg, s.radius_m) {
             (Some(to), Some(v), None, None, None) => {
-                let Some(to) = finite2(to) else { return bad("`to` must be two finite numbers") };
+                let Some(to) = finite2(to) else {
+                    return bad("`to` must be two finite numbers");
+                };
                 if !speed_ok(v) {
                     return bad(&format!("speed must be in (0, {MAX_SPEED}] m/s, got {v}"));
                 }
@@ -366,25 +454,48 @@ fn build_path(
                 (Piece::Pause { at: pos, heading }, p)
             }
             (None, Some(v), None, Some(turn), Some(r)) => {
-                if !speed_ok(v) || !(r.is_finite() && r > 0.0) || !(turn.is_finite() && turn != 0.0 && turn.abs() <= 720.0) {
-                    return bad("an arc needs speed in (0, 15] m/s, radius_m > 0 and turn_deg in [-720, 720], not 0");
+                if !speed_ok(v)
+                    || !(r.is_finite() && r > 0.0)
+                    || !(turn.is_finite() && turn != 0.0 && turn.abs() <= 720.0)
+                {
+                    return bad(
+                        "an arc needs speed in (0, 15] m/s, radius_m > 0 and turn_deg in [-720, 720], not 0",
+                    );
                 }
                 let sweep = turn.to_radians();
                 let left = DVec2::from_angle(heading).perp();
                 let center = pos + left * r * sweep.signum();
                 let r0 = pos - center;
-                let piece = Piece::Arc { center, radius: r, a0: r0.y.atan2(r0.x), sweep };
+                let piece = Piece::Arc {
+                    center,
+                    radius: r,
+                    a0: r0.y.atan2(r0.x),
+                    sweep,
+                };
                 heading += sweep;
                 (piece, r * sweep.abs() / v)
             }
-            _ => return bad("a segment is `{ to, speed }`, `{ pause_s }` or `{ turn_deg, radius_m, speed }`"),
+            _ => {
+                return bad(
+                    "a segment is `{ to, speed }`, `{ pause_s }` or `{ turn_deg, radius_m, speed }`",
+                );
+            }
         };
         let (end, _) = piece.end();
-        pieces.push(TimedPiece { t0: t, duration, piece });
+        pieces.push(TimedPiece {
+            t0: t,
+            duration,
+            piece,
+        });
         pos = end;
         t += duration;
     }
-    Ok(Path { start, start_heading, t_start, pieces })
+    Ok(Path {
+        start,
+        start_heading,
+        t_start,
+        pieces,
+    })
 }
 
 #[cfg(test)]
@@ -432,7 +543,10 @@ radius_m = 0.1
         let e = err(&OK.replace("intent = \"test\"", "intent = \"test\"\ncolour = 3"));
         assert!(e.starts_with("bad.toml:4:") && e.contains("colour"), "{e}");
         let e = err(&OK.replace("kind = \"pole\"", "kind = \"tree\""));
-        assert!(e.contains("unknown obstacle kind") && e.starts_with("bad.toml:14:"), "{e}");
+        assert!(
+            e.contains("unknown obstacle kind") && e.starts_with("bad.toml:14:"),
+            "{e}"
+        );
         let e = err(&OK.replace("start = [8, 0]", "start = [0.2, 0]"));
         assert!(e.contains("inside the wearer"), "{e}");
         let e = err(&OK.replace("duration_s = 10", "duration_s = nan"));
@@ -444,11 +558,21 @@ radius_m = 0.1
     #[test]
     fn closest_points() {
         let q = DVec2::new(0.0, 0.0);
-        let pole = ObstacleShape::Pole { at: DVec2::new(2.0, 0.0), radius: 0.5 };
+        let pole = ObstacleShape::Pole {
+            at: DVec2::new(2.0, 0.0),
+            radius: 0.5,
+        };
         assert!((pole.closest_point(q) - DVec2::new(1.5, 0.0)).length() < 1e-12);
-        let wall = ObstacleShape::Wall { from: DVec2::new(-5.0, 0.6), to: DVec2::new(5.0, 0.6) };
+        let wall = ObstacleShape::Wall {
+            from: DVec2::new(-5.0, 0.6),
+            to: DVec2::new(5.0, 0.6),
+        };
         assert!((wall.closest_point(q) - DVec2::new(0.0, 0.6)).length() < 1e-12);
-        let b = ObstacleShape::Box { center: DVec2::new(3.0, 0.0), half: DVec2::new(1.0, 0.5), yaw: std::f64::consts::FRAC_PI_2 };
+        let b = ObstacleShape::Box {
+            center: DVec2::new(3.0, 0.0),
+            half: DVec2::new(1.0, 0.5),
+            yaw: std::f64::consts::FRAC_PI_2,
+        };
         assert!((b.closest_point(q) - DVec2::new(2.5, 0.0)).length() < 1e-12);
     }
 }

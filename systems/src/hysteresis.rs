@@ -4,8 +4,8 @@
 
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    DistanceAssessment, HysteresisCounter, HysteresisCounts, HysteresisParams, Method, MethodAssessment,
-    RiskAssessment, TtcAssessment, Warning,
+    DistanceAssessment, HysteresisCounter, HysteresisCounts, HysteresisParams, Method,
+    MethodAssessment, RiskAssessment, TtcAssessment, Warning,
 };
 
 /// Advances one counter by one frame and returns the filtered decision.
@@ -15,7 +15,11 @@ pub fn step(counter: &mut HysteresisCounter, raw: bool, counts: HysteresisCounts
         counter.run = 0;
     } else {
         counter.run += 1;
-        let needed = if counter.on { counts.off_frames } else { counts.on_frames };
+        let needed = if counter.on {
+            counts.off_frames
+        } else {
+            counts.on_frames
+        };
         if counter.run >= needed.max(1) {
             counter.on = raw;
             counter.run = 0;
@@ -33,7 +37,12 @@ fn update<A: MethodAssessment>(w: &mut Warning, a: &A, params: &HysteresisParams
 
 pub fn apply_hysteresis(
     params: Res<HysteresisParams>,
-    mut tracks: Query<(&DistanceAssessment, &TtcAssessment, &RiskAssessment, &mut Warning)>,
+    mut tracks: Query<(
+        &DistanceAssessment,
+        &TtcAssessment,
+        &RiskAssessment,
+        &mut Warning,
+    )>,
 ) {
     for (d, t, r, mut w) in &mut tracks {
         update(&mut w, d, &params);
@@ -48,8 +57,19 @@ mod tests {
 
     fn run(raw: &[u8], on: u32, off: u32) -> String {
         let mut c = HysteresisCounter::default();
-        let counts = HysteresisCounts { on_frames: on, off_frames: off };
-        raw.iter().map(|&r| if step(&mut c, r == b'1', counts) { '1' } else { '0' }).collect()
+        let counts = HysteresisCounts {
+            on_frames: on,
+            off_frames: off,
+        };
+        raw.iter()
+            .map(|&r| {
+                if step(&mut c, r == b'1', counts) {
+                    '1'
+                } else {
+                    '0'
+                }
+            })
+            .collect()
     }
 
     #[test]

@@ -10,13 +10,14 @@ pub mod assess;
 pub mod assign;
 pub mod hysteresis;
 pub mod metrics;
+pub mod timing;
 pub mod warn;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    DistanceParams, FilteredVariant, FrameClock, GroundTruthFrame, HysteresisParams, MetricParams, MostRelevant,
-    RiskParams, StreamEnd, TtcParams, WarningScores,
+    DistanceParams, FilteredVariant, FrameClock, GroundTruthFrame, HysteresisParams, MetricParams,
+    MostRelevant, RiskParams, StreamEnd, TtcParams, WarningScores,
 };
 
 /// The stages of one frame, in data-flow order (ARCHITECTURE.md).
@@ -60,6 +61,22 @@ impl PedriskSet {
         PedriskSet::Score,
         PedriskSet::Sink,
     ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PedriskSet::Ingest => "ingest",
+            PedriskSet::Fuse => "fuse",
+            PedriskSet::Segment => "segment",
+            PedriskSet::Cluster => "cluster",
+            PedriskSet::Track => "track",
+            PedriskSet::Stabilise => "stabilise",
+            PedriskSet::Assess => "assess",
+            PedriskSet::Warn => "warn",
+            PedriskSet::Cue => "cue",
+            PedriskSet::Score => "score",
+            PedriskSet::Sink => "sink",
+        }
+    }
 }
 
 /// The stages with the parameters they run with. Parameters are inserted
@@ -70,23 +87,23 @@ pub struct CorePlugin;
 
 impl Plugin for CorePlugin {
     fn build(&self, app: &mut App) {
-        app.configure_sets(
-            Update,
-            (
-                PedriskSet::Ingest,
-                PedriskSet::Fuse,
-                PedriskSet::Segment,
-                PedriskSet::Cluster,
-                PedriskSet::Track,
-                PedriskSet::Stabilise,
-                PedriskSet::Assess,
-                PedriskSet::Warn,
-                PedriskSet::Cue,
-                PedriskSet::Score,
-                PedriskSet::Sink,
-            )
-                .chain(),
-        );
+        // Stages run in data-flow order, with a timing boundary between every two.
+        let n = PedriskSet::ORDER.len();
+        for (i, stage) in PedriskSet::ORDER.into_iter().enumerate() {
+            app.configure_sets(
+                Update,
+                stage
+                    .after(timing::StageBoundary(i))
+                    .before(timing::StageBoundary(i + 1)),
+            );
+        }
+        for i in 0..=n {
+            app.add_systems(
+                Update,
+                timing::boundary_system(i).in_set(timing::StageBoundary(i)),
+            );
+        }
+        app.init_resource::<timing::StageTiming>();
         app.init_resource::<FrameClock>()
             .init_resource::<StreamEnd>()
             .init_resource::<DistanceParams>()
@@ -103,11 +120,18 @@ impl Plugin for CorePlugin {
             .init_resource::<metrics::MetricsScratch>();
         app.add_systems(
             Update,
-            (assess::assess_distance, assess::assess_ttc, assess::assess_risk).in_set(PedriskSet::Assess),
+            (
+                assess::assess_distance,
+                assess::assess_ttc,
+                assess::assess_risk,
+            )
+                .in_set(PedriskSet::Assess),
         );
         app.add_systems(
             Update,
-            (hysteresis::apply_hysteresis, warn::select_most_relevant).chain().in_set(PedriskSet::Warn),
+            (hysteresis::apply_hysteresis, warn::select_most_relevant)
+                .chain()
+                .in_set(PedriskSet::Warn),
         );
         app.add_systems(Update, metrics::score_warnings.in_set(PedriskSet::Score));
     }

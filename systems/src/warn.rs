@@ -5,8 +5,8 @@
 
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    DistanceAssessment, Method, MethodAssessment, MostRelevant, ObjectState, RiskAssessment, TrackId, TtcAssessment,
-    Warning,
+    DistanceAssessment, Method, MethodAssessment, MostRelevant, ObjectState, RiskAssessment,
+    TrackId, TtcAssessment, Warning,
 };
 
 /// Which method's warnings drive the cues.

@@ -118,7 +118,11 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         let leave = 1.0 - (-lambda * ds).exp();
         // Share of the survivors that end in a collision during this step,
         // per unit of collision rate.
-        let weight = if lambda > 0.0 { survival * leave / lambda } else { survival * ds };
+        let weight = if lambda > 0.0 {
+            survival * leave / lambda
+        } else {
+            survival * ds
+        };
         if scratch.total_rate[k] > 0.0 {
             for i in 0..n {
                 scratch.risks[i] += weight * scratch.rate[i * k_steps + k];
@@ -133,7 +137,10 @@ mod tests {
     use super::*;
 
     fn risks(params: &RiskParams, states: &[ObjectState]) -> Vec<f64> {
-        let mut s = RiskScratch { states: states.to_vec(), ..Default::default() };
+        let mut s = RiskScratch {
+            states: states.to_vec(),
+            ..Default::default()
+        };
         assess_all(params, &mut s);
         s.risks
     }
@@ -169,7 +176,10 @@ mod tests {
             let (_, _, user) = sigmas(&params, v.length(), s);
             let su = [[user * user, 0.0], [0.0, user * user]];
             let mu_i = p + v * s;
-            let sum = [[si[0][0] + su[0][0], si[0][1]], [si[1][0], si[1][1] + su[1][1]]];
+            let sum = [
+                [si[0][0] + su[0][0], si[0][1]],
+                [si[1][0], si[1][1] + su[1][1]],
+            ];
             let closed = gaussian_overlap(mu_i, sum);
             let numeric = overlap_numeric(DVec2::ZERO, su, mu_i, si);
             let rel = ((closed - numeric) / numeric).abs();
@@ -179,17 +189,29 @@ mod tests {
 
     #[test]
     fn fast_path_equals_general_overlap() {
-        let params = RiskParams { escape_rate_hz: 0.0, ..RiskParams::default() };
+        let params = RiskParams {
+            escape_rate_hz: 0.0,
+            ..RiskParams::default()
+        };
         let st = ObjectState::new(1.5, 0.4, -1.0, 0.3);
-        let mut s = RiskScratch { states: vec![st], ..Default::default() };
+        let mut s = RiskScratch {
+            states: vec![st],
+            ..Default::default()
+        };
         assess_all(&params, &mut s);
         for k in 0..params.steps() {
             let t = k as f64 * params.interval_s;
             let si = object_covariance(&params, st.v, t);
             let (_, _, u) = sigmas(&params, st.v.length(), t);
-            let p = gaussian_overlap(st.p + st.v * t, [[si[0][0] + u * u, si[0][1]], [si[1][0], si[1][1] + u * u]]);
+            let p = gaussian_overlap(
+                st.p + st.v * t,
+                [[si[0][0] + u * u, si[0][1]], [si[1][0], si[1][1] + u * u]],
+            );
             let fast = s.rate[k] * params.event_duration_s;
-            assert!((p - fast).abs() <= 1e-12 * p.max(1e-300), "step {k}: {p} vs {fast}");
+            assert!(
+                (p - fast).abs() <= 1e-12 * p.max(1e-300),
+                "step {k}: {p} vs {fast}"
+            );
         }
     }
 
@@ -235,6 +257,9 @@ mod tests {
     fn empty_and_far() {
         let params = RiskParams::default();
         assert!(risks(&params, &[]).is_empty());
-        assert_eq!(risks(&params, &[ObjectState::new(100.0, 0.0, 0.0, 0.0)])[0], 0.0);
+        assert_eq!(
+            risks(&params, &[ObjectState::new(100.0, 0.0, 0.0, 0.0)])[0],
+            0.0
+        );
     }
 }

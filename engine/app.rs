@@ -1,0 +1,66 @@
+//! Assembling the engine: the core stages with the configured parameters
+//! and executor, and the headless runner that steps the schedule once per
+//! frame.
+
+use bevy_app::{App, Main, Update};
+use bevy_ecs::schedule::Schedule;
+use bevy_ecs::schedule::{MultiThreadedExecutor, SingleThreadedExecutor};
+use bevy_tasks::{ComputeTaskPool, TaskPoolBuilder};
+use pedrisk_components::StreamEnd;
+use pedrisk_systems::{CorePlugin, warn::CueMethod};
+
+use crate::config::{Config, ExecutorKind};
+
+/// The engine with its core stages and no source or sink.
+pub fn engine_app(config: &Config) -> App {
+    let mut app = App::new();
+    app.add_plugins(CorePlugin);
+    app.insert_resource(config.distance)
+        .insert_resource(config.ttc)
+        .insert_resource(config.risk)
+        .insert_resource(config.hysteresis)
+        .insert_resource(config.metrics)
+        .insert_resource(CueMethod(config.warn.cue_method));
+    set_executor(&mut app, config);
+    app
+}
+
+fn set_executor(app: &mut App, config: &Config) {
+    let multi = config.engine.executor == ExecutorKind::Multi;
+    if multi {
+        let threads = config.engine.compute_threads;
+        ComputeTaskPool::get_or_init(|| {
+            let b = TaskPoolBuilder::new();
+            if threads > 0 {
+                b.num_threads(threads).build()
+            } else {
+                b.build()
+            }
+        });
+    }
+    let apply = |s: &mut Schedule| {
+        if multi {
+            s.set_executor(MultiThreadedExecutor::new());
+        } else {
+            s.set_executor(SingleThreadedExecutor::new());
+        }
+    };
+    app.edit_schedule(Update, apply);
+    app.edit_schedule(Main, |s| {
+        s.set_executor(SingleThreadedExecutor::new());
+    });
+}
+
+/// Steps the schedule once per frame until the source reports the end of
+/// its stream, or `max_frames` have run. Returns the number of frames.
+pub fn run_headless(app: &mut App, max_frames: u64) -> u64 {
+    let mut frames = 0;
+    while frames < max_frames {
+        app.update();
+        frames += 1;
+        if app.world().get_resource::<StreamEnd>().is_some_and(|e| e.0) {
+            break;
+        }
+    }
+    frames
+}

@@ -1,0 +1,307 @@
+//! The `pedrisk` command line.
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Parser, Subcommand};
+use pedrisk_plugins::{StateNoise, VelocitySource};
+use pedrisk_scenes::{Episode, Scene, TrajectorySet, catalogue};
+
+use crate::config::Config;
+use crate::error::EngineError;
+use crate::experiment::{RunOptions, pool, run_batch};
+use crate::report::{self, TableRow};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pedrisk",
+    version,
+    about = "Collision warnings for wearable assist devices, and the experiments that score them"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run scenes or real trajectories through the warning methods and print IoU in the layout of the paper's Table I.
+    Evaluate(EvaluateArgs),
+    /// Show or check configuration.
+    Config(ConfigArgs),
+    /// List the built-in scenes with their intent.
+    Scenes,
+}
+
+#[derive(Args, Debug, Default)]
+pub struct EvaluateArgs {
+    /// Experiment number (1 = ground-truth object states; 2–5 need the perception pipeline).
+    #[arg(long, default_value_t = 1)]
+    pub experiment: u32,
+    /// Only these built-in scenes (repeatable); default: all.
+    #[arg(long = "scene", value_name = "NAME")]
+    pub scenes: Vec<String>,
+    /// Scene files to evaluate (repeatable) instead of the built-in catalogue.
+    #[arg(long = "scene-file", value_name = "FILE")]
+    pub scene_files: Vec<PathBuf>,
+    /// Real trajectory CSV files or directories of them (`t_s,id,x_m,y_m`); each pedestrian who walks ≥ 4 m is the wearer in turn.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    pub trajectories: Vec<PathBuf>,
+    /// With --trajectories, evaluate the built-in scenes as well.
+    #[arg(long)]
+    pub builtin: bool,
+    /// σ of Gaussian noise added to each position coordinate, m.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise_sigma: f64,
+    /// Probability per object and frame of an id swap.
+    #[arg(long, default_value_t = 0.0)]
+    pub id_swap: f64,
+    /// Seed of every random draw.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Velocities given to the methods: `auto` (from noisy positions when noise is on), `differenced` or `truth`.
+    #[arg(long, value_enum, default_value_t = VelocityArg::Auto)]
+    pub velocity: VelocityArg,
+    /// Config file (pedrisk.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Write truth.csv, states.csv, warnings.csv and report.json per episode, and table.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Worker threads for running episodes in parallel (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also print IoU per episode.
+    #[arg(long)]
+    pub per_scene: bool,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum VelocityArg {
+    #[default]
+    Auto,
+    Differenced,
+    Truth,
+}
+
+#[derive(Args, Debug)]
+pub struct ConfigArgs {
+    /// Print every parameter with its default and meaning.
+    #[arg(long)]
+    pub print_defaults: bool,
+    /// Check a config file and print it with defaults filled in.
+    #[arg(long, value_name = "FILE")]
+    pub check: Option<PathBuf>,
+}
+
+pub fn run(cli: Cli) -> Result<(), EngineError> {
+    match cli.command {
+        Command::Evaluate(args) => evaluate(&args).map(|text| print!("{text}")),
+        Command::Config(args) => {
+            if let Some(path) = &args.check {
+                let cfg = Config::load(path)?;
+                print!("{}", toml::to_string(&cfg).expect("config serializes"));
+                Ok(())
+            } else if args.print_defaults {
+                print!("{}", Config::defaults_toml());
+                Ok(())
+            } else {
+                Err(EngineError::Usage(
+                    "pedrisk config: give --print-defaults or --check FILE".into(),
+                ))
+            }
+        }
+        Command::Scenes => {
+            for (name, text) in catalogue::BUILTIN {
+                let scene = Scene::parse(name, text)?;
+                println!("{name:16} {}", scene.intent);
+            }
+            Ok(())
+        }
+    }
+}
+
+fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
+    let mut files = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| EngineError::Usage(format!("{}: {e}", p.display())))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| {
+                    f.extension().is_some_and(|x| x == "csv")
+                        && !f
+                            .file_stem()
+                            .is_some_and(|s| s.to_string_lossy().ends_with("_vehicles"))
+                })
+                .collect();
+            found.sort();
+            files.extend(found);
+        } else if p.is_file() {
+            files.push(p.clone());
+        } else {
+            return Err(EngineError::Usage(format!(
+                "{}: no such file or directory",
+                p.display()
+            )));
+        }
+    }
+    Ok(files)
+}
+
+/// Runs `evaluate` and returns what it prints.
+pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
+    if args.experiment != 1 {
+        return Err(EngineError::Usage(format!(
+            "experiment {} needs the sensor simulator and the perception pipeline, which this build does not have yet; only --experiment 1 runs",
+            args.experiment
+        )));
+    }
+    if !(args.noise_sigma.is_finite() && (0.0..=10.0).contains(&args.noise_sigma)) {
+        return Err(EngineError::Usage(format!(
+            "--noise-sigma must be in [0, 10] m, got {}",
+            args.noise_sigma
+        )));
+    }
+    if !(args.id_swap.is_finite() && (0.0..=1.0).contains(&args.id_swap)) {
+        return Err(EngineError::Usage(format!(
+            "--id-swap must be a probability in [0, 1], got {}",
+            args.id_swap
+        )));
+    }
+    let config = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let opts = RunOptions {
+        noise: StateNoise {
+            position_sigma_m: args.noise_sigma,
+            id_swap_p: args.id_swap,
+            seed: args.seed,
+            velocity: match args.velocity {
+                VelocityArg::Auto => VelocitySource::Auto,
+                VelocityArg::Differenced => VelocitySource::Differenced,
+                VelocityArg::Truth => VelocitySource::Truth,
+            },
+        },
+        out: args.out.clone(),
+    };
+
+    let use_builtin = args.trajectories.is_empty() || args.builtin;
+    let scenes: Vec<Scene> = if !args.scene_files.is_empty() {
+        args.scene_files
+            .iter()
+            .map(|p| Scene::load(p))
+            .collect::<Result<_, _>>()?
+    } else if use_builtin {
+        if args.scenes.is_empty() {
+            catalogue::builtin_scenes()?
+        } else {
+            args.scenes
+                .iter()
+                .map(|n| {
+                    catalogue::builtin_scene(n).unwrap_or_else(|| {
+                        Err(pedrisk_scenes::SceneError::Io {
+                            file: n.clone(),
+                            msg: "no built-in scene of that name (see `pedrisk scenes`)".into(),
+                        })
+                    })
+                })
+                .collect::<Result<_, _>>()?
+        }
+    } else {
+        Vec::new()
+    };
+    let sets: Vec<TrajectorySet> = trajectory_files(&args.trajectories)?
+        .iter()
+        .map(|f| TrajectorySet::load(f))
+        .collect::<Result<_, _>>()?;
+
+    let threads = args.threads.unwrap_or(0);
+    if threads > 256 {
+        return Err(EngineError::Usage(format!(
+            "--threads must be at most 256, got {threads}"
+        )));
+    }
+    let workers = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| EngineError::Usage(format!("cannot start {threads} threads: {e}")))?;
+
+    let mut rows = Vec::new();
+    let mut all = Vec::new();
+    let mut text = String::new();
+    workers.install(|| -> Result<(), EngineError> {
+        if !scenes.is_empty() {
+            let results = run_batch(
+                &config,
+                scenes.len(),
+                |i| Ok(Episode::from_scene(&scenes[i])),
+                &opts,
+            )?;
+            let label = if args.scene_files.is_empty() {
+                format!(
+                    "1 {} ({} scenes)",
+                    report::EXPERIMENT_NAMES[0],
+                    results.len()
+                )
+            } else {
+                format!("1 scene files ({})", results.len())
+            };
+            rows.push(TableRow {
+                label,
+                scores: pool_scores(&results),
+                paper: Some(0),
+            });
+            all.extend(results);
+        }
+        for set in &sets {
+            let results = run_batch(&config, set.users.len(), |k| Ok(set.episode(k)), &opts)?;
+            rows.push(TableRow {
+                label: format!("1 {} ({} wearers)", set.name, results.len()),
+                scores: pool_scores(&results),
+                paper: None,
+            });
+            all.extend(results);
+        }
+        Ok(())
+    })?;
+    if sets.len() > 1 {
+        let real: Vec<_> = all
+            .iter()
+            .filter(|r| r.name.contains('/'))
+            .cloned()
+            .collect();
+        rows.push(TableRow {
+            label: format!("1 real trajectories, pooled ({} wearers)", real.len()),
+            scores: pool_scores(&real),
+            paper: None,
+        });
+    }
+    if args.noise_sigma > 0.0 || args.id_swap > 0.0 {
+        text.push_str(&format!(
+            "noise: σ = {} m, id-swap p = {}, seed {}\n",
+            args.noise_sigma, args.id_swap, args.seed
+        ));
+    }
+    text.push_str(&report::format_table(&rows));
+    if args.per_scene {
+        text.push('\n');
+        text.push_str(&report::format_episodes(&all));
+    }
+    if let Some(out) = &args.out {
+        report::write_table_json(&out.join("table.json"), &rows, &all, &config, &opts)?;
+    }
+    Ok(text)
+}
+
+fn pool_scores(results: &[crate::experiment::EpisodeResult]) -> pedrisk_components::WarningScores {
+    pool(results)
+}
+
+/// Where the shared real data lives: `PEDRISK_DATA`, else `../shared/data`
+/// beside the checkout.
+pub fn shared_data_dir(manifest_dir: &Path) -> PathBuf {
+    std::env::var_os("PEDRISK_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| manifest_dir.join("../shared/data"))
+}

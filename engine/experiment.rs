@@ -1,0 +1,151 @@
+//! The experiment harness: runs episodes through the engine and pools
+//! their warning scores. Experiment 1 feeds ground-truth object states
+//! (optionally with the paper's noise) straight into Assess.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use pedrisk_components::{Method, Variant, WarningScores};
+use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSourcePlugin};
+use pedrisk_scenes::Episode;
+use pedrisk_systems::timing::StageTiming;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::app::{engine_app, run_headless};
+use crate::config::Config;
+use crate::error::EngineError;
+use crate::report;
+
+/// How to run a batch of episodes.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    pub noise: StateNoise,
+    /// Write each episode's files under this directory.
+    pub out: Option<PathBuf>,
+}
+
+/// What one episode produced.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpisodeResult {
+    pub name: String,
+    pub intent: String,
+    pub frames: u64,
+    pub objects: usize,
+    #[serde(skip)]
+    pub scores: WarningScores,
+    /// Mean wall time per stage per frame, µs.
+    pub stage_us: Vec<(&'static str, f64)>,
+    pub wall_s: f64,
+}
+
+impl EpisodeResult {
+    pub fn iou(&self, m: Method, v: Variant) -> f64 {
+        self.scores.get(m, v).iou()
+    }
+}
+
+/// Runs one episode through the engine.
+pub fn run_episode(
+    config: &Config,
+    episode: Episode,
+    opts: &RunOptions,
+    out_dir: Option<&Path>,
+) -> Result<EpisodeResult, EngineError> {
+    let started = Instant::now();
+    let name = episode.name.clone();
+    let intent = episode.intent.clone();
+    let objects = {
+        let mut ids: Vec<u32> = episode
+            .frames
+            .iter()
+            .flat_map(|f| f.objects.iter().map(|o| o.id))
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids.len()
+    };
+    let n_frames = episode.frames.len() as u64;
+    let mut app = engine_app(config);
+    app.insert_resource(TruthSource::new(episode, opts.noise, &config.metrics));
+    app.add_plugins(TruthSourcePlugin);
+    app.insert_resource(StageTiming::enabled());
+    if let Some(dir) = out_dir {
+        app.insert_resource(RunFiles::create(dir).map_err(EngineError::Output)?);
+        app.add_plugins(RunFilesPlugin);
+    }
+    let frames = run_headless(&mut app, n_frames + 1);
+    let world = app.world_mut();
+    let scores = *world.resource::<WarningScores>();
+    let stage_us = world.resource::<StageTiming>().mean_us();
+    if out_dir.is_some() {
+        world
+            .resource_mut::<RunFiles>()
+            .finish()
+            .map_err(EngineError::Output)?;
+    }
+    let result = EpisodeResult {
+        name,
+        intent,
+        frames,
+        objects,
+        scores,
+        stage_us,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    if let Some(dir) = out_dir {
+        report::write_episode_report(dir, &result, config, opts)?;
+    }
+    Ok(result)
+}
+
+/// A file-system-safe directory name for an episode.
+pub fn episode_dir(out: &Path, name: &str) -> PathBuf {
+    let mut dir = out.to_path_buf();
+    for part in name.split('/') {
+        let safe: String = part
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        dir.push(safe);
+    }
+    dir
+}
+
+/// Runs many episodes in parallel (rayon); results come back in input
+/// order, so pooled numbers do not depend on the thread count. Episodes are
+/// built lazily by `make` so that large trajectory sets are never all in
+/// memory at once.
+pub fn run_batch<F>(
+    config: &Config,
+    count: usize,
+    make: F,
+    opts: &RunOptions,
+) -> Result<Vec<EpisodeResult>, EngineError>
+where
+    F: Fn(usize) -> Result<Episode, EngineError> + Sync,
+{
+    (0..count)
+        .into_par_iter()
+        .map(|i| {
+            let episode = make(i)?;
+            let dir = opts.out.as_ref().map(|o| episode_dir(o, &episode.name));
+            run_episode(config, episode, opts, dir.as_deref())
+        })
+        .collect()
+}
+
+/// Sum of the scores of several episodes.
+pub fn pool(results: &[EpisodeResult]) -> WarningScores {
+    let mut total = WarningScores::default();
+    for r in results {
+        total.merge(&r.scores);
+    }
+    total
+}

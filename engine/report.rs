@@ -1,0 +1,212 @@
+//! report.json per run, table.json pooled, and the Table I layout printed
+//! by `pedrisk evaluate`.
+
+use std::path::Path;
+
+use pedrisk_components::{Method, Variant, WarningScores};
+use serde_json::{Value, json};
+
+use crate::config::Config;
+use crate::error::EngineError;
+use crate::experiment::{EpisodeResult, RunOptions};
+
+/// The paper's Table I (IoU %), rows = experiments 1–5, columns =
+/// {Plain, Hysteresis, Hyst+JPDAF} × {Risk, TTC, Distance}.
+pub const PAPER_TABLE: [[f64; 9]; 5] = [
+    [
+        86.78, 83.99, 69.08, 89.33, 91.39, 76.21, 89.33, 91.39, 76.21,
+    ],
+    [
+        73.00, 75.84, 68.90, 72.86, 77.24, 72.27, 80.64, 80.21, 74.08,
+    ],
+    [
+        66.39, 60.62, 57.59, 66.03, 64.86, 58.81, 74.36, 66.37, 65.90,
+    ],
+    [
+        28.46, 48.88, 36.60, 59.57, 54.68, 48.91, 70.52, 63.33, 61.85,
+    ],
+    [
+        21.43, 17.89, 28.18, 23.58, 24.89, 31.35, 67.00, 51.33, 50.90,
+    ],
+];
+
+pub const EXPERIMENT_NAMES: [&str; 5] = [
+    "Scene Object States",
+    "Annotated Simulated",
+    "Simulated",
+    "Annotated Camera (noisy sim.)",
+    "Camera (noisy sim.)",
+];
+
+fn scores_json(s: &WarningScores) -> Value {
+    let mut rows = Vec::new();
+    for m in Method::ALL {
+        for v in Variant::ALL {
+            let c = s.get(m, v);
+            if c.tp + c.fp + c.fn_ == 0 && v == Variant::Jpdaf {
+                continue;
+            }
+            rows.push(json!({"method": m.as_str(), "variant": v.as_str(), "tp": c.tp, "fp": c.fp, "fn": c.fn_, "iou": c.iou()}));
+        }
+    }
+    Value::Array(rows)
+}
+
+fn write_json(path: &Path, value: &Value) -> Result<(), EngineError> {
+    let text = serde_json::to_string_pretty(value).expect("json values serialize");
+    std::fs::write(path, text + "\n")
+        .map_err(|e| EngineError::Output(format!("{}: {e}", path.display())))
+}
+
+pub fn write_episode_report(
+    dir: &Path,
+    r: &EpisodeResult,
+    config: &Config,
+    opts: &RunOptions,
+) -> Result<(), EngineError> {
+    let timing: serde_json::Map<String, Value> = r
+        .stage_us
+        .iter()
+        .map(|(k, v)| (k.to_string(), json!(v)))
+        .collect();
+    let value = json!({
+        "scene": r.name,
+        "intent": r.intent,
+        "experiment": 1,
+        "frames": r.frames,
+        "objects": r.objects,
+        "noise": opts.noise,
+        "scores": scores_json(&r.scores),
+        "timing_us_per_frame": timing,
+        "wall_s": r.wall_s,
+        "config": config,
+    });
+    write_json(&dir.join("report.json"), &value)
+}
+
+/// One row of the printed table.
+pub struct TableRow {
+    pub label: String,
+    pub scores: WarningScores,
+    /// The paper's row to print beside it, if comparable.
+    pub paper: Option<usize>,
+}
+
+pub fn write_table_json(
+    path: &Path,
+    rows: &[TableRow],
+    per_episode: &[EpisodeResult],
+    config: &Config,
+    opts: &RunOptions,
+) -> Result<(), EngineError> {
+    let rows_json: Vec<Value> = rows
+        .iter()
+        .map(|r| {
+            json!({
+                "label": r.label,
+                "scores": scores_json(&r.scores),
+                "paper_iou_percent": r.paper.map(|i| {
+                    let p = PAPER_TABLE[i];
+                    json!({
+                        "plain": {"risk": p[0], "ttc": p[1], "distance": p[2]},
+                        "hysteresis": {"risk": p[3], "ttc": p[4], "distance": p[5]},
+                        "jpdaf": {"risk": p[6], "ttc": p[7], "distance": p[8]},
+                    })
+                }),
+            })
+        })
+        .collect();
+    let episodes: Vec<Value> = per_episode
+        .iter()
+        .map(|e| json!({"name": e.name, "frames": e.frames, "objects": e.objects, "scores": scores_json(&e.scores)}))
+        .collect();
+    write_json(
+        path,
+        &json!({"rows": rows_json, "episodes": episodes, "noise": opts.noise, "config": config}),
+    )
+}
+
+fn cell(v: f64, best: bool) -> String {
+    format!("{:>6.2}{}", v * 100.0, if best { "*" } else { " " })
+}
+
+/// Table I layout: IoU % per block, the best method of each block starred.
+pub fn format_table(rows: &[TableRow]) -> String {
+    let mut out = String::new();
+    let blocks = [Variant::Plain, Variant::Hysteresis, Variant::Jpdaf];
+    let width = rows
+        .iter()
+        .map(|r| r.label.len())
+        .max()
+        .unwrap_or(10)
+        .max(28);
+    out.push_str(&format!("{:width$} |      Plain: Risk    TTC    Dist |  Hysteresis: Risk    TTC    Dist |  Hyst+JPDAF: Risk    TTC    Dist\n", "IoU %"));
+    out.push_str(&format!("{}\n", "-".repeat(width + 102)));
+    for r in rows {
+        out.push_str(&format!("{:width$} |", r.label));
+        for v in blocks {
+            let vals: Vec<f64> = Method::ALL
+                .iter()
+                .map(|&m| r.scores.get(m, v).iou())
+                .collect();
+            let empty = Method::ALL.iter().all(|&m| {
+                let c = r.scores.get(m, v);
+                c.tp + c.fp + c.fn_ == 0
+            });
+            if v == Variant::Jpdaf && empty {
+                out.push_str(&format!("{:>33}|", "(not run) "));
+                continue;
+            }
+            let best = vals.iter().cloned().fold(f64::MIN, f64::max);
+            out.push_str("            ");
+            for x in &vals {
+                out.push_str(&cell(*x, *x == best));
+            }
+            out.push_str(" |");
+        }
+        out.push('\n');
+        if let Some(i) = r.paper {
+            let p = PAPER_TABLE[i];
+            out.push_str(&format!("{:width$} |", "  paper"));
+            for b in 0..3 {
+                let vals = &p[b * 3..b * 3 + 3];
+                let best = vals.iter().cloned().fold(f64::MIN, f64::max);
+                out.push_str("            ");
+                for x in vals {
+                    out.push_str(&cell(*x / 100.0, *x == best));
+                }
+                out.push_str(" |");
+            }
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// Per-episode IoU lines (Risk / TTC / Distance, plain and hysteresis).
+pub fn format_episodes(results: &[EpisodeResult]) -> String {
+    let width = results
+        .iter()
+        .map(|r| r.name.len())
+        .max()
+        .unwrap_or(10)
+        .max(16);
+    let mut out = format!(
+        "{:width$}  frames  objs |  Risk   TTC  Dist (plain) |  Risk   TTC  Dist (hysteresis)\n",
+        "episode"
+    );
+    for r in results {
+        out.push_str(&format!(
+            "{:width$}  {:>6}  {:>4} |",
+            r.name, r.frames, r.objects
+        ));
+        for v in [Variant::Plain, Variant::Hysteresis] {
+            for m in Method::ALL {
+                out.push_str(&format!(" {:>5.1}", r.iou(m, v) * 100.0));
+            }
+            out.push_str("              |");
+        }
+        out.push('\n');
+    }
+    out
+}
