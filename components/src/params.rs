@@ -1,7 +1,9 @@
 //! Parameters of the assessment and warning stages, as they appear in
 //! `pedrisk.toml`. Every field has a default; `pedrisk config
-//! --print-defaults` prints them. The defaults were chosen from the brief's
-//! starting ranges and checked on the built-in scenes (see the README).
+//! --print-defaults` prints them. The defaults are the best point, for each
+//! method on its own, of a coarse grid over the brief's starting ranges on
+//! the built-in scenes with N_on fixed at 2 (README, "How the defaults were
+//! chosen"); the real trajectories were held out to check them.
 
 use bevy_ecs::resource::Resource;
 use serde::{Deserialize, Serialize};
@@ -21,7 +23,7 @@ pub struct DistanceParams {
 impl Default for DistanceParams {
     fn default() -> Self {
         Self {
-            threshold_m: 2.0,
+            threshold_m: 4.5,
             fov_deg: 170.0,
         }
     }
@@ -41,7 +43,7 @@ impl Default for TtcParams {
     fn default() -> Self {
         Self {
             distance_threshold_m: 1.0,
-            time_threshold_s: 3.0,
+            time_threshold_s: 3.5,
         }
     }
 }
@@ -79,13 +81,13 @@ pub struct RiskParams {
 impl Default for RiskParams {
     fn default() -> Self {
         Self {
-            threshold: 0.2,
+            threshold: 0.02,
             horizon_s: 3.0,
             interval_s: 0.1,
-            escape_rate_hz: 1.0,
-            event_duration_s: 0.5,
+            escape_rate_hz: 0.5,
+            event_duration_s: 1.0,
             sigma0_m: 0.25,
-            growth_lon: 0.1,
+            growth_lon: 0.5,
             growth_lat: 0.05,
             growth_base_mps: 0.05,
             user_sigma0_m: 0.25,
@@ -122,12 +124,26 @@ impl Default for HysteresisCounts {
 }
 
 /// Hysteresis counts per method (each method is tuned on its own).
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HysteresisParams {
     pub risk: HysteresisCounts,
     pub ttc: HysteresisCounts,
     pub distance: HysteresisCounts,
+}
+
+impl Default for HysteresisParams {
+    fn default() -> Self {
+        let counts = |on_frames, off_frames| HysteresisCounts {
+            on_frames,
+            off_frames,
+        };
+        Self {
+            risk: counts(2, 8),
+            ttc: counts(2, 8),
+            distance: counts(2, 16),
+        }
+    }
 }
 
 impl HysteresisParams {
