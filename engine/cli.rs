@@ -32,7 +32,7 @@ pub enum Command {
     Scenes,
 }
 
-#[derive(Args, Debug, Default)]
+#[derive(Args, Debug)]
 pub struct EvaluateArgs {
     /// Experiment number (1 = ground-truth object states; 2–5 need the perception pipeline).
     #[arg(long, default_value_t = 1)]
@@ -73,6 +73,27 @@ pub struct EvaluateArgs {
     /// Also print IoU per episode.
     #[arg(long)]
     pub per_scene: bool,
+}
+
+impl Default for EvaluateArgs {
+    /// What `pedrisk evaluate` with no flags does.
+    fn default() -> Self {
+        Self {
+            experiment: 1,
+            scenes: Vec::new(),
+            scene_files: Vec::new(),
+            trajectories: Vec::new(),
+            builtin: false,
+            noise_sigma: 0.0,
+            id_swap: 0.0,
+            seed: 0,
+            velocity: VelocityArg::Auto,
+            config: None,
+            out: None,
+            threads: None,
+            per_scene: false,
+        }
+    }
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]

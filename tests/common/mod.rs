@@ -1,0 +1,38 @@
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+pub fn pedrisk(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pedrisk"))
+        .args(args)
+        .output()
+        .expect("the pedrisk binary runs")
+}
+
+/// The shared real data, or None (with a printed notice) when it is absent
+/// outside CI. Under CI it must be there.
+pub fn shared_data() -> Option<PathBuf> {
+    let dir = pedrisk::cli::shared_data_dir(env!("CARGO_MANIFEST_DIR").as_ref());
+    if dir.join("pedestrians").is_dir() {
+        return Some(dir);
+    }
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!(
+            "CI=true but the shared data is not at {} (set PEDRISK_DATA)",
+            dir.display()
+        );
+    }
+    eprintln!(
+        "notice: skipping, no shared data at {} (set PEDRISK_DATA)",
+        dir.display()
+    );
+    None
+}
+
+pub fn read_csv(path: &std::path::Path) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let header = r.headers().unwrap().iter().map(str::to_string).collect();
+    let rows = r.records().map(|x| x.unwrap()).collect();
+    (header, rows)
+}

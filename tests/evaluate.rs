@@ -1,0 +1,204 @@
+//! `pedrisk evaluate` on the built-in scenes: IoU of each method, the files
+//! it writes, and determinism across thread counts.
+
+mod common;
+
+use common::{pedrisk, read_csv};
+use pedrisk::cli::{EvaluateArgs, evaluate};
+use serde_json::Value;
+
+fn iou(table: &Value, method: &str, variant: &str) -> f64 {
+    table["rows"][0]["scores"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["method"] == method && s["variant"] == variant)
+        .unwrap()["iou"]
+        .as_f64()
+        .unwrap()
+}
+
+#[test]
+fn builtin_scenes_score_and_write_documented_files() {
+    let out = tempfile::tempdir().unwrap();
+    let args = EvaluateArgs {
+        out: Some(out.path().to_path_buf()),
+        threads: Some(2),
+        ..Default::default()
+    };
+    let text = evaluate(&args).unwrap();
+    assert!(text.contains("Scene Object States"), "{text}");
+
+    let table: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("table.json")).unwrap())
+            .unwrap();
+    let risk_h = iou(&table, "risk", "hysteresis");
+    let dist_h = iou(&table, "distance", "hysteresis");
+    let ttc_h = iou(&table, "ttc", "hysteresis");
+    assert!(risk_h >= 0.85, "Risk+Hysteresis IoU {risk_h}");
+    assert!(risk_h > dist_h, "risk {risk_h} not above distance {dist_h}");
+    for (m, v) in [
+        ("risk", "plain"),
+        ("ttc", "plain"),
+        ("distance", "plain"),
+        ("ttc", "hysteresis"),
+    ] {
+        let x = iou(&table, m, v);
+        assert!((0.0..=1.0).contains(&x));
+    }
+    assert!(ttc_h > 0.8, "TTC+Hysteresis {ttc_h}");
+    assert!(iou(&table, "risk", "plain") > 0.7);
+    assert_eq!(table["episodes"].as_array().unwrap().len(), 13);
+
+    for scene in ["head_on", "crowd", "wall_following"] {
+        let dir = out.path().join(scene);
+        let (h, truth) = read_csv(&dir.join("truth.csv"));
+        assert_eq!(h, ["t_s", "id", "px_m", "py_m"]);
+        let (h, states) = read_csv(&dir.join("states.csv"));
+        assert_eq!(h, ["t_s", "id", "px_m", "py_m", "vx_mps", "vy_mps"]);
+        let (h, warnings) = read_csv(&dir.join("warnings.csv"));
+        assert_eq!(
+            h,
+            [
+                "t_s", "id", "method", "variant", "warn", "value", "px_m", "py_m"
+            ]
+        );
+        assert!(!truth.is_empty());
+        // Clean experiment 1: one state per true object and frame, and per
+        // state three methods × two variants.
+        assert_eq!(states.len(), truth.len());
+        assert_eq!(warnings.len(), 6 * states.len());
+        for r in &warnings {
+            assert!(["risk", "ttc", "distance"].contains(&&r[2]));
+            assert!(["plain", "hysteresis"].contains(&&r[3]));
+            assert!(&r[4] == "0" || &r[4] == "1");
+            for i in [0, 5, 6, 7] {
+                assert!(r[i].parse::<f64>().unwrap().is_finite());
+            }
+        }
+        let report: Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(report["scene"], scene);
+        assert_eq!(report["scores"].as_array().unwrap().len(), 6);
+        assert!(report["frames"].as_u64().unwrap() > 100);
+        assert!(report["timing_us_per_frame"]["assess"].as_f64().unwrap() >= 0.0);
+        assert_eq!(report["config"]["risk"]["horizon_s"], 3.0);
+    }
+}
+
+#[test]
+fn hysteresis_warnings_follow_raw_counts_in_files() {
+    // The written hysteresis column is the raw column filtered with the
+    // configured counts: recompute it from the raw rows.
+    let out = tempfile::tempdir().unwrap();
+    let args = EvaluateArgs {
+        out: Some(out.path().to_path_buf()),
+        scenes: vec!["crowd".into()],
+        ..Default::default()
+    };
+    evaluate(&args).unwrap();
+    let (_, rows) = read_csv(&out.path().join("crowd/warnings.csv"));
+    let hp = pedrisk_components::HysteresisParams::default();
+    for m in pedrisk_components::Method::ALL {
+        let mut by_id: std::collections::BTreeMap<u32, (Vec<bool>, Vec<bool>)> = Default::default();
+        for r in rows.iter().filter(|r| &r[2] == m.as_str()) {
+            let e = by_id.entry(r[1].parse().unwrap()).or_default();
+            if &r[3] == "plain" {
+                e.0.push(&r[4] == "1")
+            } else {
+                e.1.push(&r[4] == "1")
+            }
+        }
+        for (raw, filtered) in by_id.values() {
+            let mut c = pedrisk_components::HysteresisCounter::default();
+            let expect: Vec<bool> = raw
+                .iter()
+                .map(|&x| pedrisk_systems::hysteresis::step(&mut c, x, hp.for_method(m)))
+                .collect();
+            assert_eq!(&expect, filtered);
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_bytes_with_one_or_two_threads() {
+    let run = |threads: usize| {
+        let out = tempfile::tempdir().unwrap();
+        let args = EvaluateArgs {
+            out: Some(out.path().to_path_buf()),
+            threads: Some(threads),
+            noise_sigma: 0.1,
+            id_swap: 0.05,
+            seed: 42,
+            ..Default::default()
+        };
+        let text = evaluate(&args).unwrap();
+        let mut files = Vec::new();
+        for scene in pedrisk_scenes::catalogue::BUILTIN.iter().map(|(n, _)| n) {
+            for f in ["truth.csv", "states.csv", "warnings.csv"] {
+                files.push(std::fs::read(out.path().join(scene).join(f)).unwrap());
+            }
+        }
+        (text, files)
+    };
+    let (t1, f1) = run(1);
+    let (t2, f2) = run(2);
+    assert_eq!(t1, t2);
+    assert!(f1 == f2, "files differ between 1 and 2 threads");
+    // And the noise is really there: a different seed changes the states.
+    let out = tempfile::tempdir().unwrap();
+    let args = EvaluateArgs {
+        out: Some(out.path().to_path_buf()),
+        noise_sigma: 0.1,
+        id_swap: 0.05,
+        seed: 43,
+        scenes: vec!["head_on".into()],
+        ..Default::default()
+    };
+    evaluate(&args).unwrap();
+    let other = std::fs::read(out.path().join("head_on/states.csv")).unwrap();
+    assert_ne!(other, f1[1]);
+}
+
+#[test]
+fn noise_degrades_and_multi_threaded_executor_agrees() {
+    let clean = evaluate(&EvaluateArgs::default()).unwrap();
+    let noisy = evaluate(&EvaluateArgs {
+        noise_sigma: 0.3,
+        seed: 1,
+        ..Default::default()
+    })
+    .unwrap();
+    assert_ne!(clean, noisy);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("multi.toml");
+    std::fs::write(
+        &cfg,
+        "[engine]\nexecutor = \"multi\"\ncompute_threads = 2\n",
+    )
+    .unwrap();
+    let multi = evaluate(&EvaluateArgs {
+        config: Some(cfg),
+        ..Default::default()
+    })
+    .unwrap();
+    assert_eq!(clean, multi);
+}
+
+#[test]
+fn cli_prints_table_and_defaults() {
+    let out = pedrisk(&["evaluate", "--scene", "head_on", "--per-scene"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("head_on") && text.contains("paper"), "{text}");
+    let out = pedrisk(&["config", "--print-defaults"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("[risk]") && text.contains("escape_rate_hz = 0.5"),
+        "{text}"
+    );
+    let out = pedrisk(&["scenes"]);
+    assert_eq!(String::from_utf8(out.stdout).unwrap().lines().count(), 13);
+}
