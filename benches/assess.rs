@@ -1,1 +1,82 @@
-fn main() {}
+//! The Assess stage: the risk model alone (50 objects × 30 prediction
+//! steps, the budget case) and the three method systems together
+//! through bevy_ecs on one thread.
+
+use std::hint::black_box;
+
+use bevy_app::Update;
+use bevy_ecs::prelude::*;
+use criterion::{Criterion, criterion_group, criterion_main};
+use pedrisk_components::{ObjectState, RiskParams, TrackId};
+use pedrisk_systems::assess::risk::{RiskScratch, assess_all};
+
+/// 50 walkers spread over a 12 m × 10 m patch ahead, moving in varied
+/// directions at walking speed, deterministic.
+fn objects(n: usize) -> Vec<ObjectState> {
+    (0..n)
+        .map(|i| {
+            let a = i as f64 * 2.399_963; // golden angle
+            let r = 1.0 + (i as f64 * 0.37) % 11.0;
+            let heading = a * 1.7;
+            ObjectState::new(
+                r * a.cos().abs(),
+                r * a.sin(),
+                1.3 * heading.cos(),
+                1.3 * heading.sin(),
+            )
+        })
+        .collect()
+}
+
+fn risk_model(c: &mut Criterion) {
+    let params = RiskParams {
+        horizon_s: 3.0,
+        interval_s: 0.1,
+        ..RiskParams::default()
+    };
+    assert_eq!(params.steps(), 30);
+    let mut scratch = RiskScratch::default();
+    scratch.states = objects(50);
+    assess_all(&params, &mut scratch); // warm the buffers
+    c.bench_function("assess/risk_model_50x30", |b| {
+        b.iter(|| {
+            assess_all(black_box(&params), &mut scratch);
+            black_box(&scratch.risks);
+        })
+    });
+}
+
+fn assess_stage(c: &mut Criterion) {
+    let mut app = pedrisk::engine_app(&pedrisk::Config::default());
+    for (i, st) in objects(50).into_iter().enumerate() {
+        app.world_mut().spawn((TrackId(i as u32), st));
+    }
+    // Only the Assess and Warn stages have work here (no source, no truth).
+    app.update();
+    c.bench_function(
+        "assess/schedule_50_objects_all_methods_and_hysteresis",
+        |b| b.iter(|| app.world_mut().run_schedule(Update)),
+    );
+    let mut world = World::new();
+    world.insert_resource(RiskParams::default());
+    world.insert_resource(pedrisk_components::DistanceParams::default());
+    world.insert_resource(pedrisk_components::TtcParams::default());
+    world.init_resource::<RiskScratch>();
+    for (i, st) in objects(50).into_iter().enumerate() {
+        world.spawn((TrackId(i as u32), st));
+    }
+    let mut schedule = Schedule::default();
+    schedule.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
+    schedule.add_systems((
+        pedrisk_systems::assess::assess_distance,
+        pedrisk_systems::assess::assess_ttc,
+        pedrisk_systems::assess::assess_risk,
+    ));
+    schedule.run(&mut world);
+    c.bench_function("assess/systems_50_objects_3_methods", |b| {
+        b.iter(|| schedule.run(&mut world))
+    });
+}
+
+criterion_group!(benches, risk_model, assess_stage);
+criterion_main!(benches);

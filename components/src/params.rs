@@ -98,9 +98,10 @@ impl Default for RiskParams {
 }
 
 impl RiskParams {
-    /// Number of prediction steps K + 1 (s_0 = 0 … s_K = s_max).
+    /// Number of prediction steps K = s_max/Δs: the hazard is sampled at
+    /// s_k = k·Δs, k = 0 … K−1, each standing for [s_k, s_k + Δs).
     pub fn steps(&self) -> usize {
-        (self.horizon_s / self.interval_s).round() as usize + 1
+        ((self.horizon_s / self.interval_s).round() as usize).max(1)
     }
 }
 

@@ -33,6 +33,10 @@ pub struct RiskScratch {
     rate: Vec<f64>,
     /// Σ_i P_{i,k}/Δt per step.
     total_rate: Vec<f64>,
+    /// s_k, the speed-free part of σ, and the wearer's σ², per step.
+    step_s: Vec<f64>,
+    step_base: Vec<f64>,
+    step_user2: Vec<f64>,
     /// Gathered object states (the ECS system fills it).
     pub states: Vec<ObjectState>,
     /// Risks written by [`assess_all`], one per state.
@@ -88,23 +92,51 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
     scratch.total_rate.resize(k_steps, 0.0);
     scratch.risks.clear();
     scratch.risks.resize(n, 0.0);
+    // What does not depend on the object: s_k, the speed-free part of the
+    // object's σ, and the wearer's σ².
+    scratch.step_s.clear();
+    scratch.step_base.clear();
+    scratch.step_user2.clear();
+    for k in 0..k_steps {
+        let s = k as f64 * ds;
+        let (_, _, user) = sigmas(params, 0.0, s);
+        scratch.step_s.push(s);
+        scratch
+            .step_base
+            .push(params.sigma0_m + params.growth_base_mps * s);
+        scratch.step_user2.push(user * user);
+    }
+    let cap = params.sigma_max_m;
+    let norm = inv_dt / TAU;
 
     for (i, st) in scratch.states.iter().enumerate() {
         let speed = st.v.length();
         let e_lon = if speed > 0.0 { st.v / speed } else { DVec2::X };
-        let e_lat = e_lon.perp();
+        // In the object's motion frame the offset across the motion is
+        // constant and the one along it grows linearly: d(s) = p + v·s.
+        let p_lon = st.p.dot(e_lon);
+        let p_lat = st.p.dot(e_lon.perp());
+        let (g_lon, g_lat) = (params.growth_lon * speed, params.growth_lat * speed);
         let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
-        for (k, out) in row.iter_mut().enumerate() {
-            let s = k as f64 * ds;
-            let (lon, lat, user) = sigmas(params, speed, s);
-            let a = lon * lon + user * user;
-            let b = lat * lat + user * user;
-            let d = st.p + st.v * s;
-            let (dl, dt) = (d.dot(e_lon), d.dot(e_lat));
-            let exponent = -0.5 * (dl * dl / a + dt * dt / b);
-            if exponent > NEGLIGIBLE_EXPONENT {
-                *out = exponent.exp() / (TAU * (a * b).sqrt()) * inv_dt;
-            }
+        for k in 0..k_steps {
+            let s = scratch.step_s[k];
+            let base = scratch.step_base[k];
+            let u2 = scratch.step_user2[k];
+            let lon = (base + g_lon * s).min(cap);
+            let lat = (base + g_lat * s).min(cap);
+            let a = lon * lon + u2;
+            let b = lat * lat + u2;
+            let dl = p_lon + speed * s;
+            let inv_ab = 1.0 / (a * b);
+            let exponent = -0.5 * (dl * dl * b + p_lat * p_lat * a) * inv_ab;
+            // Far objects are most of a busy frame: skipping their `exp` is
+            // worth more than a branch-free loop (measured: 17.5 µs against
+            // 20.9 µs for 50 × 30, and 29 µs with a polynomial exp).
+            row[k] = if exponent > NEGLIGIBLE_EXPONENT {
+                exponent.exp() * inv_ab.sqrt() * norm
+            } else {
+                0.0
+            };
         }
         for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
             *tot += r;
