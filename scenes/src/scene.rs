@@ -454,10 +454,13 @@ fn build_path(
                 (Piece::Pause { at: pos, heading }, p)
             }
             (None, Some(v), None, Some(turn), Some(r)) => {
-                if !speed_ok(v)
-                    || !(r.is_finite() && r > 0.0)
-                    || !(turn.is_finite() && turn != 0.0 && turn.abs() <= 720.0)
-                {
+                let arc_ok = speed_ok(v)
+                    && r.is_finite()
+                    && r > 0.0
+                    && turn.is_finite()
+                    && turn != 0.0
+                    && turn.abs() <= 720.0;
+                if !arc_ok {
                     return bad(
                         "an arc needs speed in (0, 15] m/s, radius_m > 0 and turn_deg in [-720, 720], not 0",
                     );

@@ -118,10 +118,12 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         let p_lat = st.p.dot(e_lon.perp());
         let (g_lon, g_lat) = (params.growth_lon * speed, params.growth_lat * speed);
         let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
-        for k in 0..k_steps {
-            let s = scratch.step_s[k];
-            let base = scratch.step_base[k];
-            let u2 = scratch.step_user2[k];
+        let steps = scratch
+            .step_s
+            .iter()
+            .zip(&scratch.step_base)
+            .zip(&scratch.step_user2);
+        for (out, ((&s, &base), &u2)) in row.iter_mut().zip(steps) {
             let lon = (base + g_lon * s).min(cap);
             let lat = (base + g_lat * s).min(cap);
             let a = lon * lon + u2;
@@ -132,7 +134,7 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
             // Far objects are most of a busy frame: skipping their `exp` is
             // worth more than a branch-free loop (measured: 17.5 µs against
             // 20.9 µs for 50 × 30, and 29 µs with a polynomial exp).
-            row[k] = if exponent > NEGLIGIBLE_EXPONENT {
+            *out = if exponent > NEGLIGIBLE_EXPONENT {
                 exponent.exp() * inv_ab.sqrt() * norm
             } else {
                 0.0
