@@ -185,13 +185,21 @@ pub fn format_table(rows: &[TableRow]) -> String {
 
 /// Per-episode IoU % (Risk / TTC / Distance, plain and hysteresis).
 pub fn format_episodes(results: &[EpisodeResult]) -> String {
-    let width = results.iter().map(|r| r.name.len()).max().unwrap_or(10).max(16);
+    let width = results
+        .iter()
+        .map(|r| r.name.len())
+        .max()
+        .unwrap_or(10)
+        .max(16);
     let mut out = format!(
         "{:width$}  frames  objs |  plain: Risk   TTC  Dist |  hyst.: Risk   TTC  Dist\n",
         "episode"
     );
     for r in results {
-        out.push_str(&format!("{:width$}  {:>6}  {:>4} |", r.name, r.frames, r.objects));
+        out.push_str(&format!(
+            "{:width$}  {:>6}  {:>4} |",
+            r.name, r.frames, r.objects
+        ));
         for v in [Variant::Plain, Variant::Hysteresis] {
             out.push_str("       ");
             for m in Method::ALL {
