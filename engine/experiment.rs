@@ -55,16 +55,7 @@ pub fn run_episode(
     let started = Instant::now();
     let name = episode.name.clone();
     let intent = episode.intent.clone();
-    let objects = {
-        let mut ids: Vec<u32> = episode
-            .frames
-            .iter()
-            .flat_map(|f| f.objects.iter().map(|o| o.id))
-            .collect();
-        ids.sort_unstable();
-        ids.dedup();
-        ids.len()
-    };
+    let objects = episode.object_ids().len();
     let n_frames = episode.frames.len() as u64;
     let mut app = engine_app(config);
     app.insert_resource(TruthSource::new(episode, opts.noise, &config.metrics));

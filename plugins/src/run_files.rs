@@ -13,10 +13,10 @@ use std::path::{Path, PathBuf};
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    DistanceAssessment, FilteredVariant, FrameClock, GroundTruthFrame, Method, MethodAssessment,
-    ObjectState, RiskAssessment, TrackId, TtcAssessment, Variant, Warning,
+    FilteredVariant, FrameClock, GroundTruthFrame, Method, ObjectState, TrackId, Variant, Warning,
 };
 use pedrisk_systems::PedriskSet;
+use pedrisk_systems::assess::TrackAssessments;
 
 pub const TRUTH_HEADER: &str = "t_s,id,px_m,py_m";
 pub const STATES_HEADER: &str = "t_s,id,px_m,py_m,vx_mps,vy_mps";
@@ -136,31 +136,20 @@ impl Plugin for RunFilesPlugin {
     }
 }
 
-#[allow(clippy::type_complexity)]
 pub fn write_run_files(
     mut files: ResMut<RunFiles>,
     clock: Res<FrameClock>,
     truth: Res<GroundTruthFrame>,
     variant: Res<FilteredVariant>,
-    tracks: Query<(
-        &TrackId,
-        &ObjectState,
-        &Warning,
-        &RiskAssessment,
-        &TtcAssessment,
-        &DistanceAssessment,
-    )>,
+    tracks: Query<(&TrackId, &ObjectState, &Warning, TrackAssessments)>,
 ) {
     if files.error.is_some() {
         return;
     }
     let files = &mut *files;
     files.rows.clear();
-    files.rows.extend(tracks.iter().map(|(id, st, w, r, t, d)| {
-        let mut value = [0.0; 3];
-        value[Method::Risk.index()] = r.assessment().value;
-        value[Method::Ttc.index()] = t.assessment().value;
-        value[Method::Distance.index()] = d.assessment().value;
+    files.rows.extend(tracks.iter().map(|(id, st, w, a)| {
+        let value = Method::ALL.map(|m| a.get(m).value);
         Row {
             id: id.0,
             state: *st,

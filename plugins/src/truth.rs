@@ -97,12 +97,7 @@ fn fnv1a(s: &str) -> u64 {
 
 impl NoiseModel {
     pub fn new(noise: StateNoise, episode: &Episode) -> Self {
-        let max_id = episode
-            .frames
-            .iter()
-            .flat_map(|f| f.objects.iter().map(|o| o.id))
-            .max()
-            .unwrap_or(0);
+        let max_id = episode.object_ids().last().copied().unwrap_or(0);
         Self {
             noise,
             rng: ChaCha8Rng::seed_from_u64(noise.seed ^ fnv1a(&episode.name)),

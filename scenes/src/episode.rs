@@ -116,8 +116,8 @@ impl Episode {
         }
     }
 
-    /// Distance series per object id (None where absent), in id order.
-    pub fn distances(&self) -> Vec<(u32, Vec<Option<f64>>)> {
+    /// Every object id that appears in the episode, ascending.
+    pub fn object_ids(&self) -> Vec<u32> {
         let mut ids: Vec<u32> = self
             .frames
             .iter()
@@ -125,6 +125,12 @@ impl Episode {
             .collect();
         ids.sort_unstable();
         ids.dedup();
+        ids
+    }
+
+    /// Distance series per object id (None where absent), in id order.
+    pub fn distances(&self) -> Vec<(u32, Vec<Option<f64>>)> {
+        let ids = self.object_ids();
         let mut out: Vec<(u32, Vec<Option<f64>>)> = ids
             .iter()
             .map(|&id| (id, vec![None; self.frames.len()]))

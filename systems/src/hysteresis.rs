@@ -3,10 +3,9 @@
 //! consecutive clear frames switch it off.
 
 use bevy_ecs::prelude::*;
-use pedrisk_components::{
-    DistanceAssessment, HysteresisCounter, HysteresisCounts, HysteresisParams, Method,
-    MethodAssessment, RiskAssessment, TtcAssessment, Warning,
-};
+use pedrisk_components::{HysteresisCounter, HysteresisCounts, HysteresisParams, Method, Warning};
+
+use crate::assess::TrackAssessments;
 
 /// Advances one counter by one frame and returns the filtered decision.
 /// Counts of 0 are treated as 1 (the decision follows the raw input).
@@ -28,26 +27,16 @@ pub fn step(counter: &mut HysteresisCounter, raw: bool, counts: HysteresisCounts
     counter.on
 }
 
-fn update<A: MethodAssessment>(w: &mut Warning, a: &A, params: &HysteresisParams) {
-    let m: Method = A::METHOD;
-    let raw = a.assessment().warn;
-    w.raw[m.index()] = raw;
-    step(&mut w.hysteresis[m.index()], raw, params.for_method(m));
-}
-
 pub fn apply_hysteresis(
     params: Res<HysteresisParams>,
-    mut tracks: Query<(
-        &DistanceAssessment,
-        &TtcAssessment,
-        &RiskAssessment,
-        &mut Warning,
-    )>,
+    mut tracks: Query<(TrackAssessments, &mut Warning)>,
 ) {
-    for (d, t, r, mut w) in &mut tracks {
-        update(&mut w, d, &params);
-        update(&mut w, t, &params);
-        update(&mut w, r, &params);
+    for (a, mut w) in &mut tracks {
+        for m in Method::ALL {
+            let raw = a.get(m).warn;
+            w.raw[m.index()] = raw;
+            step(&mut w.hysteresis[m.index()], raw, params.for_method(m));
+        }
     }
 }
 

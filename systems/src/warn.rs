@@ -4,10 +4,9 @@
 //! smallest distance or time, as those scores fall as danger grows).
 
 use bevy_ecs::prelude::*;
-use pedrisk_components::{
-    DistanceAssessment, Method, MethodAssessment, MostRelevant, ObjectState, RiskAssessment,
-    TrackId, TtcAssessment, Warning,
-};
+use pedrisk_components::{Method, MostRelevant, ObjectState, TrackId, Warning};
+
+use crate::assess::TrackAssessments;
 
 /// Which method's warnings drive the cues.
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
@@ -22,27 +21,15 @@ impl Default for CueMethod {
 pub fn select_most_relevant(
     cue: Res<CueMethod>,
     mut out: ResMut<MostRelevant>,
-    tracks: Query<(
-        Entity,
-        &TrackId,
-        &ObjectState,
-        &Warning,
-        &RiskAssessment,
-        &TtcAssessment,
-        &DistanceAssessment,
-    )>,
+    tracks: Query<(Entity, &TrackId, &ObjectState, &Warning, TrackAssessments)>,
 ) {
     let m = cue.0;
     let mut best: Option<(f64, Entity, u32, ObjectState, f64)> = None;
-    for (e, id, st, w, r, t, d) in &tracks {
+    for (e, id, st, w, a) in &tracks {
         if !w.filtered(m) {
             continue;
         }
-        let value = match m {
-            Method::Risk => r.assessment().value,
-            Method::Ttc => t.assessment().value,
-            Method::Distance => d.assessment().value,
-        };
+        let value = a.get(m).value;
         // Higher is more relevant; ties go to the lower id for determinism.
         let key = if m == Method::Risk { value } else { -value };
         let better = match &best {

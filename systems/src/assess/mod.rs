@@ -47,3 +47,22 @@ pub fn assess_risk(
         };
     }
 }
+
+/// The three assessments of one track, for stages that read them all.
+#[derive(bevy_ecs::query::QueryData)]
+pub struct TrackAssessments {
+    pub risk: &'static RiskAssessment,
+    pub ttc: &'static TtcAssessment,
+    pub distance: &'static DistanceAssessment,
+}
+
+impl TrackAssessmentsItem<'_, '_> {
+    pub fn get(&self, m: pedrisk_components::Method) -> Assessment {
+        use pedrisk_components::{Method, MethodAssessment};
+        match m {
+            Method::Risk => self.risk.assessment(),
+            Method::Ttc => self.ttc.assessment(),
+            Method::Distance => self.distance.assessment(),
+        }
+    }
+}
