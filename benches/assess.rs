@@ -18,22 +18,13 @@ fn objects(n: usize) -> Vec<ObjectState> {
             let a = i as f64 * 2.399_963; // golden angle
             let r = 1.0 + (i as f64 * 0.37) % 11.0;
             let heading = a * 1.7;
-            ObjectState::new(
-                r * a.cos().abs(),
-                r * a.sin(),
-                1.3 * heading.cos(),
-                1.3 * heading.sin(),
-            )
+            ObjectState::new(r * a.cos().abs(), r * a.sin(), 1.3 * heading.cos(), 1.3 * heading.sin())
         })
         .collect()
 }
 
 fn risk_model(c: &mut Criterion) {
-    let params = RiskParams {
-        horizon_s: 3.0,
-        interval_s: 0.1,
-        ..RiskParams::default()
-    };
+    let params = RiskParams { horizon_s: 3.0, interval_s: 0.1, ..RiskParams::default() };
     assert_eq!(params.steps(), 30);
     let mut scratch = RiskScratch::default();
     scratch.states = objects(50);
@@ -53,10 +44,9 @@ fn assess_stage(c: &mut Criterion) {
     }
     // Only the Assess and Warn stages have work here (no source, no truth).
     app.update();
-    c.bench_function(
-        "assess/schedule_50_objects_all_methods_and_hysteresis",
-        |b| b.iter(|| app.world_mut().run_schedule(Update)),
-    );
+    c.bench_function("assess/schedule_50_objects_all_methods_and_hysteresis", |b| {
+        b.iter(|| app.world_mut().run_schedule(Update))
+    });
     let mut world = World::new();
     world.insert_resource(RiskParams::default());
     world.insert_resource(pedrisk_components::DistanceParams::default());
@@ -73,9 +63,7 @@ fn assess_stage(c: &mut Criterion) {
         pedrisk_systems::assess::assess_risk,
     ));
     schedule.run(&mut world);
-    c.bench_function("assess/systems_50_objects_3_methods", |b| {
-        b.iter(|| schedule.run(&mut world))
-    });
+    c.bench_function("assess/systems_50_objects_3_methods", |b| b.iter(|| schedule.run(&mut world)));
 }
 
 criterion_group!(benches, risk_model, assess_stage);

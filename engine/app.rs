@@ -31,11 +31,7 @@ fn set_executor(app: &mut App, config: &Config) {
         let threads = config.engine.compute_threads;
         ComputeTaskPool::get_or_init(|| {
             let b = TaskPoolBuilder::new();
-            if threads > 0 {
-                b.num_threads(threads).build()
-            } else {
-                b.build()
-            }
+            if threads > 0 { b.num_threads(threads).build() } else { b.build() }
         });
     }
     let apply = |s: &mut Schedule| {

@@ -126,9 +126,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
                 print!("{}", Config::defaults_toml());
                 Ok(())
             } else {
-                Err(EngineError::Usage(
-                    "pedrisk config: give --print-defaults or --check FILE".into(),
-                ))
+                Err(EngineError::Usage("pedrisk config: give --print-defaults or --check FILE".into()))
             }
         }
         Command::Scenes => {
@@ -150,9 +148,7 @@ fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| {
                     f.extension().is_some_and(|x| x == "csv")
-                        && !f
-                            .file_stem()
-                            .is_some_and(|s| s.to_string_lossy().ends_with("_vehicles"))
+                        && !f.file_stem().is_some_and(|s| s.to_string_lossy().ends_with("_vehicles"))
                 })
                 .collect();
             found.sort();
@@ -160,10 +156,7 @@ fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
         } else if p.is_file() {
             files.push(p.clone());
         } else {
-            return Err(EngineError::Usage(format!(
-                "{}: no such file or directory",
-                p.display()
-            )));
+            return Err(EngineError::Usage(format!("{}: no such file or directory", p.display())));
         }
     }
     Ok(files)
@@ -178,16 +171,10 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         )));
     }
     if !(args.noise_sigma.is_finite() && (0.0..=10.0).contains(&args.noise_sigma)) {
-        return Err(EngineError::Usage(format!(
-            "--noise-sigma must be in [0, 10] m, got {}",
-            args.noise_sigma
-        )));
+        return Err(EngineError::Usage(format!("--noise-sigma must be in [0, 10] m, got {}", args.noise_sigma)));
     }
     if !(args.id_swap.is_finite() && (0.0..=1.0).contains(&args.id_swap)) {
-        return Err(EngineError::Usage(format!(
-            "--id-swap must be a probability in [0, 1], got {}",
-            args.id_swap
-        )));
+        return Err(EngineError::Usage(format!("--id-swap must be a probability in [0, 1], got {}", args.id_swap)));
     }
     let config = match &args.config {
         Some(p) => Config::load(p)?,
@@ -209,10 +196,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
 
     let use_builtin = args.trajectories.is_empty() || args.builtin;
     let scenes: Vec<Scene> = if !args.scene_files.is_empty() {
-        args.scene_files
-            .iter()
-            .map(|p| Scene::load(p))
-            .collect::<Result<_, _>>()?
+        args.scene_files.iter().map(|p| Scene::load(p)).collect::<Result<_, _>>()?
     } else if use_builtin {
         if args.scenes.is_empty() {
             catalogue::builtin_scenes()?
@@ -232,16 +216,12 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     } else {
         Vec::new()
     };
-    let sets: Vec<TrajectorySet> = trajectory_files(&args.trajectories)?
-        .iter()
-        .map(|f| TrajectorySet::load(f))
-        .collect::<Result<_, _>>()?;
+    let sets: Vec<TrajectorySet> =
+        trajectory_files(&args.trajectories)?.iter().map(|f| TrajectorySet::load(f)).collect::<Result<_, _>>()?;
 
     let threads = args.threads.unwrap_or(0);
     if threads > 256 {
-        return Err(EngineError::Usage(format!(
-            "--threads must be at most 256, got {threads}"
-        )));
+        return Err(EngineError::Usage(format!("--threads must be at most 256, got {threads}")));
     }
     let workers = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -253,26 +233,13 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     let mut text = String::new();
     workers.install(|| -> Result<(), EngineError> {
         if !scenes.is_empty() {
-            let results = run_batch(
-                &config,
-                scenes.len(),
-                |i| Ok(Episode::from_scene(&scenes[i])),
-                &opts,
-            )?;
+            let results = run_batch(&config, scenes.len(), |i| Ok(Episode::from_scene(&scenes[i])), &opts)?;
             let label = if args.scene_files.is_empty() {
-                format!(
-                    "1 {} ({} scenes)",
-                    report::EXPERIMENT_NAMES[0],
-                    results.len()
-                )
+                format!("1 {} ({} scenes)", report::EXPERIMENT_NAMES[0], results.len())
             } else {
                 format!("1 scene files ({})", results.len())
             };
-            rows.push(TableRow {
-                label,
-                scores: pool_scores(&results),
-                paper: Some(0),
-            });
+            rows.push(TableRow { label, scores: pool_scores(&results), paper: Some(0) });
             all.extend(results);
         }
         for set in &sets {
@@ -287,11 +254,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         Ok(())
     })?;
     if sets.len() > 1 {
-        let real: Vec<_> = all
-            .iter()
-            .filter(|r| r.name.contains('/'))
-            .cloned()
-            .collect();
+        let real: Vec<_> = all.iter().filter(|r| r.name.contains('/')).cloned().collect();
         rows.push(TableRow {
             label: format!("1 real trajectories, pooled ({} wearers)", real.len()),
             scores: pool_scores(&real),
@@ -322,7 +285,5 @@ fn pool_scores(results: &[crate::experiment::EpisodeResult]) -> pedrisk_componen
 /// Where the shared real data lives: `PEDRISK_DATA`, else `../shared/data`
 /// beside the checkout.
 pub fn shared_data_dir(manifest_dir: &Path) -> PathBuf {
-    std::env::var_os("PEDRISK_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| manifest_dir.join("../shared/data"))
+    std::env::var_os("PEDRISK_DATA").map(PathBuf::from).unwrap_or_else(|| manifest_dir.join("../shared/data"))
 }

@@ -1,9 +1,7 @@
 //! `pedrisk.toml`: one section per stage, every parameter with a default.
 //! Unknown keys and absurd values are errors that name the file and line.
 
-use pedrisk_components::{
-    DistanceParams, HysteresisParams, Method, MetricParams, RiskParams, TtcParams,
-};
+use pedrisk_components::{DistanceParams, HysteresisParams, Method, MetricParams, RiskParams, TtcParams};
 use serde::{Deserialize, Serialize};
 
 use crate::error::EngineError;
@@ -29,10 +27,7 @@ pub struct EngineConfig {
 
 impl Default for EngineConfig {
     fn default() -> Self {
-        Self {
-            executor: ExecutorKind::Single,
-            compute_threads: 0,
-        }
+        Self { executor: ExecutorKind::Single, compute_threads: 0 }
     }
 }
 
@@ -45,9 +40,7 @@ pub struct WarnConfig {
 
 impl Default for WarnConfig {
     fn default() -> Self {
-        Self {
-            cue_method: Method::Risk,
-        }
+        Self { cue_method: Method::Risk }
     }
 }
 
@@ -66,119 +59,39 @@ pub struct Config {
 /// (section, key, meaning) for every parameter; `--print-defaults` prints
 /// these beside the values, and a test keeps them in step with the structs.
 pub const DOCS: &[(&str, &str, &str)] = &[
-    (
-        "engine",
-        "executor",
-        "bevy_ecs executor: \"single\" or \"multi\"",
-    ),
-    (
-        "engine",
-        "compute_threads",
-        "compute task pool threads for the multi-threaded executor (0 = one per core)",
-    ),
-    (
-        "distance",
-        "threshold_m",
-        "warn when the object is at most this far, m",
-    ),
-    (
-        "distance",
-        "fov_deg",
-        "...and inside this forward field of view, degrees",
-    ),
-    (
-        "ttc",
-        "distance_threshold_m",
-        "warn when the distance at closest encounter is at most this, m",
-    ),
-    (
-        "ttc",
-        "time_threshold_s",
-        "...and the time to closest encounter at most this, s",
-    ),
+    ("engine", "executor", "bevy_ecs executor: \"single\" or \"multi\""),
+    ("engine", "compute_threads", "compute task pool threads for the multi-threaded executor (0 = one per core)"),
+    ("distance", "threshold_m", "warn when the object is at most this far, m"),
+    ("distance", "fov_deg", "...and inside this forward field of view, degrees"),
+    ("ttc", "distance_threshold_m", "warn when the distance at closest encounter is at most this, m"),
+    ("ttc", "time_threshold_s", "...and the time to closest encounter at most this, s"),
     ("risk", "threshold", "warn when the risk R_i reaches this"),
     ("risk", "horizon_s", "s_max: prediction horizon, s"),
     ("risk", "interval_s", "Δs: prediction sampling interval, s"),
-    (
-        "risk",
-        "escape_rate_hz",
-        "τ0⁻¹: rate at which a collision event is escaped, 1/s",
-    ),
-    (
-        "risk",
-        "event_duration_s",
-        "Δt: duration over which a collision event is considered, s",
-    ),
+    ("risk", "escape_rate_hz", "τ0⁻¹: rate at which a collision event is escaped, 1/s"),
+    ("risk", "event_duration_s", "Δt: duration over which a collision event is considered, s"),
     ("risk", "sigma0_m", "object position σ per axis at s = 0, m"),
-    (
-        "risk",
-        "growth_lon",
-        "σ growth along the motion per metre travelled",
-    ),
-    (
-        "risk",
-        "growth_lat",
-        "σ growth across the motion per metre travelled",
-    ),
-    (
-        "risk",
-        "growth_base_mps",
-        "σ growth of every axis with prediction time, m/s",
-    ),
+    ("risk", "growth_lon", "σ growth along the motion per metre travelled"),
+    ("risk", "growth_lat", "σ growth across the motion per metre travelled"),
+    ("risk", "growth_base_mps", "σ growth of every axis with prediction time, m/s"),
     ("risk", "user_sigma0_m", "wearer position σ at s = 0, m"),
-    (
-        "risk",
-        "user_growth_mps",
-        "wearer σ growth with prediction time, m/s",
-    ),
+    ("risk", "user_growth_mps", "wearer σ growth with prediction time, m/s"),
     ("risk", "sigma_max_m", "cap on every σ, m"),
-    (
-        "hysteresis.risk",
-        "on_frames",
-        "N_on: consecutive detections before the warning switches on",
-    ),
-    (
-        "hysteresis.risk",
-        "off_frames",
-        "N_off: consecutive clear frames before it switches off",
-    ),
+    ("hysteresis.risk", "on_frames", "N_on: consecutive detections before the warning switches on"),
+    ("hysteresis.risk", "off_frames", "N_off: consecutive clear frames before it switches off"),
     ("hysteresis.ttc", "on_frames", "N_on for TTC"),
     ("hysteresis.ttc", "off_frames", "N_off for TTC"),
     ("hysteresis.distance", "on_frames", "N_on for distance"),
     ("hysteresis.distance", "off_frames", "N_off for distance"),
-    (
-        "warn",
-        "cue_method",
-        "method whose warnings pick the most relevant object: risk, ttc or distance",
-    ),
-    (
-        "metrics",
-        "bubble_m",
-        "ideal warning: the safety bubble radius, m",
-    ),
-    (
-        "metrics",
-        "release_m",
-        "ideal warning: on until the object is farther than this, m",
-    ),
-    (
-        "metrics",
-        "lead_s",
-        "ideal warning: starts this long before the bubble is entered, s",
-    ),
-    (
-        "metrics",
-        "match_gate_m",
-        "tracks farther than this from every ground-truth object match none, m",
-    ),
+    ("warn", "cue_method", "method whose warnings pick the most relevant object: risk, ttc or distance"),
+    ("metrics", "bubble_m", "ideal warning: the safety bubble radius, m"),
+    ("metrics", "release_m", "ideal warning: on until the object is farther than this, m"),
+    ("metrics", "lead_s", "ideal warning: starts this long before the bubble is entered, s"),
+    ("metrics", "match_gate_m", "tracks farther than this from every ground-truth object match none, m"),
 ];
 
 fn check(ok: bool, section: &str, key: &str, msg: String) -> Result<(), (String, String, String)> {
-    if ok {
-        Ok(())
-    } else {
-        Err((section.to_string(), key.to_string(), msg))
-    }
+    if ok { Ok(()) } else { Err((section.to_string(), key.to_string(), msg)) }
 }
 
 fn in_range(v: f64, lo: f64, hi: f64) -> bool {
@@ -198,24 +111,17 @@ impl Config {
     }
 
     pub fn parse(file: &str, text: &str) -> Result<Config, EngineError> {
-        let line_of = |offset: usize| {
-            text[..offset.min(text.len())]
-                .bytes()
-                .filter(|&b| b == b'\n')
-                .count()
-                + 1
-        };
+        let line_of = |offset: usize| text[..offset.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1;
         let cfg: Config = toml::from_str(text).map_err(|e| EngineError::Config {
             file: file.to_string(),
             line: e.span().map_or(1, |s| line_of(s.start)),
             msg: e.message().trim().to_string(),
         })?;
-        cfg.validate()
-            .map_err(|(section, key, msg)| EngineError::Config {
-                file: file.to_string(),
-                line: find_key_line(text, &section, &key).unwrap_or(1),
-                msg,
-            })?;
+        cfg.validate().map_err(|(section, key, msg)| EngineError::Config {
+            file: file.to_string(),
+            line: find_key_line(text, &section, &key).unwrap_or(1),
+            msg,
+        })?;
         Ok(cfg)
     }
 
@@ -226,10 +132,7 @@ impl Config {
             in_range(d.threshold_m, 0.0, 100.0),
             "distance",
             "threshold_m",
-            format!(
-                "distance.threshold_m must be in (0, 100] m, got {}",
-                d.threshold_m
-            ),
+            format!("distance.threshold_m must be in (0, 100] m, got {}", d.threshold_m),
         )?;
         check(
             in_range(d.fov_deg, 0.0, 360.0),
@@ -242,21 +145,13 @@ impl Config {
             in_range(t.distance_threshold_m, 0.0, 100.0),
             "ttc",
             "distance_threshold_m",
-            format!(
-                "ttc.distance_threshold_m must be in (0, 100] m, got {}",
-                t.distance_threshold_m
-            ),
+            format!("ttc.distance_threshold_m must be in (0, 100] m, got {}", t.distance_threshold_m),
         )?;
         check(
-            t.time_threshold_s.is_finite()
-                && t.time_threshold_s >= 0.0
-                && t.time_threshold_s <= 600.0,
+            t.time_threshold_s.is_finite() && t.time_threshold_s >= 0.0 && t.time_threshold_s <= 600.0,
             "ttc",
             "time_threshold_s",
-            format!(
-                "ttc.time_threshold_s must be in [0, 600] s, got {}",
-                t.time_threshold_s
-            ),
+            format!("ttc.time_threshold_s must be in [0, 600] s, got {}", t.time_threshold_s),
         )?;
         let r = &self.risk;
         check(
@@ -272,40 +167,25 @@ impl Config {
             format!("risk.horizon_s must be in (0, 60] s, got {}", r.horizon_s),
         )?;
         check(
-            in_range(r.interval_s, 0.0, r.horizon_s.max(0.0))
-                && r.horizon_s / r.interval_s <= 10_000.0,
+            in_range(r.interval_s, 0.0, r.horizon_s.max(0.0)) && r.horizon_s / r.interval_s <= 10_000.0,
             "risk",
             "interval_s",
-            format!(
-                "risk.interval_s must be in (0, horizon_s] with at most 10000 steps, got {}",
-                r.interval_s
-            ),
+            format!("risk.interval_s must be in (0, horizon_s] with at most 10000 steps, got {}", r.interval_s),
         )?;
         check(
             r.escape_rate_hz.is_finite() && r.escape_rate_hz >= 0.0 && r.escape_rate_hz <= 1000.0,
             "risk",
             "escape_rate_hz",
-            format!(
-                "risk.escape_rate_hz must be in [0, 1000] 1/s, got {}",
-                r.escape_rate_hz
-            ),
+            format!("risk.escape_rate_hz must be in [0, 1000] 1/s, got {}", r.escape_rate_hz),
         )?;
         check(
             in_range(r.event_duration_s, 0.0, 1000.0),
             "risk",
             "event_duration_s",
-            format!(
-                "risk.event_duration_s must be in (0, 1000] s, got {}",
-                r.event_duration_s
-            ),
+            format!("risk.event_duration_s must be in (0, 1000] s, got {}", r.event_duration_s),
         )?;
         for (key, v) in [("sigma0_m", r.sigma0_m), ("user_sigma0_m", r.user_sigma0_m)] {
-            check(
-                in_range(v, 0.0, 100.0),
-                "risk",
-                key,
-                format!("risk.{key} must be in (0, 100] m, got {v}"),
-            )?;
+            check(in_range(v, 0.0, 100.0), "risk", key, format!("risk.{key} must be in (0, 100] m, got {v}"))?;
         }
         for (key, v) in [
             ("growth_lon", r.growth_lon),
@@ -321,9 +201,7 @@ impl Config {
             )?;
         }
         check(
-            r.sigma_max_m.is_finite()
-                && r.sigma_max_m >= r.sigma0_m.max(r.user_sigma0_m)
-                && r.sigma_max_m <= 1000.0,
+            r.sigma_max_m.is_finite() && r.sigma_max_m >= r.sigma0_m.max(r.user_sigma0_m) && r.sigma_max_m <= 1000.0,
             "risk",
             "sigma_max_m",
             format!(
@@ -338,19 +216,13 @@ impl Config {
                 (1..=1000).contains(&c.on_frames),
                 &section,
                 "on_frames",
-                format!(
-                    "{section}.on_frames must be in [1, 1000], got {}",
-                    c.on_frames
-                ),
+                format!("{section}.on_frames must be in [1, 1000], got {}", c.on_frames),
             )?;
             check(
                 (1..=1000).contains(&c.off_frames),
                 &section,
                 "off_frames",
-                format!(
-                    "{section}.off_frames must be in [1, 1000], got {}",
-                    c.off_frames
-                ),
+                format!("{section}.off_frames must be in [1, 1000], got {}", c.off_frames),
             )?;
         }
         let me = &self.metrics;
@@ -358,19 +230,13 @@ impl Config {
             in_range(me.bubble_m, 0.0, 100.0),
             "metrics",
             "bubble_m",
-            format!(
-                "metrics.bubble_m must be in (0, 100] m, got {}",
-                me.bubble_m
-            ),
+            format!("metrics.bubble_m must be in (0, 100] m, got {}", me.bubble_m),
         )?;
         check(
             me.release_m.is_finite() && me.release_m >= me.bubble_m && me.release_m <= 100.0,
             "metrics",
             "release_m",
-            format!(
-                "metrics.release_m must be in [bubble_m, 100] m, got {}",
-                me.release_m
-            ),
+            format!("metrics.release_m must be in [bubble_m, 100] m, got {}", me.release_m),
         )?;
         check(
             me.lead_s.is_finite() && me.lead_s >= 0.0 && me.lead_s <= 60.0,
@@ -382,19 +248,13 @@ impl Config {
             in_range(me.match_gate_m, 0.0, 100.0),
             "metrics",
             "match_gate_m",
-            format!(
-                "metrics.match_gate_m must be in (0, 100] m, got {}",
-                me.match_gate_m
-            ),
+            format!("metrics.match_gate_m must be in (0, 100] m, got {}", me.match_gate_m),
         )?;
         check(
             self.engine.compute_threads <= 1024,
             "engine",
             "compute_threads",
-            format!(
-                "engine.compute_threads must be at most 1024, got {}",
-                self.engine.compute_threads
-            ),
+            format!("engine.compute_threads must be at most 1024, got {}", self.engine.compute_threads),
         )?;
         Ok(())
     }
@@ -408,27 +268,16 @@ impl Config {
             if !leaves.is_empty() {
                 out.push_str(&format!("\n[{section}]\n"));
                 for (k, v) in leaves {
-                    let doc = DOCS
-                        .iter()
-                        .find(|(s, key, _)| *s == section && key == k)
-                        .map_or("", |d| d.2);
+                    let doc = DOCS.iter().find(|(s, key, _)| *s == section && key == k).map_or("", |d| d.2);
                     out.push_str(&format!("{k} = {v}  # {doc}\n"));
                 }
             }
             for (k, v) in subs {
-                emit(
-                    out,
-                    &format!("{section}.{k}"),
-                    v.as_table().expect("partitioned on tables"),
-                );
+                emit(out, &format!("{section}.{k}"), v.as_table().expect("partitioned on tables"));
             }
         }
         for (section, v) in value.as_table().expect("a table") {
-            emit(
-                &mut out,
-                section,
-                v.as_table().expect("sections are tables"),
-            );
+            emit(&mut out, section, v.as_table().expect("sections are tables"));
         }
         out
     }
@@ -461,45 +310,22 @@ mod tests {
         let parsed = Config::parse("defaults", &text).unwrap();
         assert_eq!(parsed, Config::default());
         let keys = text.lines().filter(|l| l.contains(" = ")).count();
-        assert_eq!(
-            keys,
-            DOCS.len(),
-            "every key printed once with a doc:\n{text}"
-        );
-        assert!(
-            !text.contains("#  \n") && !text.lines().any(|l| l.ends_with("# ")),
-            "a key lacks a doc:\n{text}"
-        );
+        assert_eq!(keys, DOCS.len(), "every key printed once with a doc:\n{text}");
+        assert!(!text.contains("#  \n") && !text.lines().any(|l| l.ends_with("# ")), "a key lacks a doc:\n{text}");
     }
 
     #[test]
     fn unknown_keys_and_bad_values_name_the_line() {
-        let e = Config::parse("p.toml", "[risk]\nthreshold = 0.1\nhorizon = 3\n")
-            .unwrap_err()
-            .to_string();
+        let e = Config::parse("p.toml", "[risk]\nthreshold = 0.1\nhorizon = 3\n").unwrap_err().to_string();
         assert!(e.starts_with("p.toml:3:") && e.contains("horizon"), "{e}");
-        let e = Config::parse("p.toml", "[risk]\nthreshold = 0.1\n\nhorizon_s = -3\n")
-            .unwrap_err()
-            .to_string();
+        let e = Config::parse("p.toml", "[risk]\nthreshold = 0.1\n\nhorizon_s = -3\n").unwrap_err().to_string();
         assert!(e.starts_with("p.toml:4:") && e.contains("horizon_s"), "{e}");
-        let e = Config::parse("p.toml", "[hysteresis.ttc]\non_frames = 0\n")
-            .unwrap_err()
-            .to_string();
+        let e = Config::parse("p.toml", "[hysteresis.ttc]\non_frames = 0\n").unwrap_err().to_string();
         assert!(e.starts_with("p.toml:2:") && e.contains("on_frames"), "{e}");
-        let e = Config::parse("p.toml", "[risk]\nthreshold = nan\n")
-            .unwrap_err()
-            .to_string();
+        let e = Config::parse("p.toml", "[risk]\nthreshold = nan\n").unwrap_err().to_string();
         assert!(e.starts_with("p.toml:2:"), "{e}");
-        let e = Config::parse("p.toml", "[warn]\ncue_method = \"loud\"\n")
-            .unwrap_err()
-            .to_string();
+        let e = Config::parse("p.toml", "[warn]\ncue_method = \"loud\"\n").unwrap_err().to_string();
         assert!(e.starts_with("p.toml:2:"), "{e}");
-        assert!(
-            Config::parse("p.toml", "[risk]\nthreshold = 0.3\n")
-                .unwrap()
-                .risk
-                .threshold
-                == 0.3
-        );
+        assert!(Config::parse("p.toml", "[risk]\nthreshold = 0.3\n").unwrap().risk.threshold == 0.3);
     }
 }

@@ -7,11 +7,7 @@ pub enum EngineError {
     #[error(transparent)]
     Scene(#[from] SceneError),
     #[error("{file}:{line}: {msg}")]
-    Config {
-        file: String,
-        line: usize,
-        msg: String,
-    },
+    Config { file: String, line: usize, msg: String },
     #[error("{0}")]
     Usage(String),
     #[error("writing output: {0}")]

@@ -70,20 +70,10 @@ pub fn run_episode(
     let scores = *world.resource::<WarningScores>();
     let stage_us = world.resource::<StageTiming>().mean_us();
     if out_dir.is_some() {
-        world
-            .resource_mut::<RunFiles>()
-            .finish()
-            .map_err(EngineError::Output)?;
+        world.resource_mut::<RunFiles>().finish().map_err(EngineError::Output)?;
     }
-    let result = EpisodeResult {
-        name,
-        intent,
-        frames,
-        objects,
-        scores,
-        stage_us,
-        wall_s: started.elapsed().as_secs_f64(),
-    };
+    let result =
+        EpisodeResult { name, intent, frames, objects, scores, stage_us, wall_s: started.elapsed().as_secs_f64() };
     if let Some(dir) = out_dir {
         report::write_episode_report(dir, &result, config, opts)?;
     }
@@ -94,16 +84,8 @@ pub fn run_episode(
 pub fn episode_dir(out: &Path, name: &str) -> PathBuf {
     let mut dir = out.to_path_buf();
     for part in name.split('/') {
-        let safe: String = part
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || "-_.".contains(c) {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
+        let safe: String =
+            part.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect();
         dir.push(safe);
     }
     dir

@@ -13,30 +13,15 @@ use crate::experiment::{EpisodeResult, RunOptions};
 /// The paper's Table I (IoU %), rows = experiments 1–5, columns =
 /// {Plain, Hysteresis, Hyst+JPDAF} × {Risk, TTC, Distance}.
 pub const PAPER_TABLE: [[f64; 9]; 5] = [
-    [
-        86.78, 83.99, 69.08, 89.33, 91.39, 76.21, 89.33, 91.39, 76.21,
-    ],
-    [
-        73.00, 75.84, 68.90, 72.86, 77.24, 72.27, 80.64, 80.21, 74.08,
-    ],
-    [
-        66.39, 60.62, 57.59, 66.03, 64.86, 58.81, 74.36, 66.37, 65.90,
-    ],
-    [
-        28.46, 48.88, 36.60, 59.57, 54.68, 48.91, 70.52, 63.33, 61.85,
-    ],
-    [
-        21.43, 17.89, 28.18, 23.58, 24.89, 31.35, 67.00, 51.33, 50.90,
-    ],
+    [86.78, 83.99, 69.08, 89.33, 91.39, 76.21, 89.33, 91.39, 76.21],
+    [73.00, 75.84, 68.90, 72.86, 77.24, 72.27, 80.64, 80.21, 74.08],
+    [66.39, 60.62, 57.59, 66.03, 64.86, 58.81, 74.36, 66.37, 65.90],
+    [28.46, 48.88, 36.60, 59.57, 54.68, 48.91, 70.52, 63.33, 61.85],
+    [21.43, 17.89, 28.18, 23.58, 24.89, 31.35, 67.00, 51.33, 50.90],
 ];
 
-pub const EXPERIMENT_NAMES: [&str; 5] = [
-    "Scene Object States",
-    "Annotated Simulated",
-    "Simulated",
-    "Annotated Camera (noisy sim.)",
-    "Camera (noisy sim.)",
-];
+pub const EXPERIMENT_NAMES: [&str; 5] =
+    ["Scene Object States", "Annotated Simulated", "Simulated", "Annotated Camera (noisy sim.)", "Camera (noisy sim.)"];
 
 fn scores_json(s: &WarningScores) -> Value {
     let mut rows = Vec::new();
@@ -54,8 +39,7 @@ fn scores_json(s: &WarningScores) -> Value {
 
 fn write_json(path: &Path, value: &Value) -> Result<(), EngineError> {
     let text = serde_json::to_string_pretty(value).expect("json values serialize");
-    std::fs::write(path, text + "\n")
-        .map_err(|e| EngineError::Output(format!("{}: {e}", path.display())))
+    std::fs::write(path, text + "\n").map_err(|e| EngineError::Output(format!("{}: {e}", path.display())))
 }
 
 pub fn write_episode_report(
@@ -64,11 +48,7 @@ pub fn write_episode_report(
     config: &Config,
     opts: &RunOptions,
 ) -> Result<(), EngineError> {
-    let timing: serde_json::Map<String, Value> = r
-        .stage_us
-        .iter()
-        .map(|(k, v)| (k.to_string(), json!(v)))
-        .collect();
+    let timing: serde_json::Map<String, Value> = r.stage_us.iter().map(|(k, v)| (k.to_string(), json!(v))).collect();
     let value = json!({
         "scene": r.name,
         "intent": r.intent,
@@ -120,10 +100,7 @@ pub fn write_table_json(
         .iter()
         .map(|e| json!({"name": e.name, "frames": e.frames, "objects": e.objects, "scores": scores_json(&e.scores)}))
         .collect();
-    write_json(
-        path,
-        &json!({"rows": rows_json, "episodes": episodes, "noise": opts.noise, "config": config}),
-    )
+    write_json(path, &json!({"rows": rows_json, "episodes": episodes, "noise": opts.noise, "config": config}))
 }
 
 fn cell(v: f64, best: bool) -> String {
@@ -134,21 +111,13 @@ fn cell(v: f64, best: bool) -> String {
 pub fn format_table(rows: &[TableRow]) -> String {
     let mut out = String::new();
     let blocks = [Variant::Plain, Variant::Hysteresis, Variant::Jpdaf];
-    let width = rows
-        .iter()
-        .map(|r| r.label.len())
-        .max()
-        .unwrap_or(10)
-        .max(28);
+    let width = rows.iter().map(|r| r.label.len()).max().unwrap_or(10).max(28);
     out.push_str(&format!("{:width$} |      Plain: Risk    TTC    Dist |  Hysteresis: Risk    TTC    Dist |  Hyst+JPDAF: Risk    TTC    Dist\n", "IoU %"));
     out.push_str(&format!("{}\n", "-".repeat(width + 102)));
     for r in rows {
         out.push_str(&format!("{:width$} |", r.label));
         for v in blocks {
-            let vals: Vec<f64> = Method::ALL
-                .iter()
-                .map(|&m| r.scores.get(m, v).iou())
-                .collect();
+            let vals: Vec<f64> = Method::ALL.iter().map(|&m| r.scores.get(m, v).iou()).collect();
             let empty = Method::ALL.iter().all(|&m| {
                 let c = r.scores.get(m, v);
                 c.tp + c.fp + c.fn_ == 0
@@ -185,21 +154,10 @@ pub fn format_table(rows: &[TableRow]) -> String {
 
 /// Per-episode IoU % (Risk / TTC / Distance, plain and hysteresis).
 pub fn format_episodes(results: &[EpisodeResult]) -> String {
-    let width = results
-        .iter()
-        .map(|r| r.name.len())
-        .max()
-        .unwrap_or(10)
-        .max(16);
-    let mut out = format!(
-        "{:width$}  frames  objs |  plain: Risk   TTC  Dist |  hyst.: Risk   TTC  Dist\n",
-        "episode"
-    );
+    let width = results.iter().map(|r| r.name.len()).max().unwrap_or(10).max(16);
+    let mut out = format!("{:width$}  frames  objs |  plain: Risk   TTC  Dist |  hyst.: Risk   TTC  Dist\n", "episode");
     for r in results {
-        out.push_str(&format!(
-            "{:width$}  {:>6}  {:>4} |",
-            r.name, r.frames, r.objects
-        ));
+        out.push_str(&format!("{:width$}  {:>6}  {:>4} |", r.name, r.frames, r.objects));
         for v in [Variant::Plain, Variant::Hysteresis] {
             out.push_str("       ");
             for m in Method::ALL {

@@ -9,10 +9,7 @@ fn expect_input_error(args: &[&str], needle: &str) {
     let out = pedrisk(args);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "args {args:?}: stderr {err}");
-    assert!(
-        err.contains(needle),
-        "args {args:?}: expected `{needle}` in {err}"
-    );
+    assert!(err.contains(needle), "args {args:?}: expected `{needle}` in {err}");
     assert!(!err.contains("panicked"), "{err}");
 }
 
@@ -20,16 +17,14 @@ fn expect_input_error(args: &[&str], needle: &str) {
 fn malformed_scene_file() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("broken.toml");
-    std::fs::write(&f, "name = \"b\"\nintent = \"x\"\nduration_s = 5\n[user]\nstart = [0, 0]\npath = [{ to = [5, 0], speed = 0 }]\n").unwrap();
-    expect_input_error(
-        &["evaluate", "--scene-file", f.to_str().unwrap()],
-        "broken.toml:6:",
-    );
+    std::fs::write(
+        &f,
+        "name = \"b\"\nintent = \"x\"\nduration_s = 5\n[user]\nstart = [0, 0]\npath = [{ to = [5, 0], speed = 0 }]\n",
+    )
+    .unwrap();
+    expect_input_error(&["evaluate", "--scene-file", f.to_str().unwrap()], "broken.toml:6:");
     std::fs::write(&f, "name = \"b\"\nintent = \"x\"\nduration_s = 5\n[user\n").unwrap();
-    expect_input_error(
-        &["evaluate", "--scene-file", f.to_str().unwrap()],
-        "broken.toml:4:",
-    );
+    expect_input_error(&["evaluate", "--scene-file", f.to_str().unwrap()], "broken.toml:4:");
     expect_input_error(&["evaluate", "--scene", "no_such_scene"], "no_such_scene");
 }
 
@@ -38,24 +33,12 @@ fn nan_and_malformed_trajectory_csv() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("walk.csv");
     std::fs::write(&f, "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,0.5,0\n0.8,1,nan,0\n").unwrap();
-    expect_input_error(
-        &["evaluate", "--trajectories", f.to_str().unwrap()],
-        "walk.csv:4:",
-    );
+    expect_input_error(&["evaluate", "--trajectories", f.to_str().unwrap()], "walk.csv:4:");
     std::fs::write(&f, "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,0.5\n").unwrap();
-    expect_input_error(
-        &["evaluate", "--trajectories", f.to_str().unwrap()],
-        "walk.csv:3:",
-    );
+    expect_input_error(&["evaluate", "--trajectories", f.to_str().unwrap()], "walk.csv:3:");
     std::fs::write(&f, "time,id,x,y\n").unwrap();
-    expect_input_error(
-        &["evaluate", "--trajectories", f.to_str().unwrap()],
-        "walk.csv:1:",
-    );
-    expect_input_error(
-        &["evaluate", "--trajectories", "/no/such/file.csv"],
-        "no such file",
-    );
+    expect_input_error(&["evaluate", "--trajectories", f.to_str().unwrap()], "walk.csv:1:");
+    expect_input_error(&["evaluate", "--trajectories", "/no/such/file.csv"], "no such file");
 }
 
 #[test]
@@ -63,20 +46,11 @@ fn unknown_config_key_and_absurd_values() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("pedrisk.toml");
     std::fs::write(&f, "[risk]\nthreshold = 0.05\nescape_rate = 2\n").unwrap();
-    expect_input_error(
-        &["evaluate", "--config", f.to_str().unwrap()],
-        "pedrisk.toml:3:",
-    );
+    expect_input_error(&["evaluate", "--config", f.to_str().unwrap()], "pedrisk.toml:3:");
     std::fs::write(&f, "[ttc]\n\ntime_threshold_s = -1\n").unwrap();
-    expect_input_error(
-        &["evaluate", "--config", f.to_str().unwrap()],
-        "pedrisk.toml:3:",
-    );
+    expect_input_error(&["evaluate", "--config", f.to_str().unwrap()], "pedrisk.toml:3:");
     std::fs::write(&f, "[risk]\ninterval_s = 1e-9\n").unwrap();
-    expect_input_error(
-        &["config", "--check", f.to_str().unwrap()],
-        "pedrisk.toml:2:",
-    );
+    expect_input_error(&["config", "--check", f.to_str().unwrap()], "pedrisk.toml:2:");
     expect_input_error(&["evaluate", "--noise-sigma", "nan"], "--noise-sigma");
     expect_input_error(&["evaluate", "--id-swap", "1.5"], "--id-swap");
     expect_input_error(&["evaluate", "--experiment", "3"], "experiment 3");
@@ -87,13 +61,7 @@ fn unwritable_output_is_a_runtime_error() {
     let dir = tempfile::tempdir().unwrap();
     let blocker = dir.path().join("file");
     std::fs::write(&blocker, "not a directory").unwrap();
-    let out = pedrisk(&[
-        "evaluate",
-        "--scene",
-        "head_on",
-        "--out",
-        blocker.join("sub").to_str().unwrap(),
-    ]);
+    let out = pedrisk(&["evaluate", "--scene", "head_on", "--out", blocker.join("sub").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("writing output"));
 }

@@ -21,28 +21,17 @@ fn iou(table: &Value, method: &str, variant: &str) -> f64 {
 #[test]
 fn builtin_scenes_score_and_write_documented_files() {
     let out = tempfile::tempdir().unwrap();
-    let args = EvaluateArgs {
-        out: Some(out.path().to_path_buf()),
-        threads: Some(2),
-        ..Default::default()
-    };
+    let args = EvaluateArgs { out: Some(out.path().to_path_buf()), threads: Some(2), ..Default::default() };
     let text = evaluate(&args).unwrap();
     assert!(text.contains("Scene Object States"), "{text}");
 
-    let table: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.path().join("table.json")).unwrap())
-            .unwrap();
+    let table: Value = serde_json::from_str(&std::fs::read_to_string(out.path().join("table.json")).unwrap()).unwrap();
     let risk_h = iou(&table, "risk", "hysteresis");
     let dist_h = iou(&table, "distance", "hysteresis");
     let ttc_h = iou(&table, "ttc", "hysteresis");
     assert!(risk_h >= 0.85, "Risk+Hysteresis IoU {risk_h}");
     assert!(risk_h > dist_h, "risk {risk_h} not above distance {dist_h}");
-    for (m, v) in [
-        ("risk", "plain"),
-        ("ttc", "plain"),
-        ("distance", "plain"),
-        ("ttc", "hysteresis"),
-    ] {
+    for (m, v) in [("risk", "plain"), ("ttc", "plain"), ("distance", "plain"), ("ttc", "hysteresis")] {
         let x = iou(&table, m, v);
         assert!((0.0..=1.0).contains(&x));
     }
@@ -57,12 +46,7 @@ fn builtin_scenes_score_and_write_documented_files() {
         let (h, states) = read_csv(&dir.join("states.csv"));
         assert_eq!(h, ["t_s", "id", "px_m", "py_m", "vx_mps", "vy_mps"]);
         let (h, warnings) = read_csv(&dir.join("warnings.csv"));
-        assert_eq!(
-            h,
-            [
-                "t_s", "id", "method", "variant", "warn", "value", "px_m", "py_m"
-            ]
-        );
+        assert_eq!(h, ["t_s", "id", "method", "variant", "warn", "value", "px_m", "py_m"]);
         assert!(!truth.is_empty());
         // Clean experiment 1: one state per true object and frame, and per
         // state three methods × two variants.
@@ -76,9 +60,7 @@ fn builtin_scenes_score_and_write_documented_files() {
                 assert!(r[i].parse::<f64>().unwrap().is_finite());
             }
         }
-        let report: Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap())
-                .unwrap();
+        let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
         assert_eq!(report["scene"], scene);
         assert_eq!(report["scores"].as_array().unwrap().len(), 6);
         assert!(report["frames"].as_u64().unwrap() > 100);
@@ -92,11 +74,7 @@ fn hysteresis_warnings_follow_raw_counts_in_files() {
     // The written hysteresis column is the raw column filtered with the
     // configured counts: recompute it from the raw rows.
     let out = tempfile::tempdir().unwrap();
-    let args = EvaluateArgs {
-        out: Some(out.path().to_path_buf()),
-        scenes: vec!["crowd".into()],
-        ..Default::default()
-    };
+    let args = EvaluateArgs { out: Some(out.path().to_path_buf()), scenes: vec!["crowd".into()], ..Default::default() };
     evaluate(&args).unwrap();
     let (_, rows) = read_csv(&out.path().join("crowd/warnings.csv"));
     let hp = pedrisk_components::HysteresisParams::default();
@@ -104,18 +82,12 @@ fn hysteresis_warnings_follow_raw_counts_in_files() {
         let mut by_id: std::collections::BTreeMap<u32, (Vec<bool>, Vec<bool>)> = Default::default();
         for r in rows.iter().filter(|r| &r[2] == m.as_str()) {
             let e = by_id.entry(r[1].parse().unwrap()).or_default();
-            if &r[3] == "plain" {
-                e.0.push(&r[4] == "1")
-            } else {
-                e.1.push(&r[4] == "1")
-            }
+            if &r[3] == "plain" { e.0.push(&r[4] == "1") } else { e.1.push(&r[4] == "1") }
         }
         for (raw, filtered) in by_id.values() {
             let mut c = pedrisk_components::HysteresisCounter::default();
-            let expect: Vec<bool> = raw
-                .iter()
-                .map(|&x| pedrisk_systems::hysteresis::step(&mut c, x, hp.for_method(m)))
-                .collect();
+            let expect: Vec<bool> =
+                raw.iter().map(|&x| pedrisk_systems::hysteresis::step(&mut c, x, hp.for_method(m))).collect();
             assert_eq!(&expect, filtered);
         }
     }
@@ -164,25 +136,12 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
 #[test]
 fn noise_degrades_and_multi_threaded_executor_agrees() {
     let clean = evaluate(&EvaluateArgs::default()).unwrap();
-    let noisy = evaluate(&EvaluateArgs {
-        noise_sigma: 0.3,
-        seed: 1,
-        ..Default::default()
-    })
-    .unwrap();
+    let noisy = evaluate(&EvaluateArgs { noise_sigma: 0.3, seed: 1, ..Default::default() }).unwrap();
     assert_ne!(clean, noisy);
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("multi.toml");
-    std::fs::write(
-        &cfg,
-        "[engine]\nexecutor = \"multi\"\ncompute_threads = 2\n",
-    )
-    .unwrap();
-    let multi = evaluate(&EvaluateArgs {
-        config: Some(cfg),
-        ..Default::default()
-    })
-    .unwrap();
+    std::fs::write(&cfg, "[engine]\nexecutor = \"multi\"\ncompute_threads = 2\n").unwrap();
+    let multi = evaluate(&EvaluateArgs { config: Some(cfg), ..Default::default() }).unwrap();
     assert_eq!(clean, multi);
 }
 
@@ -195,10 +154,7 @@ fn cli_prints_table_and_defaults() {
     let out = pedrisk(&["config", "--print-defaults"]);
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(
-        text.contains("[risk]") && text.contains("escape_rate_hz = 0.5"),
-        "{text}"
-    );
+    assert!(text.contains("[risk]") && text.contains("escape_rate_hz = 0.5"), "{text}");
     let out = pedrisk(&["scenes"]);
     assert_eq!(String::from_utf8(out.stdout).unwrap().lines().count(), 13);
 }

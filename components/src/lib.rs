@@ -13,9 +13,7 @@ pub mod track;
 pub mod truth;
 pub mod warn;
 
-pub use assess::{
-    Assessment, DistanceAssessment, Method, MethodAssessment, RiskAssessment, TtcAssessment,
-};
+pub use assess::{Assessment, DistanceAssessment, Method, MethodAssessment, RiskAssessment, TtcAssessment};
 pub use frame::{FrameClock, StreamEnd};
 pub use params::{DistanceParams, HysteresisCounts, HysteresisParams, RiskParams, TtcParams};
 pub use track::{ObjectState, TrackId};

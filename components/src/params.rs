@@ -22,10 +22,7 @@ pub struct DistanceParams {
 
 impl Default for DistanceParams {
     fn default() -> Self {
-        Self {
-            threshold_m: 4.5,
-            fov_deg: 170.0,
-        }
+        Self { threshold_m: 4.5, fov_deg: 170.0 }
     }
 }
 
@@ -41,10 +38,7 @@ pub struct TtcParams {
 
 impl Default for TtcParams {
     fn default() -> Self {
-        Self {
-            distance_threshold_m: 1.0,
-            time_threshold_s: 3.5,
-        }
+        Self { distance_threshold_m: 1.0, time_threshold_s: 3.5 }
     }
 }
 
@@ -117,10 +111,7 @@ pub struct HysteresisCounts {
 
 impl Default for HysteresisCounts {
     fn default() -> Self {
-        Self {
-            on_frames: 2,
-            off_frames: 8,
-        }
+        Self { on_frames: 2, off_frames: 8 }
     }
 }
 
@@ -135,15 +126,8 @@ pub struct HysteresisParams {
 
 impl Default for HysteresisParams {
     fn default() -> Self {
-        let counts = |on_frames, off_frames| HysteresisCounts {
-            on_frames,
-            off_frames,
-        };
-        Self {
-            risk: counts(2, 8),
-            ttc: counts(2, 8),
-            distance: counts(2, 16),
-        }
+        let counts = |on_frames, off_frames| HysteresisCounts { on_frames, off_frames };
+        Self { risk: counts(2, 8), ttc: counts(2, 8), distance: counts(2, 16) }
     }
 }
 

@@ -12,12 +12,7 @@ pub struct TrackId(pub u32);
 /// Spawning it brings the per-method assessments and the warning state
 /// along, so sources only spawn `(TrackId, ObjectState)`.
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
-#[require(
-    crate::DistanceAssessment,
-    crate::TtcAssessment,
-    crate::RiskAssessment,
-    crate::Warning
-)]
+#[require(crate::DistanceAssessment, crate::TtcAssessment, crate::RiskAssessment, crate::Warning)]
 pub struct ObjectState {
     pub p: DVec2,
     pub v: DVec2,
@@ -25,10 +20,7 @@ pub struct ObjectState {
 
 impl ObjectState {
     pub fn new(px: f64, py: f64, vx: f64, vy: f64) -> Self {
-        Self {
-            p: DVec2::new(px, py),
-            v: DVec2::new(vx, vy),
-        }
+        Self { p: DVec2::new(px, py), v: DVec2::new(vx, vy) }
     }
 
     pub fn is_finite(&self) -> bool {

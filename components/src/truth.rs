@@ -37,12 +37,7 @@ pub struct MetricParams {
 
 impl Default for MetricParams {
     fn default() -> Self {
-        Self {
-            bubble_m: 1.0,
-            release_m: 2.0,
-            lead_s: 3.0,
-            match_gate_m: 1.0,
-        }
+        Self { bubble_m: 1.0, release_m: 2.0, lead_s: 3.0, match_gate_m: 1.0 }
     }
 }
 
@@ -75,11 +70,7 @@ impl Confusion {
     /// nothing was warned (an empty union is a perfect match).
     pub fn iou(&self) -> f64 {
         let union = self.tp + self.fp + self.fn_;
-        if union == 0 {
-            1.0
-        } else {
-            self.tp as f64 / union as f64
-        }
+        if union == 0 { 1.0 } else { self.tp as f64 / union as f64 }
     }
 }
 
@@ -100,12 +91,7 @@ impl WarningScores {
     }
 
     pub fn merge(&mut self, other: &WarningScores) {
-        for (a, b) in self
-            .counts
-            .iter_mut()
-            .flatten()
-            .zip(other.counts.iter().flatten())
-        {
+        for (a, b) in self.counts.iter_mut().flatten().zip(other.counts.iter().flatten()) {
             a.merge(b);
         }
         self.frames += other.frames;

@@ -47,9 +47,7 @@ impl RunFiles {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let open = |name: &str, header: &str| -> Result<BufWriter<File>, String> {
             let path = dir.join(name);
-            let mut w = BufWriter::new(
-                File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?,
-            );
+            let mut w = BufWriter::new(File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?);
             writeln!(w, "{header}").map_err(|e| format!("{}: {e}", path.display()))?;
             Ok(w)
         };
@@ -65,11 +63,9 @@ impl RunFiles {
 
     /// Flushes the files; returns the first error of the run, if any.
     pub fn finish(&mut self) -> Result<(), String> {
-        for (name, w) in [
-            ("truth.csv", &mut self.truth),
-            ("states.csv", &mut self.states),
-            ("warnings.csv", &mut self.warnings),
-        ] {
+        for (name, w) in
+            [("truth.csv", &mut self.truth), ("states.csv", &mut self.states), ("warnings.csv", &mut self.warnings)]
+        {
             if let Err(e) = w.flush()
                 && self.error.is_none()
             {
@@ -79,12 +75,7 @@ impl RunFiles {
         self.error.take().map_or(Ok(()), Err)
     }
 
-    fn write_frame(
-        &mut self,
-        t: f64,
-        truth: &GroundTruthFrame,
-        variant: Variant,
-    ) -> std::io::Result<()> {
+    fn write_frame(&mut self, t: f64, truth: &GroundTruthFrame, variant: Variant) -> std::io::Result<()> {
         if truth.available {
             for o in &truth.objects {
                 writeln!(self.truth, "{t},{},{},{}", o.id, o.p.x, o.p.y)?;
@@ -93,17 +84,10 @@ impl RunFiles {
         self.rows.sort_by_key(|r| r.id);
         for r in &self.rows {
             let s = r.state;
-            writeln!(
-                self.states,
-                "{t},{},{},{},{},{}",
-                r.id, s.p.x, s.p.y, s.v.x, s.v.y
-            )?;
+            writeln!(self.states, "{t},{},{},{},{},{}", r.id, s.p.x, s.p.y, s.v.x, s.v.y)?;
             for m in Method::ALL {
                 let i = m.index();
-                for (v, warn) in [
-                    (Variant::Plain, r.warning.raw[i]),
-                    (variant, r.warning.hysteresis[i].on),
-                ] {
+                for (v, warn) in [(Variant::Plain, r.warning.raw[i]), (variant, r.warning.hysteresis[i].on)] {
                     writeln!(
                         self.warnings,
                         "{t},{},{},{},{},{},{},{}",
@@ -127,12 +111,7 @@ pub struct RunFilesPlugin;
 
 impl Plugin for RunFilesPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(
-            Update,
-            write_run_files
-                .in_set(PedriskSet::Sink)
-                .run_if(resource_exists::<RunFiles>),
-        );
+        app.add_systems(Update, write_run_files.in_set(PedriskSet::Sink).run_if(resource_exists::<RunFiles>));
     }
 }
 
@@ -150,12 +129,7 @@ pub fn write_run_files(
     files.rows.clear();
     files.rows.extend(tracks.iter().map(|(id, st, w, a)| {
         let value = Method::ALL.map(|m| a.get(m).value);
-        Row {
-            id: id.0,
-            state: *st,
-            value,
-            warning: *w,
-        }
+        Row { id: id.0, state: *st, value, warning: *w }
     }));
     if let Err(e) = files.write_frame(clock.t_s(), &truth, variant.0) {
         files.error = Some(format!("{}: {e}", files.dir.display()));

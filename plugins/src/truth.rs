@@ -21,9 +21,7 @@ use std::collections::BTreeMap;
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
-use pedrisk_components::{
-    FrameClock, GroundTruthFrame, MetricParams, ObjectState, StreamEnd, TrackId, TruthObject,
-};
+use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, ObjectState, StreamEnd, TrackId, TruthObject};
 use pedrisk_scenes::Episode;
 use pedrisk_systems::{PedriskSet, metrics::ideal_warning};
 use rand::{Rng, SeedableRng};
@@ -90,9 +88,7 @@ pub struct NoiseModel {
 }
 
 fn fnv1a(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
 }
 
 impl NoiseModel {
@@ -144,23 +140,12 @@ impl NoiseModel {
         for o in &frame.objects {
             let mut p = o.p;
             if self.noise.position_sigma_m > 0.0 {
-                p += DVec2::new(
-                    self.normal.sample(&mut self.rng),
-                    self.normal.sample(&mut self.rng),
-                );
+                p += DVec2::new(self.normal.sample(&mut self.rng), self.normal.sample(&mut self.rng));
             }
             let id = self.reported[&o.id];
-            let v = if differenced {
-                self.last
-                    .get(&id)
-                    .map_or(DVec2::ZERO, |last| (p - *last) * self.fps)
-            } else {
-                o.v
-            };
-            out.push(ReportedState {
-                id,
-                state: ObjectState { p, v },
-            });
+            let v =
+                if differenced { self.last.get(&id).map_or(DVec2::ZERO, |last| (p - *last) * self.fps) } else { o.v };
+            out.push(ReportedState { id, state: ObjectState { p, v } });
         }
         out.sort_by_key(|r| r.id);
         self.last.clear();
@@ -172,10 +157,8 @@ impl NoiseModel {
 /// `episode.frames[f].objects`.
 pub fn ideal_warnings(episode: &Episode, params: &MetricParams) -> Vec<Vec<bool>> {
     let series = episode.distances();
-    let flags: BTreeMap<u32, Vec<bool>> = series
-        .iter()
-        .map(|(id, d)| (*id, ideal_warning(d, episode.fps, params)))
-        .collect();
+    let flags: BTreeMap<u32, Vec<bool>> =
+        series.iter().map(|(id, d)| (*id, ideal_warning(d, episode.fps, params))).collect();
     episode
         .frames
         .iter()
@@ -199,14 +182,7 @@ impl TruthSource {
     pub fn new(episode: Episode, noise: StateNoise, metric: &MetricParams) -> Self {
         let ideal = ideal_warnings(&episode, metric);
         let noise = NoiseModel::new(noise, &episode);
-        Self {
-            episode,
-            ideal,
-            next_frame: 0,
-            noise,
-            reported: Vec::new(),
-            entities: BTreeMap::new(),
-        }
+        Self { episode, ideal, next_frame: 0, noise, reported: Vec::new(), entities: BTreeMap::new() }
     }
 
     pub fn frames(&self) -> usize {
@@ -240,25 +216,15 @@ pub fn ingest_truth_states(
     src.next_frame += 1;
     end.0 = src.next_frame >= src.episode.frames.len();
     let frame = &src.episode.frames[f];
-    *clock = FrameClock {
-        index: f as u64,
-        t_ns: (frame.t_s * 1e9).round() as u64,
-        dt_s: 1.0 / src.episode.fps,
-    };
+    *clock = FrameClock { index: f as u64, t_ns: (frame.t_s * 1e9).round() as u64, dt_s: 1.0 / src.episode.fps };
 
     truth.available = true;
     truth.objects.clear();
-    truth.objects.extend(
-        frame
-            .objects
-            .iter()
-            .zip(&src.ideal[f])
-            .map(|(o, &ideal)| TruthObject {
-                id: o.id,
-                p: o.p,
-                ideal,
-            }),
-    );
+    truth.objects.extend(frame.objects.iter().zip(&src.ideal[f]).map(|(o, &ideal)| TruthObject {
+        id: o.id,
+        p: o.p,
+        ideal,
+    }));
 
     src.noise.frame(&src.episode, f, &mut src.reported);
     // Tracks whose id is not reported this frame end; new ids start tracks.
@@ -304,13 +270,7 @@ mod tests {
                     .collect(),
             })
             .collect();
-        Episode {
-            name: "t".into(),
-            intent: String::new(),
-            fps: 15.0,
-            frames,
-            user: vec![],
-        }
+        Episode { name: "t".into(), intent: String::new(), fps: 15.0, frames, user: vec![] }
     }
 
     fn run(noise: StateNoise) -> Vec<Vec<ReportedState>> {
@@ -333,44 +293,20 @@ mod tests {
 
     #[test]
     fn velocities_are_differenced_from_noisy_positions() {
-        let r = run(StateNoise {
-            position_sigma_m: 0.1,
-            seed: 3,
-            ..Default::default()
-        });
+        let r = run(StateNoise { position_sigma_m: 0.1, seed: 3, ..Default::default() });
         assert_eq!(r[0][0].state.v, DVec2::ZERO);
         let v = (r[7][0].state.p - r[6][0].state.p) * 15.0;
         assert!((r[7][0].state.v - v).length() < 1e-12);
         // Noise is there, and it is the same with the same seed.
         assert!((r[7][0].state.p - DVec2::new(1.0, 0.7)).length() > 1e-6);
-        assert_eq!(
-            r,
-            run(StateNoise {
-                position_sigma_m: 0.1,
-                seed: 3,
-                ..Default::default()
-            })
-        );
-        assert_ne!(
-            r,
-            run(StateNoise {
-                position_sigma_m: 0.1,
-                seed: 4,
-                ..Default::default()
-            })
-        );
+        assert_eq!(r, run(StateNoise { position_sigma_m: 0.1, seed: 3, ..Default::default() }));
+        assert_ne!(r, run(StateNoise { position_sigma_m: 0.1, seed: 4, ..Default::default() }));
     }
 
     #[test]
     fn id_swaps_permute_reported_ids() {
-        let r = run(StateNoise {
-            id_swap_p: 0.2,
-            seed: 1,
-            ..Default::default()
-        });
-        let swapped = r
-            .iter()
-            .any(|frame| frame.iter().any(|s| s.id as f64 != s.state.p.x));
+        let r = run(StateNoise { id_swap_p: 0.2, seed: 1, ..Default::default() });
+        let swapped = r.iter().any(|frame| frame.iter().any(|s| s.id as f64 != s.state.p.x));
         assert!(swapped);
         for frame in &r {
             let mut ids: Vec<u32> = frame.iter().map(|s| s.id).collect();

@@ -28,18 +28,12 @@ pub const BUILTIN: &[(&str, &str)] = builtin!(
 
 /// Parses every built-in scene.
 pub fn builtin_scenes() -> Result<Vec<Scene>, SceneError> {
-    BUILTIN
-        .iter()
-        .map(|(name, text)| Scene::parse(&format!("scenes/catalogue/{name}.toml"), text))
-        .collect()
+    BUILTIN.iter().map(|(name, text)| Scene::parse(&format!("scenes/catalogue/{name}.toml"), text)).collect()
 }
 
 /// Parses the built-in scene of that name.
 pub fn builtin_scene(name: &str) -> Option<Result<Scene, SceneError>> {
-    BUILTIN
-        .iter()
-        .find(|(n, _)| *n == name)
-        .map(|(n, text)| Scene::parse(&format!("scenes/catalogue/{n}.toml"), text))
+    BUILTIN.iter().find(|(n, _)| *n == name).map(|(n, text)| Scene::parse(&format!("scenes/catalogue/{n}.toml"), text))
 }
 
 #[cfg(test)]
@@ -50,10 +44,7 @@ mod tests {
     /// Closest approach of each object over the scene, by id.
     fn closest(name: &str) -> Vec<(u32, f64)> {
         let ep = Episode::from_scene(&builtin_scene(name).unwrap().unwrap());
-        ep.distances()
-            .into_iter()
-            .map(|(id, d)| (id, d.into_iter().flatten().fold(f64::INFINITY, f64::min)))
-            .collect()
+        ep.distances().into_iter().map(|(id, d)| (id, d.into_iter().flatten().fold(f64::INFINITY, f64::min))).collect()
     }
 
     fn min_of(name: &str, id: u32) -> f64 {
@@ -97,9 +88,11 @@ mod tests {
         assert!(inside >= 2 && inside < crowd.len(), "{crowd:?}");
         // The wall stays at 0.6 m while the wearer walks along it.
         let ep = Episode::from_scene(&builtin_scene("wall_following").unwrap().unwrap());
-        assert!(ep.frames.iter().all(|f| {
-            (f.objects.iter().find(|o| o.id == 60).unwrap().p.length() - 0.6).abs() < 1e-9
-        }));
+        assert!(
+            ep.frames
+                .iter()
+                .all(|f| { (f.objects.iter().find(|o| o.id == 60).unwrap().p.length() - 0.6).abs() < 1e-9 })
+        );
     }
 
     #[test]

@@ -44,10 +44,7 @@ pub struct EgoFromWorld {
 
 impl EgoFromWorld {
     pub fn new(user: PathSample) -> Self {
-        Self {
-            user,
-            rot: DVec2::from_angle(-user.heading),
-        }
+        Self { user, rot: DVec2::from_angle(-user.heading) }
     }
 
     pub fn point(&self, p_in_world: DVec2) -> DVec2 {
@@ -79,12 +76,7 @@ impl Episode {
                     continue;
                 }
                 let s = o.mover.path.sample(t);
-                objects.push(EgoObject {
-                    id: o.id,
-                    p: ego.point(s.p),
-                    v: ego.velocity(s.p, s.v),
-                    is_static: false,
-                });
+                objects.push(EgoObject { id: o.id, p: ego.point(s.p), v: ego.velocity(s.p, s.v), is_static: false });
             }
             for ob in &scene.obstacles {
                 // A static obstacle is reported at its footprint point nearest
@@ -95,34 +87,18 @@ impl Episode {
                     e.point(ob.shape.closest_point(e.user.p))
                 };
                 let p = ego.point(ob.shape.closest_point(ego.user.p));
-                let v = (nearest(t + NEAREST_POINT_DT) - nearest(t - NEAREST_POINT_DT))
-                    / (2.0 * NEAREST_POINT_DT);
-                objects.push(EgoObject {
-                    id: ob.id,
-                    p,
-                    v,
-                    is_static: true,
-                });
+                let v = (nearest(t + NEAREST_POINT_DT) - nearest(t - NEAREST_POINT_DT)) / (2.0 * NEAREST_POINT_DT);
+                objects.push(EgoObject { id: ob.id, p, v, is_static: true });
             }
             frames.push(EgoFrame { t_s: t, objects });
             user.push(ego.user);
         }
-        Episode {
-            name: scene.name.clone(),
-            intent: scene.intent.clone(),
-            fps: scene.fps,
-            frames,
-            user,
-        }
+        Episode { name: scene.name.clone(), intent: scene.intent.clone(), fps: scene.fps, frames, user }
     }
 
     /// Every object id that appears in the episode, ascending.
     pub fn object_ids(&self) -> Vec<u32> {
-        let mut ids: Vec<u32> = self
-            .frames
-            .iter()
-            .flat_map(|f| f.objects.iter().map(|o| o.id))
-            .collect();
+        let mut ids: Vec<u32> = self.frames.iter().flat_map(|f| f.objects.iter().map(|o| o.id)).collect();
         ids.sort_unstable();
         ids.dedup();
         ids
@@ -131,10 +107,7 @@ impl Episode {
     /// Distance series per object id (None where absent), in id order.
     pub fn distances(&self) -> Vec<(u32, Vec<Option<f64>>)> {
         let ids = self.object_ids();
-        let mut out: Vec<(u32, Vec<Option<f64>>)> = ids
-            .iter()
-            .map(|&id| (id, vec![None; self.frames.len()]))
-            .collect();
+        let mut out: Vec<(u32, Vec<Option<f64>>)> = ids.iter().map(|&id| (id, vec![None; self.frames.len()])).collect();
         for (f, frame) in self.frames.iter().enumerate() {
             for o in &frame.objects {
                 let k = ids.binary_search(&o.id).expect("id collected above");

@@ -6,6 +6,7 @@ pub mod catalogue;
 pub mod episode;
 pub mod path;
 pub mod scene;
+pub mod sim;
 pub mod trajectories;
 
 pub use episode::{EgoFrame, EgoFromWorld, EgoObject, Episode};

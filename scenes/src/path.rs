@@ -52,18 +52,11 @@ pub struct Path {
 
 impl Path {
     pub fn end_time(&self) -> f64 {
-        self.pieces
-            .last()
-            .map_or(self.t_start, |p| p.t0 + p.duration)
+        self.pieces.last().map_or(self.t_start, |p| p.t0 + p.duration)
     }
 
     pub fn sample(&self, t: f64) -> PathSample {
-        let still = |p: DVec2, heading: f64| PathSample {
-            p,
-            v: DVec2::ZERO,
-            heading,
-            yaw_rate: 0.0,
-        };
+        let still = |p: DVec2, heading: f64| PathSample { p, v: DVec2::ZERO, heading, yaw_rate: 0.0 };
         if t <= self.t_start || self.pieces.is_empty() {
             return still(self.start, self.start_heading);
         }
@@ -85,36 +78,16 @@ impl Piece {
         match *self {
             Piece::Line { from, to } => {
                 let d = to - from;
-                PathSample {
-                    p: from + d * u,
-                    v: d / duration,
-                    heading: d.y.atan2(d.x),
-                    yaw_rate: 0.0,
-                }
+                PathSample { p: from + d * u, v: d / duration, heading: d.y.atan2(d.x), yaw_rate: 0.0 }
             }
-            Piece::Pause { at, heading } => PathSample {
-                p: at,
-                v: DVec2::ZERO,
-                heading,
-                yaw_rate: 0.0,
-            },
-            Piece::Arc {
-                center,
-                radius,
-                a0,
-                sweep,
-            } => {
+            Piece::Pause { at, heading } => PathSample { p: at, v: DVec2::ZERO, heading, yaw_rate: 0.0 },
+            Piece::Arc { center, radius, a0, sweep } => {
                 let a = a0 + sweep * u;
                 let w = sweep / duration;
                 let radial = DVec2::new(a.cos(), a.sin());
                 let v = radial.perp() * radius * w;
                 let heading = a + std::f64::consts::FRAC_PI_2 * sweep.signum();
-                PathSample {
-                    p: center + radial * radius,
-                    v,
-                    heading,
-                    yaw_rate: w,
-                }
+                PathSample { p: center + radial * radius, v, heading, yaw_rate: w }
             }
         }
     }
@@ -155,10 +128,7 @@ mod tests {
             pieces: vec![TimedPiece {
                 t0: 1.0,
                 duration: 2.0,
-                piece: Piece::Line {
-                    from: DVec2::ZERO,
-                    to: DVec2::new(2.0, 0.0),
-                },
+                piece: Piece::Line { from: DVec2::ZERO, to: DVec2::new(2.0, 0.0) },
             }],
         };
         assert_eq!(path.sample(0.5).p, DVec2::ZERO);

@@ -9,6 +9,7 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use crate::path::{Path, Piece, TimedPiece};
+pub use crate::sim::world::Material;
 
 /// Frame rate of the device's depth cameras and of sampled scenes.
 pub const DEVICE_FPS: f64 = 15.0;
@@ -18,11 +19,7 @@ pub const USER_RADIUS_M: f64 = 0.25;
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     #[error("{file}:{line}: {msg}")]
-    Invalid {
-        file: String,
-        line: usize,
-        msg: String,
-    },
+    Invalid { file: String, line: usize, msg: String },
     #[error("{file}: {msg}")]
     Io { file: String, msg: String },
 }
@@ -50,6 +47,13 @@ pub enum ObstacleShape {
         half: DVec2,
         yaw: f64,
     },
+    /// A pit in the ground (a missing slab; a step down when it is large).
+    Hole {
+        center: DVec2,
+        half: DVec2,
+        yaw: f64,
+        depth: f64,
+    },
 }
 
 impl ObstacleShape {
@@ -59,18 +63,14 @@ impl ObstacleShape {
             ObstacleShape::Pole { at, radius } => {
                 let d = q - at;
                 let len = d.length();
-                if len <= radius {
-                    q
-                } else {
-                    at + d * (radius / len)
-                }
+                if len <= radius { q } else { at + d * (radius / len) }
             }
             ObstacleShape::Wall { from, to } => {
                 let ab = to - from;
                 let u = ((q - from).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
                 from + ab * u
             }
-            ObstacleShape::Box { center, half, yaw } => {
+            ObstacleShape::Box { center, half, yaw } | ObstacleShape::Hole { center, half, yaw, .. } => {
                 let rot = DVec2::from_angle(yaw);
                 let inv = DVec2::from_angle(-yaw);
                 let l = inv.rotate(q - center);
@@ -93,6 +93,8 @@ pub struct SceneObject {
     pub id: u32,
     pub kind: ObjectKind,
     pub radius_m: f64,
+    /// Overall height, m (default by kind: person 1.75, cyclist 1.8, cart 1.8).
+    pub height_m: f64,
     pub mover: Mover,
 }
 
@@ -101,6 +103,23 @@ pub struct Obstacle {
     pub id: u32,
     pub shape: ObstacleShape,
     pub height_m: f64,
+    /// Height of the underside above the ground: > 0 for a sign or a branch.
+    pub elevation_m: f64,
+    pub material: Option<Material>,
+}
+
+/// The ground: a plane rising `slope_deg` towards `slope_dir_deg`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroundSpec {
+    pub slope_deg: f64,
+    pub slope_dir_deg: f64,
+    pub material: Material,
+}
+
+impl Default for GroundSpec {
+    fn default() -> Self {
+        Self { slope_deg: 0.0, slope_dir_deg: 0.0, material: Material::Asphalt }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -112,6 +131,7 @@ pub struct Scene {
     pub user: Mover,
     pub objects: Vec<SceneObject>,
     pub obstacles: Vec<Obstacle>,
+    pub ground: GroundSpec,
 }
 
 // ---- file format -------------------------------------------------------
@@ -129,6 +149,17 @@ struct SceneFile {
     objects: Vec<Spanned<ObjectFile>>,
     #[serde(default)]
     obstacles: Vec<Spanned<ObstacleFile>>,
+    ground: Option<Spanned<GroundFile>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GroundFile {
+    #[serde(default)]
+    slope_deg: f64,
+    #[serde(default)]
+    slope_dir_deg: f64,
+    material: Option<Material>,
 }
 
 #[derive(Deserialize)]
@@ -148,6 +179,7 @@ struct ObjectFile {
     kind: ObjectKind,
     #[serde(default = "default_radius")]
     radius_m: f64,
+    height_m: Option<f64>,
     start: [f64; 2],
     heading_deg: Option<f64>,
     #[serde(default)]
@@ -190,6 +222,10 @@ struct ObstacleFile {
     #[serde(default)]
     yaw_deg: f64,
     height_m: Option<f64>,
+    #[serde(default)]
+    elevation_m: f64,
+    depth_m: Option<f64>,
+    material: Option<Material>,
 }
 
 /// Largest speed accepted in a scene, m/s (a fast cyclist).
@@ -204,23 +240,11 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn line(&self, offset: usize) -> usize {
-        self.text[..offset.min(self.text.len())]
-            .bytes()
-            .filter(|&b| b == b'\n')
-            .count()
-            + 1
+        self.text[..offset.min(self.text.len())].bytes().filter(|&b| b == b'\n').count() + 1
     }
 
-    fn err<T>(
-        &self,
-        span: std::ops::Range<usize>,
-        msg: impl Into<String>,
-    ) -> Result<T, SceneError> {
-        Err(SceneError::Invalid {
-            file: self.file.to_string(),
-            line: self.line(span.start),
-            msg: msg.into(),
-        })
+    fn err<T>(&self, span: std::ops::Range<usize>, msg: impl Into<String>) -> Result<T, SceneError> {
+        Err(SceneError::Invalid { file: self.file.to_string(), line: self.line(span.start), msg: msg.into() })
     }
 }
 
@@ -232,10 +256,8 @@ fn finite2(a: [f64; 2]) -> Option<DVec2> {
 impl Scene {
     /// Reads a scene file from disk.
     pub fn load(path: &FsPath) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
-            file: path.display().to_string(),
-            msg: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SceneError::Io { file: path.display().to_string(), msg: e.to_string() })?;
         Scene::parse(&path.display().to_string(), &text)
     }
 
@@ -249,21 +271,14 @@ impl Scene {
         })?;
         let duration = *raw.duration_s.get_ref();
         if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION) {
-            return cx.err(
-                raw.duration_s.span(),
-                format!("duration_s must be in (0, {MAX_DURATION}] s, got {duration}"),
-            );
+            return cx
+                .err(raw.duration_s.span(), format!("duration_s must be in (0, {MAX_DURATION}] s, got {duration}"));
         }
         let fps = match &raw.fps {
             None => DEVICE_FPS,
-            Some(f) if f.get_ref().is_finite() && *f.get_ref() >= 1.0 && *f.get_ref() <= 1000.0 => {
-                *f.get_ref()
-            }
+            Some(f) if f.get_ref().is_finite() && *f.get_ref() >= 1.0 && *f.get_ref() <= 1000.0 => *f.get_ref(),
             Some(f) => {
-                return cx.err(
-                    f.span(),
-                    format!("fps must be in [1, 1000], got {}", f.get_ref()),
-                );
+                return cx.err(f.span(), format!("fps must be in [1, 1000], got {}", f.get_ref()));
             }
         };
 
@@ -287,43 +302,32 @@ impl Scene {
                 return cx.err(span, format!("object id {} is used twice", o.id));
             }
             if !(o.radius_m.is_finite() && o.radius_m > 0.0 && o.radius_m < 5.0) {
-                return cx.err(
-                    span,
-                    format!("object {}: radius_m must be in (0, 5) m", o.id),
-                );
+                return cx.err(span, format!("object {}: radius_m must be in (0, 5) m", o.id));
             }
             if !(o.appear_s.is_finite() && o.appear_s >= 0.0) {
                 return cx.err(span, format!("object {}: appear_s must be ≥ 0", o.id));
             }
             let vanish_s = o.vanish_s.unwrap_or(duration);
             if !(vanish_s.is_finite() && vanish_s > o.appear_s) {
-                return cx.err(
-                    span,
-                    format!("object {}: vanish_s must come after appear_s", o.id),
-                );
+                return cx.err(span, format!("object {}: vanish_s must come after appear_s", o.id));
             }
             let Some(start) = finite2(o.start) else {
-                return cx.err(
-                    span,
-                    format!("object {}: start must be two finite numbers", o.id),
-                );
+                return cx.err(span, format!("object {}: start must be two finite numbers", o.id));
             };
             let path = build_path(&cx, span.clone(), start, o.heading_deg, o.appear_s, &o.path)?;
-            let mover = Mover {
-                path,
-                appear_s: o.appear_s,
-                vanish_s,
-            };
+            let mover = Mover { path, appear_s: o.appear_s, vanish_s };
             let at_appear = user.path.sample(o.appear_s).p;
             if mover.path.sample(o.appear_s).p.distance(at_appear) < o.radius_m + USER_RADIUS_M {
                 return cx.err(span, format!("object {} starts inside the wearer", o.id));
             }
-            objects.push(SceneObject {
-                id: o.id,
-                kind: o.kind,
-                radius_m: o.radius_m,
-                mover,
+            let height_m = o.height_m.unwrap_or(match o.kind {
+                ObjectKind::Person => 1.75,
+                ObjectKind::Cyclist | ObjectKind::Cart => 1.8,
             });
+            if !(height_m.is_finite() && height_m > 0.3 && height_m < 5.0) {
+                return cx.err(span, format!("object {}: height_m must be in (0.3, 5) m", o.id));
+            }
+            objects.push(SceneObject { id: o.id, kind: o.kind, radius_m: o.radius_m, height_m, mover });
         }
 
         let mut obstacles = Vec::new();
@@ -345,9 +349,7 @@ impl Scene {
                     ObstacleShape::Pole { at, radius: r }
                 }
                 "wall" => {
-                    let (Some(from), Some(to)) =
-                        (ob.from.and_then(finite2), ob.to.and_then(finite2))
-                    else {
+                    let (Some(from), Some(to)) = (ob.from.and_then(finite2), ob.to.and_then(finite2)) else {
                         return cx.err(span, "a wall needs finite `from` and `to`");
                     };
                     if from.distance(to) < 1e-3 {
@@ -356,52 +358,69 @@ impl Scene {
                     ObstacleShape::Wall { from, to }
                 }
                 "box" => {
-                    let (Some(center), Some(size)) =
-                        (ob.center.and_then(finite2), ob.size.and_then(finite2))
-                    else {
+                    let (Some(center), Some(size)) = (ob.center.and_then(finite2), ob.size.and_then(finite2)) else {
                         return cx.err(span, "a box needs finite `center` and `size`");
                     };
                     if size.min_element() <= 0.0 || !ob.yaw_deg.is_finite() {
-                        return cx
-                            .err(span, "a box needs a positive `size` and a finite `yaw_deg`");
+                        return cx.err(span, "a box needs a positive `size` and a finite `yaw_deg`");
                     }
-                    ObstacleShape::Box {
-                        center,
-                        half: size * 0.5,
-                        yaw: ob.yaw_deg.to_radians(),
+                    ObstacleShape::Box { center, half: size * 0.5, yaw: ob.yaw_deg.to_radians() }
+                }
+                "hole" => {
+                    let (Some(center), Some(size)) = (ob.center.and_then(finite2), ob.size.and_then(finite2)) else {
+                        return cx.err(span, "a hole needs finite `center` and `size`");
+                    };
+                    let depth = ob.depth_m.unwrap_or(0.2);
+                    if size.min_element() <= 0.0
+                        || !ob.yaw_deg.is_finite()
+                        || !(depth.is_finite() && depth > 0.0 && depth <= 10.0)
+                    {
+                        return cx.err(
+                            span,
+                            "a hole needs a positive `size`, a finite `yaw_deg` and `depth_m` in (0, 10] m",
+                        );
                     }
+                    ObstacleShape::Hole { center, half: size * 0.5, yaw: ob.yaw_deg.to_radians(), depth }
                 }
                 other => {
-                    return cx.err(
-                        kind_span,
-                        format!("unknown obstacle kind `{other}` (pole, wall or box)"),
-                    );
+                    return cx.err(kind_span, format!("unknown obstacle kind `{other}` (pole, wall, box or hole)"));
                 }
             };
             let height_m = ob.height_m.unwrap_or(match shape {
                 ObstacleShape::Pole { .. } => 2.5,
                 ObstacleShape::Wall { .. } => 2.5,
                 ObstacleShape::Box { .. } => 0.8,
+                ObstacleShape::Hole { .. } => 0.0,
             });
-            if !(height_m.is_finite() && height_m > 0.0) {
-                return cx.err(span, "height_m must be positive");
+            let is_hole = matches!(shape, ObstacleShape::Hole { .. });
+            if !(height_m.is_finite() && (0.0..=100.0).contains(&height_m)) || (height_m == 0.0 && !is_hole) {
+                return cx.err(span, "height_m must be in (0, 100] m");
             }
-            obstacles.push(Obstacle {
-                id: ob.id,
-                shape,
-                height_m,
-            });
+            if !(ob.elevation_m.is_finite() && (0.0..=10.0).contains(&ob.elevation_m)) {
+                return cx.err(span, "elevation_m must be in [0, 10] m");
+            }
+            obstacles.push(Obstacle { id: ob.id, shape, height_m, elevation_m: ob.elevation_m, material: ob.material });
         }
 
-        Ok(Scene {
-            name: raw.name,
-            intent: raw.intent,
-            duration_s: duration,
-            fps,
-            user,
-            objects,
-            obstacles,
-        })
+        let ground = match raw.ground {
+            None => GroundSpec::default(),
+            Some(g) => {
+                let span = g.span();
+                let g = g.into_inner();
+                if !(g.slope_deg.is_finite() && g.slope_deg.abs() <= 30.0 && g.slope_dir_deg.is_finite()) {
+                    return cx.err(span, "ground.slope_deg must be within ±30° and slope_dir_deg finite");
+                }
+                if g.slope_deg != 0.0 && obstacles.iter().any(|o| matches!(o.shape, ObstacleShape::Hole { .. })) {
+                    return cx.err(span, "holes need flat ground (slope_deg = 0)");
+                }
+                GroundSpec {
+                    slope_deg: g.slope_deg,
+                    slope_dir_deg: g.slope_dir_deg,
+                    material: g.material.unwrap_or(Material::Asphalt),
+                }
+            }
+        };
+        Ok(Scene { name: raw.name, intent: raw.intent, duration_s: duration, fps, user, objects, obstacles, ground })
     }
 }
 
@@ -454,51 +473,29 @@ fn build_path(
                 (Piece::Pause { at: pos, heading }, p)
             }
             (None, Some(v), None, Some(turn), Some(r)) => {
-                let arc_ok = speed_ok(v)
-                    && r.is_finite()
-                    && r > 0.0
-                    && turn.is_finite()
-                    && turn != 0.0
-                    && turn.abs() <= 720.0;
+                let arc_ok =
+                    speed_ok(v) && r.is_finite() && r > 0.0 && turn.is_finite() && turn != 0.0 && turn.abs() <= 720.0;
                 if !arc_ok {
-                    return bad(
-                        "an arc needs speed in (0, 15] m/s, radius_m > 0 and turn_deg in [-720, 720], not 0",
-                    );
+                    return bad("an arc needs speed in (0, 15] m/s, radius_m > 0 and turn_deg in [-720, 720], not 0");
                 }
                 let sweep = turn.to_radians();
                 let left = DVec2::from_angle(heading).perp();
                 let center = pos + left * r * sweep.signum();
                 let r0 = pos - center;
-                let piece = Piece::Arc {
-                    center,
-                    radius: r,
-                    a0: r0.y.atan2(r0.x),
-                    sweep,
-                };
+                let piece = Piece::Arc { center, radius: r, a0: r0.y.atan2(r0.x), sweep };
                 heading += sweep;
                 (piece, r * sweep.abs() / v)
             }
             _ => {
-                return bad(
-                    "a segment is `{ to, speed }`, `{ pause_s }` or `{ turn_deg, radius_m, speed }`",
-                );
+                return bad("a segment is `{ to, speed }`, `{ pause_s }` or `{ turn_deg, radius_m, speed }`");
             }
         };
         let (end, _) = piece.end();
-        pieces.push(TimedPiece {
-            t0: t,
-            duration,
-            piece,
-        });
+        pieces.push(TimedPiece { t0: t, duration, piece });
         pos = end;
         t += duration;
     }
-    Ok(Path {
-        start,
-        start_heading,
-        t_start,
-        pieces,
-    })
+    Ok(Path { start, start_heading, t_start, pieces })
 }
 
 #[cfg(test)]
@@ -546,10 +543,7 @@ radius_m = 0.1
         let e = err(&OK.replace("intent = \"test\"", "intent = \"test\"\ncolour = 3"));
         assert!(e.starts_with("bad.toml:4:") && e.contains("colour"), "{e}");
         let e = err(&OK.replace("kind = \"pole\"", "kind = \"tree\""));
-        assert!(
-            e.contains("unknown obstacle kind") && e.starts_with("bad.toml:14:"),
-            "{e}"
-        );
+        assert!(e.contains("unknown obstacle kind") && e.starts_with("bad.toml:14:"), "{e}");
         let e = err(&OK.replace("start = [8, 0]", "start = [0.2, 0]"));
         assert!(e.contains("inside the wearer"), "{e}");
         let e = err(&OK.replace("duration_s = 10", "duration_s = nan"));
@@ -561,15 +555,9 @@ radius_m = 0.1
     #[test]
     fn closest_points() {
         let q = DVec2::new(0.0, 0.0);
-        let pole = ObstacleShape::Pole {
-            at: DVec2::new(2.0, 0.0),
-            radius: 0.5,
-        };
+        let pole = ObstacleShape::Pole { at: DVec2::new(2.0, 0.0), radius: 0.5 };
         assert!((pole.closest_point(q) - DVec2::new(1.5, 0.0)).length() < 1e-12);
-        let wall = ObstacleShape::Wall {
-            from: DVec2::new(-5.0, 0.6),
-            to: DVec2::new(5.0, 0.6),
-        };
+        let wall = ObstacleShape::Wall { from: DVec2::new(-5.0, 0.6), to: DVec2::new(5.0, 0.6) };
         assert!((wall.closest_point(q) - DVec2::new(0.0, 0.6)).length() < 1e-12);
         let b = ObstacleShape::Box {
             center: DVec2::new(3.0, 0.0),

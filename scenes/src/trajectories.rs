@@ -72,10 +72,8 @@ impl TrackSegment {
         let (p0, p1) = (self.points[i], self.points[i + 1]);
         let (m0, m1) = (self.tangent(i) * self.dt, self.tangent(i + 1) * self.dt);
         let (u2, u3) = (u * u, u * u * u);
-        let p = p0 * (2.0 * u3 - 3.0 * u2 + 1.0)
-            + m0 * (u3 - 2.0 * u2 + u)
-            + p1 * (-2.0 * u3 + 3.0 * u2)
-            + m1 * (u3 - u2);
+        let p =
+            p0 * (2.0 * u3 - 3.0 * u2 + 1.0) + m0 * (u3 - 2.0 * u2 + u) + p1 * (-2.0 * u3 + 3.0 * u2) + m1 * (u3 - u2);
         let dp = p0 * (6.0 * u2 - 6.0 * u)
             + m0 * (3.0 * u2 - 4.0 * u + 1.0)
             + p1 * (-6.0 * u2 + 6.0 * u)
@@ -94,85 +92,52 @@ pub struct TrajectorySet {
 }
 
 fn invalid(file: &str, line: usize, msg: impl Into<String>) -> SceneError {
-    SceneError::Invalid {
-        file: file.to_string(),
-        line,
-        msg: msg.into(),
-    }
+    SceneError::Invalid { file: file.to_string(), line, msg: msg.into() }
 }
 
 impl TrajectorySet {
     pub fn load(path: &FsPath) -> Result<TrajectorySet, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
-            file: file.clone(),
-            msg: e.to_string(),
-        })?;
-        let name = path
-            .file_stem()
-            .map_or_else(|| file.clone(), |s| s.to_string_lossy().into_owned());
+        let text =
+            std::fs::read_to_string(path).map_err(|e| SceneError::Io { file: file.clone(), msg: e.to_string() })?;
+        let name = path.file_stem().map_or_else(|| file.clone(), |s| s.to_string_lossy().into_owned());
         Self::parse(&file, &name, &text)
     }
 
     pub fn parse(file: &str, name: &str, text: &str) -> Result<TrajectorySet, SceneError> {
-        let mut reader = csv::ReaderBuilder::new()
-            .has_headers(true)
-            .flexible(true)
-            .from_reader(text.as_bytes());
-        let header = reader
-            .headers()
-            .map_err(|e| invalid(file, 1, e.to_string()))?
-            .clone();
+        let mut reader = csv::ReaderBuilder::new().has_headers(true).flexible(true).from_reader(text.as_bytes());
+        let header = reader.headers().map_err(|e| invalid(file, 1, e.to_string()))?.clone();
         if header.iter().map(str::trim).collect::<Vec<_>>() != ["t_s", "id", "x_m", "y_m"] {
             return Err(invalid(
                 file,
                 1,
-                format!(
-                    "expected header `t_s,id,x_m,y_m`, found `{}`",
-                    header.iter().collect::<Vec<_>>().join(",")
-                ),
+                format!("expected header `t_s,id,x_m,y_m`, found `{}`", header.iter().collect::<Vec<_>>().join(",")),
             ));
         }
         // (id, t, p, line) rows.
         let mut rows: Vec<(u32, f64, DVec2, usize)> = Vec::new();
         for rec in reader.records() {
-            let rec = rec.map_err(|e| {
-                invalid(
-                    file,
-                    e.position().map_or(0, |p| p.line() as usize),
-                    e.to_string(),
-                )
-            })?;
+            let rec = rec.map_err(|e| invalid(file, e.position().map_or(0, |p| p.line() as usize), e.to_string()))?;
             let line = rec.position().map_or(0, |p| p.line() as usize);
             if rec.len() != 4 {
-                return Err(invalid(
-                    file,
-                    line,
-                    format!("expected 4 fields, found {}", rec.len()),
-                ));
+                return Err(invalid(file, line, format!("expected 4 fields, found {}", rec.len())));
             }
             let num = |i: usize, what: &str| -> Result<f64, SceneError> {
-                let v: f64 = rec[i].trim().parse().map_err(|_| {
-                    invalid(file, line, format!("{what} `{}` is not a number", &rec[i]))
-                })?;
+                let v: f64 = rec[i]
+                    .trim()
+                    .parse()
+                    .map_err(|_| invalid(file, line, format!("{what} `{}` is not a number", &rec[i])))?;
                 if v.is_finite() {
                     Ok(v)
                 } else {
-                    Err(invalid(
-                        file,
-                        line,
-                        format!("{what} is {v}, not a finite number"),
-                    ))
+                    Err(invalid(file, line, format!("{what} is {v}, not a finite number")))
                 }
             };
             let t = num(0, "t_s")?;
-            let id: u32 = rec[1].trim().parse().map_err(|_| {
-                invalid(
-                    file,
-                    line,
-                    format!("id `{}` is not a non-negative integer", &rec[1]),
-                )
-            })?;
+            let id: u32 = rec[1]
+                .trim()
+                .parse()
+                .map_err(|_| invalid(file, line, format!("id `{}` is not a non-negative integer", &rec[1])))?;
             let p = DVec2::new(num(2, "x_m")?, num(3, "y_m")?);
             if t < 0.0 {
                 return Err(invalid(file, line, "t_s is negative"));
@@ -188,48 +153,25 @@ impl TrajectorySet {
             if w[0].0 == w[1].0 {
                 let dt = w[1].1 - w[0].1;
                 if dt <= 1e-9 {
-                    return Err(invalid(
-                        file,
-                        w[1].3,
-                        format!("id {} has two rows at t = {}", w[1].0, w[1].1),
-                    ));
+                    return Err(invalid(file, w[1].3, format!("id {} has two rows at t = {}", w[1].0, w[1].1)));
                 }
                 steps.push(dt);
             }
         }
         steps.sort_by(f64::total_cmp);
-        let median_step = steps
-            .get(steps.len() / 2)
-            .copied()
-            .unwrap_or(1.0 / DEVICE_FPS);
+        let median_step = steps.get(steps.len() / 2).copied().unwrap_or(1.0 / DEVICE_FPS);
 
         let mut segments: Vec<TrackSegment> = Vec::new();
         for (k, &(id, t, p, _)) in rows.iter().enumerate() {
-            let continues =
-                k > 0 && rows[k - 1].0 == id && t - rows[k - 1].1 <= GAP_FACTOR * median_step;
+            let continues = k > 0 && rows[k - 1].0 == id && t - rows[k - 1].1 <= GAP_FACTOR * median_step;
             if continues {
-                segments
-                    .last_mut()
-                    .expect("continues implies a segment")
-                    .points
-                    .push(p);
+                segments.last_mut().expect("continues implies a segment").points.push(p);
             } else {
-                segments.push(TrackSegment {
-                    id,
-                    t0: t,
-                    dt: median_step,
-                    points: vec![p],
-                });
+                segments.push(TrackSegment { id, t0: t, dt: median_step, points: vec![p] });
             }
         }
-        let users = (0..segments.len())
-            .filter(|&i| smoothed_path_length(&segments[i]) >= MIN_USER_PATH_M)
-            .collect();
-        Ok(TrajectorySet {
-            name: name.to_string(),
-            segments,
-            users,
-        })
+        let users = (0..segments.len()).filter(|&i| smoothed_path_length(&segments[i]) >= MIN_USER_PATH_M).collect();
+        Ok(TrajectorySet { name: name.to_string(), segments, users })
     }
 
     /// Builds the episode in which `segments[self.users[k]]` is the wearer.
@@ -249,23 +191,12 @@ impl TrajectorySet {
                 .filter(|(i, s)| *i != ui && s.id != user.id && s.covers(*t))
                 .map(|(_, s)| {
                     let (p, v) = s.sample(*t);
-                    EgoObject {
-                        id: s.id,
-                        p: ego.point(p),
-                        v: ego.velocity(p, v),
-                        is_static: false,
-                    }
+                    EgoObject { id: s.id, p: ego.point(p), v: ego.velocity(p, v), is_static: false }
                 })
                 .collect();
-            frames.push(EgoFrame {
-                t_s: t - user.t0,
-                objects,
-            });
+            frames.push(EgoFrame { t_s: t - user.t0, objects });
         }
-        let suffix = self.segments[..ui]
-            .iter()
-            .filter(|s| s.id == user.id)
-            .count();
+        let suffix = self.segments[..ui].iter().filter(|s| s.id == user.id).count();
         let name = if suffix == 0 {
             format!("{}/user{}", self.name, user.id)
         } else {
@@ -304,26 +235,19 @@ fn smoothed_path_length(seg: &TrackSegment) -> f64 {
     }
     let n = ((seg.t_end() - seg.t0) * DEVICE_FPS).floor() as usize + 1;
     let times: Vec<f64> = (0..n).map(|f| seg.t0 + f as f64 / DEVICE_FPS).collect();
-    smoothed_velocities(seg, &times)
-        .iter()
-        .map(|v| v.length() / DEVICE_FPS)
-        .sum()
+    smoothed_velocities(seg, &times).iter().map(|v| v.length() / DEVICE_FPS).sum()
 }
 
 fn user_poses(seg: &TrackSegment, times: &[f64]) -> Vec<PathSample> {
     let smooth = smoothed_velocities(seg, times);
-    let first = smooth
-        .iter()
-        .find(|v| v.length() >= HEADING_MIN_SPEED)
-        .map_or(0.0, |v| v.y.atan2(v.x));
+    let first = smooth.iter().find(|v| v.length() >= HEADING_MIN_SPEED).map_or(0.0, |v| v.y.atan2(v.x));
     let mut heading = Vec::with_capacity(times.len());
     let mut h = first;
     for v in &smooth {
         if v.length() >= HEADING_MIN_SPEED {
             let raw = v.y.atan2(v.x);
             // Unwrap so that differences are small.
-            let d = (raw - h + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI;
+            let d = (raw - h + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
             h += d;
         }
         heading.push(h);
@@ -338,12 +262,7 @@ fn user_poses(seg: &TrackSegment, times: &[f64]) -> Vec<PathSample> {
                 let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
                 (heading[b] - heading[a]) / (times[b] - times[a])
             };
-            PathSample {
-                p,
-                v,
-                heading: heading[i],
-                yaw_rate,
-            }
+            PathSample { p, v, heading: heading[i], yaw_rate }
         })
         .collect()
 }
@@ -377,12 +296,7 @@ mod tests {
             id: 1,
             t0: 0.0,
             dt: 0.4,
-            points: vec![
-                DVec2::ZERO,
-                DVec2::new(1.0, 0.5),
-                DVec2::new(1.5, 2.0),
-                DVec2::new(3.0, 2.0),
-            ],
+            points: vec![DVec2::ZERO, DVec2::new(1.0, 0.5), DVec2::new(1.5, 2.0), DVec2::new(3.0, 2.0)],
         };
         for (i, p) in seg.points.iter().enumerate() {
             assert!((seg.sample(i as f64 * 0.4).0 - *p).length() < 1e-12);
@@ -401,25 +315,15 @@ mod tests {
 
     #[test]
     fn bad_rows_name_the_line() {
-        let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,NaN,0\n")
-            .unwrap_err()
-            .to_string();
+        let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,NaN,0\n").unwrap_err().to_string();
         assert!(e.starts_with("b.csv:3:") && e.contains("x_m"), "{e}");
-        let e = TrajectorySet::parse("b.csv", "b", "t,id,x,y\n0,1,0,0\n")
-            .unwrap_err()
-            .to_string();
+        let e = TrajectorySet::parse("b.csv", "b", "t,id,x,y\n0,1,0,0\n").unwrap_err().to_string();
         assert!(e.starts_with("b.csv:1:") && e.contains("header"), "{e}");
-        let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0.4,x,1,0\n")
-            .unwrap_err()
-            .to_string();
+        let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0.4,x,1,0\n").unwrap_err().to_string();
         assert!(e.starts_with("b.csv:3:") && e.contains("id"), "{e}");
-        let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,1\n")
-            .unwrap_err()
-            .to_string();
+        let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,1\n").unwrap_err().to_string();
         assert!(e.starts_with("b.csv:3:"), "{e}");
-        let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0,1,1,0\n")
-            .unwrap_err()
-            .to_string();
+        let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0,1,1,0\n").unwrap_err().to_string();
         assert!(e.contains("two rows"), "{e}");
     }
 }

@@ -29,13 +29,7 @@ pub struct AssignScratch {
 ///
 /// Non-finite costs are treated as [`FORBIDDEN`]; callers that gate should
 /// drop returned pairs whose cost is `FORBIDDEN` or above their gate.
-pub fn solve(
-    cost: &[f64],
-    rows: usize,
-    cols: usize,
-    scratch: &mut AssignScratch,
-    row_to_col: &mut Vec<Option<usize>>,
-) {
+pub fn solve(cost: &[f64], rows: usize, cols: usize, scratch: &mut AssignScratch, row_to_col: &mut Vec<Option<usize>>) {
     debug_assert_eq!(cost.len(), rows * cols);
     row_to_col.clear();
     row_to_col.resize(rows, None);
@@ -43,13 +37,7 @@ pub fn solve(
         return;
     }
     if rows <= cols {
-        solve_wide(
-            |r, c| cost[r * cols + c],
-            rows,
-            cols,
-            scratch,
-            |r, c| row_to_col[r] = Some(c),
-        );
+        solve_wide(|r, c| cost[r * cols + c], rows, cols, scratch, |r, c| row_to_col[r] = Some(c));
     } else {
         // Solve the transpose so that the row side is the smaller one.
         let mut t = std::mem::take(&mut scratch.transposed);
@@ -60,23 +48,13 @@ pub fn solve(
                 t[c * rows + r] = cost[r * cols + c];
             }
         }
-        solve_wide(
-            |r, c| t[r * rows + c],
-            cols,
-            rows,
-            scratch,
-            |c, r| row_to_col[r] = Some(c),
-        );
+        solve_wide(|r, c| t[r * rows + c], cols, rows, scratch, |c, r| row_to_col[r] = Some(c));
         scratch.transposed = t;
     }
 }
 
 fn sanitize(c: f64) -> f64 {
-    if c.is_finite() {
-        c.min(FORBIDDEN)
-    } else {
-        FORBIDDEN
-    }
+    if c.is_finite() { c.min(FORBIDDEN) } else { FORBIDDEN }
 }
 
 /// e-maxx formulation, 1-based internally; requires n ≤ m.
@@ -192,15 +170,9 @@ mod tests {
         for _ in 0..300 {
             let rows = rng.random_range(1..=6);
             let cols = rng.random_range(1..=6);
-            let cost: Vec<f64> = (0..rows * cols)
-                .map(|_| rng.random_range(0.0..10.0))
-                .collect();
+            let cost: Vec<f64> = (0..rows * cols).map(|_| rng.random_range(0.0..10.0)).collect();
             solve(&cost, rows, cols, &mut scratch, &mut out);
-            let total: f64 = out
-                .iter()
-                .enumerate()
-                .filter_map(|(r, c)| c.map(|c| cost[r * cols + c]))
-                .sum();
+            let total: f64 = out.iter().enumerate().filter_map(|(r, c)| c.map(|c| cost[r * cols + c])).sum();
             let assigned = out.iter().filter(|c| c.is_some()).count();
             assert_eq!(assigned, rows.min(cols));
             let mut seen = vec![false; cols];
@@ -208,10 +180,7 @@ mod tests {
                 assert!(!seen[*c], "column assigned twice");
                 seen[*c] = true;
             }
-            assert!(
-                (total - brute(&cost, rows, cols)).abs() < 1e-9,
-                "{rows}x{cols}"
-            );
+            assert!((total - brute(&cost, rows, cols)).abs() < 1e-9, "{rows}x{cols}");
         }
     }
 

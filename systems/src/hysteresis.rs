@@ -14,11 +14,7 @@ pub fn step(counter: &mut HysteresisCounter, raw: bool, counts: HysteresisCounts
         counter.run = 0;
     } else {
         counter.run += 1;
-        let needed = if counter.on {
-            counts.off_frames
-        } else {
-            counts.on_frames
-        };
+        let needed = if counter.on { counts.off_frames } else { counts.on_frames };
         if counter.run >= needed.max(1) {
             counter.on = raw;
             counter.run = 0;
@@ -27,10 +23,7 @@ pub fn step(counter: &mut HysteresisCounter, raw: bool, counts: HysteresisCounts
     counter.on
 }
 
-pub fn apply_hysteresis(
-    params: Res<HysteresisParams>,
-    mut tracks: Query<(TrackAssessments, &mut Warning)>,
-) {
+pub fn apply_hysteresis(params: Res<HysteresisParams>, mut tracks: Query<(TrackAssessments, &mut Warning)>) {
     for (a, mut w) in &mut tracks {
         for m in Method::ALL {
             let raw = a.get(m).warn;
@@ -46,19 +39,8 @@ mod tests {
 
     fn run(raw: &[u8], on: u32, off: u32) -> String {
         let mut c = HysteresisCounter::default();
-        let counts = HysteresisCounts {
-            on_frames: on,
-            off_frames: off,
-        };
-        raw.iter()
-            .map(|&r| {
-                if step(&mut c, r == b'1', counts) {
-                    '1'
-                } else {
-                    '0'
-                }
-            })
-            .collect()
+        let counts = HysteresisCounts { on_frames: on, off_frames: off };
+        raw.iter().map(|&r| if step(&mut c, r == b'1', counts) { '1' } else { '0' }).collect()
     }
 
     #[test]

@@ -16,8 +16,8 @@ pub mod warn;
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    DistanceParams, FilteredVariant, FrameClock, GroundTruthFrame, HysteresisParams, MetricParams,
-    MostRelevant, RiskParams, StreamEnd, TtcParams, WarningScores,
+    DistanceParams, FilteredVariant, FrameClock, GroundTruthFrame, HysteresisParams, MetricParams, MostRelevant,
+    RiskParams, StreamEnd, TtcParams, WarningScores,
 };
 
 /// The stages of one frame, in data-flow order (ARCHITECTURE.md).
@@ -90,18 +90,10 @@ impl Plugin for CorePlugin {
         // Stages run in data-flow order, with a timing boundary between every two.
         let n = PedriskSet::ORDER.len();
         for (i, stage) in PedriskSet::ORDER.into_iter().enumerate() {
-            app.configure_sets(
-                Update,
-                stage
-                    .after(timing::StageBoundary(i))
-                    .before(timing::StageBoundary(i + 1)),
-            );
+            app.configure_sets(Update, stage.after(timing::StageBoundary(i)).before(timing::StageBoundary(i + 1)));
         }
         for i in 0..=n {
-            app.add_systems(
-                Update,
-                timing::boundary_system(i).in_set(timing::StageBoundary(i)),
-            );
+            app.add_systems(Update, timing::boundary_system(i).in_set(timing::StageBoundary(i)));
         }
         app.init_resource::<timing::StageTiming>();
         app.init_resource::<FrameClock>()
@@ -120,18 +112,11 @@ impl Plugin for CorePlugin {
             .init_resource::<metrics::MetricsScratch>();
         app.add_systems(
             Update,
-            (
-                assess::assess_distance,
-                assess::assess_ttc,
-                assess::assess_risk,
-            )
-                .in_set(PedriskSet::Assess),
+            (assess::assess_distance, assess::assess_ttc, assess::assess_risk).in_set(PedriskSet::Assess),
         );
         app.add_systems(
             Update,
-            (hysteresis::apply_hysteresis, warn::select_most_relevant)
-                .chain()
-                .in_set(PedriskSet::Warn),
+            (hysteresis::apply_hysteresis, warn::select_most_relevant).chain().in_set(PedriskSet::Warn),
         );
         app.add_systems(Update, metrics::score_warnings.in_set(PedriskSet::Score));
     }

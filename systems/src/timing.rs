@@ -19,21 +19,13 @@ pub struct StageTiming {
 
 impl Default for StageTiming {
     fn default() -> Self {
-        Self {
-            enabled: false,
-            total: [Duration::ZERO; PedriskSet::ORDER.len()],
-            frames: 0,
-            last: None,
-        }
+        Self { enabled: false, total: [Duration::ZERO; PedriskSet::ORDER.len()], frames: 0, last: None }
     }
 }
 
 impl StageTiming {
     pub fn enabled() -> Self {
-        Self {
-            enabled: true,
-            ..Self::default()
-        }
+        Self { enabled: true, ..Self::default() }
     }
 
     /// Called at the boundary before stage `i` (i = ORDER.len() after the last).
@@ -58,16 +50,7 @@ impl StageTiming {
         PedriskSet::ORDER
             .iter()
             .zip(self.total.iter())
-            .map(|(s, d)| {
-                (
-                    s.name(),
-                    if self.frames == 0 {
-                        0.0
-                    } else {
-                        d.as_secs_f64() * 1e6 / self.frames as f64
-                    },
-                )
-            })
+            .map(|(s, d)| (s.name(), if self.frames == 0 { 0.0 } else { d.as_secs_f64() * 1e6 / self.frames as f64 }))
             .collect()
     }
 }

@@ -4,10 +4,7 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 
 pub fn pedrisk(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pedrisk"))
-        .args(args)
-        .output()
-        .expect("the pedrisk binary runs")
+    Command::new(env!("CARGO_BIN_EXE_pedrisk")).args(args).output().expect("the pedrisk binary runs")
 }
 
 /// The shared real data, or None (with a printed notice) when it is absent
@@ -18,15 +15,9 @@ pub fn shared_data() -> Option<PathBuf> {
         return Some(dir);
     }
     if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!(
-            "CI=true but the shared data is not at {} (set PEDRISK_DATA)",
-            dir.display()
-        );
+        panic!("CI=true but the shared data is not at {} (set PEDRISK_DATA)", dir.display());
     }
-    eprintln!(
-        "notice: skipping, no shared data at {} (set PEDRISK_DATA)",
-        dir.display()
-    );
+    eprintln!("notice: skipping, no shared data at {} (set PEDRISK_DATA)", dir.display());
     None
 }
 

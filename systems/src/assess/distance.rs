@@ -7,10 +7,7 @@ pub fn assess(params: &DistanceParams, state: &ObjectState) -> Assessment {
     let d = state.p.length();
     let bearing = state.p.y.atan2(state.p.x).abs();
     let half_fov = params.fov_deg.to_radians() * 0.5;
-    Assessment {
-        warn: d <= params.threshold_m && bearing <= half_fov,
-        value: d,
-    }
+    Assessment { warn: d <= params.threshold_m && bearing <= half_fov, value: d }
 }
 
 #[cfg(test)]
@@ -19,10 +16,7 @@ mod tests {
 
     #[test]
     fn threshold_and_field_of_view() {
-        let p = DistanceParams {
-            threshold_m: 2.0,
-            fov_deg: 170.0,
-        };
+        let p = DistanceParams { threshold_m: 2.0, fov_deg: 170.0 };
         assert!(assess(&p, &ObjectState::new(1.9, 0.0, 0.0, 0.0)).warn);
         assert!(!assess(&p, &ObjectState::new(2.1, 0.0, 0.0, 0.0)).warn);
         // 80° to the left is inside ±85°, 90° is not, behind is not.

@@ -7,16 +7,12 @@ pub mod ttc;
 
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    Assessment, DistanceAssessment, DistanceParams, ObjectState, RiskAssessment, RiskParams,
-    TtcAssessment, TtcParams,
+    Assessment, DistanceAssessment, DistanceParams, ObjectState, RiskAssessment, RiskParams, TtcAssessment, TtcParams,
 };
 
 pub use risk::RiskScratch;
 
-pub fn assess_distance(
-    params: Res<DistanceParams>,
-    mut tracks: Query<(&ObjectState, &mut DistanceAssessment)>,
-) {
+pub fn assess_distance(params: Res<DistanceParams>, mut tracks: Query<(&ObjectState, &mut DistanceAssessment)>) {
     for (state, mut out) in &mut tracks {
         out.0 = distance::assess(&params, state);
     }
@@ -41,10 +37,7 @@ pub fn assess_risk(
     scratch.states.extend(tracks.iter().map(|(s, _)| *s));
     risk::assess_all(&params, scratch);
     for ((_, mut out), &r) in tracks.iter_mut().zip(scratch.risks.iter()) {
-        out.0 = Assessment {
-            warn: r >= params.threshold,
-            value: r,
-        };
+        out.0 = Assessment { warn: r >= params.threshold, value: r };
     }
 }
 

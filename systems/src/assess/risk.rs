@@ -101,9 +101,7 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         let s = k as f64 * ds;
         let (_, _, user) = sigmas(params, 0.0, s);
         scratch.step_s.push(s);
-        scratch
-            .step_base
-            .push(params.sigma0_m + params.growth_base_mps * s);
+        scratch.step_base.push(params.sigma0_m + params.growth_base_mps * s);
         scratch.step_user2.push(user * user);
     }
     let cap = params.sigma_max_m;
@@ -118,11 +116,7 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         let p_lat = st.p.dot(e_lon.perp());
         let (g_lon, g_lat) = (params.growth_lon * speed, params.growth_lat * speed);
         let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
-        let steps = scratch
-            .step_s
-            .iter()
-            .zip(&scratch.step_base)
-            .zip(&scratch.step_user2);
+        let steps = scratch.step_s.iter().zip(&scratch.step_base).zip(&scratch.step_user2);
         for (out, ((&s, &base), &u2)) in row.iter_mut().zip(steps) {
             let lon = (base + g_lon * s).min(cap);
             let lat = (base + g_lat * s).min(cap);
@@ -134,11 +128,7 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
             // Far objects are most of a busy frame: skipping their `exp` is
             // worth more than a branch-free loop (measured: 17.5 µs against
             // 20.9 µs for 50 × 30, and 29 µs with a polynomial exp).
-            *out = if exponent > NEGLIGIBLE_EXPONENT {
-                exponent.exp() * inv_ab.sqrt() * norm
-            } else {
-                0.0
-            };
+            *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_ab.sqrt() * norm } else { 0.0 };
         }
         for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
             *tot += r;
@@ -152,11 +142,7 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         let leave = 1.0 - (-lambda * ds).exp();
         // Share of the survivors that end in a collision during this step,
         // per unit of collision rate.
-        let weight = if lambda > 0.0 {
-            survival * leave / lambda
-        } else {
-            survival * ds
-        };
+        let weight = if lambda > 0.0 { survival * leave / lambda } else { survival * ds };
         if scratch.total_rate[k] > 0.0 {
             for i in 0..n {
                 scratch.risks[i] += weight * scratch.rate[i * k_steps + k];
@@ -171,10 +157,7 @@ mod tests {
     use super::*;
 
     fn risks(params: &RiskParams, states: &[ObjectState]) -> Vec<f64> {
-        let mut s = RiskScratch {
-            states: states.to_vec(),
-            ..Default::default()
-        };
+        let mut s = RiskScratch { states: states.to_vec(), ..Default::default() };
         assess_all(params, &mut s);
         s.risks
     }
@@ -210,10 +193,7 @@ mod tests {
             let (_, _, user) = sigmas(&params, v.length(), s);
             let su = [[user * user, 0.0], [0.0, user * user]];
             let mu_i = p + v * s;
-            let sum = [
-                [si[0][0] + su[0][0], si[0][1]],
-                [si[1][0], si[1][1] + su[1][1]],
-            ];
+            let sum = [[si[0][0] + su[0][0], si[0][1]], [si[1][0], si[1][1] + su[1][1]]];
             let closed = gaussian_overlap(mu_i, sum);
             let numeric = overlap_numeric(DVec2::ZERO, su, mu_i, si);
             let rel = ((closed - numeric) / numeric).abs();
@@ -223,29 +203,17 @@ mod tests {
 
     #[test]
     fn fast_path_equals_general_overlap() {
-        let params = RiskParams {
-            escape_rate_hz: 0.0,
-            ..RiskParams::default()
-        };
+        let params = RiskParams { escape_rate_hz: 0.0, ..RiskParams::default() };
         let st = ObjectState::new(1.5, 0.4, -1.0, 0.3);
-        let mut s = RiskScratch {
-            states: vec![st],
-            ..Default::default()
-        };
+        let mut s = RiskScratch { states: vec![st], ..Default::default() };
         assess_all(&params, &mut s);
         for k in 0..params.steps() {
             let t = k as f64 * params.interval_s;
             let si = object_covariance(&params, st.v, t);
             let (_, _, u) = sigmas(&params, st.v.length(), t);
-            let p = gaussian_overlap(
-                st.p + st.v * t,
-                [[si[0][0] + u * u, si[0][1]], [si[1][0], si[1][1] + u * u]],
-            );
+            let p = gaussian_overlap(st.p + st.v * t, [[si[0][0] + u * u, si[0][1]], [si[1][0], si[1][1] + u * u]]);
             let fast = s.rate[k] * params.event_duration_s;
-            assert!(
-                (p - fast).abs() <= 1e-12 * p.max(1e-300),
-                "step {k}: {p} vs {fast}"
-            );
+            assert!((p - fast).abs() <= 1e-12 * p.max(1e-300), "step {k}: {p} vs {fast}");
         }
     }
 
@@ -291,9 +259,6 @@ mod tests {
     fn empty_and_far() {
         let params = RiskParams::default();
         assert!(risks(&params, &[]).is_empty());
-        assert_eq!(
-            risks(&params, &[ObjectState::new(100.0, 0.0, 0.0, 0.0)])[0],
-            0.0
-        );
+        assert_eq!(risks(&params, &[ObjectState::new(100.0, 0.0, 0.0, 0.0)])[0], 0.0);
     }
 }

@@ -10,20 +10,13 @@ pub const STATIC_SPEED_SQ: f64 = 1e-6;
 /// (t*, d*): time to and distance at closest encounter.
 pub fn closest_encounter(p: DVec2, v: DVec2) -> (f64, f64) {
     let vv = v.length_squared();
-    let t = if vv < STATIC_SPEED_SQ {
-        0.0
-    } else {
-        (-(p.dot(v)) / vv).max(0.0)
-    };
+    let t = if vv < STATIC_SPEED_SQ { 0.0 } else { (-(p.dot(v)) / vv).max(0.0) };
     (t, (p + v * t).length())
 }
 
 pub fn assess(params: &TtcParams, state: &ObjectState) -> Assessment {
     let (t, d) = closest_encounter(state.p, state.v);
-    Assessment {
-        warn: d <= params.distance_threshold_m && t <= params.time_threshold_s,
-        value: t,
-    }
+    Assessment { warn: d <= params.distance_threshold_m && t <= params.time_threshold_s, value: t }
 }
 
 #[cfg(test)]
@@ -59,10 +52,7 @@ mod tests {
 
     #[test]
     fn both_thresholds_must_hold() {
-        let p = TtcParams {
-            distance_threshold_m: 1.0,
-            time_threshold_s: 3.0,
-        };
+        let p = TtcParams { distance_threshold_m: 1.0, time_threshold_s: 3.0 };
         assert!(assess(&p, &ObjectState::new(4.0, 0.0, -2.0, 0.0)).warn); // t* = 2
         assert!(!assess(&p, &ObjectState::new(8.0, 0.0, -2.0, 0.0)).warn); // t* = 4
         assert!(!assess(&p, &ObjectState::new(4.0, 1.5, -2.0, 0.0)).warn); // d* = 1.5

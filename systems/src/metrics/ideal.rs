@@ -24,12 +24,7 @@ pub fn ideal_warning(distance: &[Option<f64>], fps: f64, params: &MetricParams) 
         if !entry {
             continue;
         }
-        for (f, wf) in w
-            .iter_mut()
-            .enumerate()
-            .take(e)
-            .skip(e.saturating_sub(lead))
-        {
+        for (f, wf) in w.iter_mut().enumerate().take(e).skip(e.saturating_sub(lead)) {
             if distance[f].is_some() {
                 *wf = true;
             }
@@ -53,9 +48,7 @@ mod tests {
     const FPS: f64 = 15.0;
 
     fn straight(x0: f64, vx: f64, y: f64, frames: usize) -> Vec<Option<f64>> {
-        (0..frames)
-            .map(|f| Some((x0 + vx * f as f64 / FPS).hypot(y)))
-            .collect()
+        (0..frames).map(|f| Some((x0 + vx * f as f64 / FPS).hypot(y))).collect()
     }
 
     #[test]
@@ -66,11 +59,7 @@ mod tests {
         let first = w.iter().position(|&x| x).unwrap();
         let last = w.iter().rposition(|&x| x).unwrap();
         let x = |f: usize| 6.0 - f as f64 / FPS;
-        assert!(
-            (x(first) - 4.0).abs() < 1e-9,
-            "first warned at {}",
-            x(first)
-        );
+        assert!((x(first) - 4.0).abs() < 1e-9, "first warned at {}", x(first));
         assert!((x(last) + 2.0).abs() < 1e-9, "last warned at {}", x(last));
         assert!(w[first..=last].iter().all(|&x| x));
         assert!(x(last + 1) < -2.0);
@@ -79,11 +68,7 @@ mod tests {
     #[test]
     fn pass_at_1_5m_is_never_warned() {
         let d = straight(8.0, -1.2, 1.5, 200);
-        assert!(
-            !ideal_warning(&d, FPS, &MetricParams::default())
-                .iter()
-                .any(|&x| x)
-        );
+        assert!(!ideal_warning(&d, FPS, &MetricParams::default()).iter().any(|&x| x));
     }
 
     #[test]

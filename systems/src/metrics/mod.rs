@@ -4,9 +4,7 @@ pub mod ideal;
 pub mod score;
 
 use bevy_ecs::prelude::*;
-use pedrisk_components::{
-    FilteredVariant, GroundTruthFrame, MetricParams, ObjectState, Warning, WarningScores,
-};
+use pedrisk_components::{FilteredVariant, GroundTruthFrame, MetricParams, ObjectState, Warning, WarningScores};
 
 pub use ideal::ideal_warning;
 pub use score::{ScoreScratch, TrackSample, attribute, score_frame};
@@ -33,19 +31,10 @@ pub fn score_warnings(
     }
     let scratch = &mut *scratch;
     scratch.samples.clear();
-    scratch
-        .samples
-        .extend(tracks.iter().map(|(st, w)| TrackSample {
-            p: st.p,
-            raw: w.raw,
-            filtered: [w.hysteresis[0].on, w.hysteresis[1].on, w.hysteresis[2].on],
-        }));
-    score_frame(
-        &truth.objects,
-        &scratch.samples,
-        params.match_gate_m,
-        variant.0,
-        &mut scratch.score,
-        &mut scores,
-    );
+    scratch.samples.extend(tracks.iter().map(|(st, w)| TrackSample {
+        p: st.p,
+        raw: w.raw,
+        filtered: [w.hysteresis[0].on, w.hysteresis[1].on, w.hysteresis[2].on],
+    }));
+    score_frame(&truth.objects, &scratch.samples, params.match_gate_m, variant.0, &mut scratch.score, &mut scores);
 }

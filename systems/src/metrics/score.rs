@@ -73,19 +73,11 @@ pub fn score_frame(
         });
         for m in Method::ALL {
             let i = m.index();
-            scores
-                .get_mut(m, Variant::Plain)
-                .add(o.ideal, t.is_some_and(|t| t.raw[i]));
-            scores
-                .get_mut(m, filtered_variant)
-                .add(o.ideal, t.is_some_and(|t| t.filtered[i]));
+            scores.get_mut(m, Variant::Plain).add(o.ideal, t.is_some_and(|t| t.raw[i]));
+            scores.get_mut(m, filtered_variant).add(o.ideal, t.is_some_and(|t| t.filtered[i]));
         }
     }
-    for (t, _) in tracks
-        .iter()
-        .zip(s.track_matched.iter())
-        .filter(|(_, matched)| !**matched)
-    {
+    for (t, _) in tracks.iter().zip(s.track_matched.iter()).filter(|(_, matched)| !**matched) {
         for m in Method::ALL {
             let i = m.index();
             add_fp(scores.get_mut(m, Variant::Plain), t.raw[i]);
@@ -104,31 +96,17 @@ mod tests {
     use super::*;
 
     fn truth(id: u32, x: f64, ideal: bool) -> TruthObject {
-        TruthObject {
-            id,
-            p: DVec2::new(x, 0.0),
-            ideal,
-        }
+        TruthObject { id, p: DVec2::new(x, 0.0), ideal }
     }
 
     fn track(x: f64, warn: bool) -> TrackSample {
-        TrackSample {
-            p: DVec2::new(x, 0.0),
-            raw: [warn; 3],
-            filtered: [warn; 3],
-        }
+        TrackSample { p: DVec2::new(x, 0.0), raw: [warn; 3], filtered: [warn; 3] }
     }
 
     #[test]
     fn iou_arithmetic() {
         let mut c = Confusion::default();
-        for (i, w) in [
-            (true, true),
-            (true, true),
-            (true, false),
-            (false, true),
-            (false, false),
-        ] {
+        for (i, w) in [(true, true), (true, true), (true, false), (false, true), (false, false)] {
             c.add(i, w);
         }
         assert_eq!((c.tp, c.fp, c.fn_), (2, 1, 1));
@@ -149,10 +127,7 @@ mod tests {
         let c = scores.get(Method::Risk, Variant::Plain);
         assert_eq!((c.tp, c.fp, c.fn_), (1, 1, 1));
         assert_eq!(scores.get(Method::Ttc, Variant::Hysteresis), c);
-        assert_eq!(
-            scores.get(Method::Ttc, Variant::Jpdaf),
-            Confusion::default()
-        );
+        assert_eq!(scores.get(Method::Ttc, Variant::Jpdaf), Confusion::default());
         assert_eq!(scores.frames, 1);
     }
 

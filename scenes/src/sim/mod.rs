@@ -1,0 +1,371 @@
+//! The sensor simulator: the vest's three depth cameras and IMU rendered
+//! from a scene, with ground-truth instance masks, standing in for the
+//! paper's Webots dataset.
+//!
+//! Shapes: a person is a vertical cylinder (radius 0.75 × footprint) up to
+//! their shoulders with a sphere for the head; a cyclist a box along their
+//! heading with a rider; a cart a box along its heading; poles cylinders;
+//! walls 2 cm thick boxes centred on their segment; boxes as given (raised
+//! by `elevation_m` for signs and branches); holes pits in the ground.
+
+pub mod body;
+pub mod render;
+pub mod rig;
+pub mod world;
+
+use glam::{Affine3A, DVec2, Mat3A, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::episode::Episode;
+use crate::scene::{ObjectKind, ObstacleShape, Scene};
+use body::{Body, GaitParams, ImuGenerator, ImuParams, ImuSample, Pose};
+use render::{DepthNoise, RenderScratch, View, World};
+use rig::{RigConfig, ego_from_camera};
+use world::{Ground, LABEL_FIRST_INSTANCE, Material, Pit, Primitive, Shape};
+
+/// What a label in the instance masks stands for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InstanceClass {
+    Object,
+    Obstacle,
+    Hole,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Instance {
+    pub label: u16,
+    pub scene_id: u32,
+    pub class: InstanceClass,
+}
+
+/// The `[sim]` section of `pedrisk.toml`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    pub rig: RigConfig,
+    pub depth: DepthNoise,
+    pub gait: GaitParams,
+    pub imu: ImuParams,
+}
+
+impl SimConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        self.rig.validate()?;
+        let d = &self.depth;
+        let unit = |v: f32| v.is_finite() && (0.0..=1.0).contains(&v);
+        if !(d.subpixel.is_finite() && d.subpixel >= 0.0 && d.subpixel <= 2.0) {
+            return Err(format!("sim.depth.subpixel must be in [0, 2], got {}", d.subpixel));
+        }
+        if !(d.baseline_m.is_finite() && d.baseline_m > 0.001 && d.baseline_m < 1.0) {
+            return Err(format!("sim.depth.baseline_m must be in (0.001, 1) m, got {}", d.baseline_m));
+        }
+        if !unit(d.dropout) || !unit(d.flying_pixel) || !(d.edge_ratio.is_finite() && d.edge_ratio >= 0.0) {
+            return Err("sim.depth.dropout and flying_pixel must be in [0, 1], edge_ratio ≥ 0".into());
+        }
+        let g = &self.gait;
+        let gait_ok = [g.step_hz, g.bob_m, g.sway_m, g.yaw_deg, g.pitch_deg, g.roll_deg, g.pivot_m]
+            .iter()
+            .all(|v| v.is_finite() && *v >= 0.0 && *v < 100.0)
+            && g.full_speed_mps.is_finite()
+            && g.full_speed_mps > 0.0;
+        if !gait_ok {
+            return Err("sim.gait values must be finite and non-negative (full_speed_mps > 0)".into());
+        }
+        let i = &self.imu;
+        let imu_ok = i.rate_hz.is_finite()
+            && (10.0..=2000.0).contains(&i.rate_hz)
+            && [i.gyro_sigma, i.gyro_bias_walk, i.accel_sigma, i.accel_bias_walk]
+                .iter()
+                .all(|v| v.is_finite() && *v >= 0.0);
+        if !imu_ok {
+            return Err("sim.imu.rate_hz must be in [10, 2000] and the noise terms finite and ≥ 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// One rendered frame.
+#[derive(Clone, Debug, Default)]
+pub struct SimFrame {
+    pub index: usize,
+    pub t_s: f64,
+    /// Per camera, row-major u16 depth in mm (0 = invalid).
+    pub depth: Vec<Vec<u16>>,
+    /// Per camera, instance labels (see [`world`] and [`Simulator::instances`]).
+    pub labels: Vec<Vec<u16>>,
+    /// IMU samples since the previous frame, t in [prev frame, this frame).
+    pub imu: Vec<ImuSample>,
+    pub world_from_ego: Option<Pose>,
+    pub world_from_vest: Option<Pose>,
+}
+
+pub struct Simulator {
+    pub scene: Scene,
+    pub config: SimConfig,
+    pub episode: Episode,
+    pub instances: Vec<Instance>,
+    body: Body,
+    ego_from_camera: Vec<Affine3A>,
+    imu_camera: usize,
+    imu: ImuGenerator,
+    seed: u64,
+    world: World,
+    scratch: Vec<RenderScratch>,
+}
+
+fn default_material(kind: ObjectKind, id: u32) -> Material {
+    match kind {
+        ObjectKind::Person if id.is_multiple_of(3) => Material::DarkFabric,
+        ObjectKind::Person => Material::Fabric,
+        ObjectKind::Cyclist | ObjectKind::Cart => Material::Metal,
+    }
+}
+
+fn yawed_box(center: DVec2, half: DVec2, yaw: f64, z0: f64, z1: f64) -> Shape {
+    Shape::Box {
+        center: center.as_vec2(),
+        half: half.as_vec2(),
+        cos: yaw.cos() as f32,
+        sin: yaw.sin() as f32,
+        z0: z0 as f32,
+        z1: z1 as f32,
+    }
+}
+
+impl Simulator {
+    pub fn new(scene: Scene, config: SimConfig, seed: u64) -> Result<Simulator, String> {
+        config.validate()?;
+        let n_inst = scene.objects.len() + scene.obstacles.len();
+        if n_inst + LABEL_FIRST_INSTANCE as usize > u16::MAX as usize {
+            return Err(format!("scene {} has too many objects for 16-bit masks", scene.name));
+        }
+        let mut instances = Vec::with_capacity(n_inst);
+        for o in &scene.objects {
+            instances.push((o.id, InstanceClass::Object));
+        }
+        for o in &scene.obstacles {
+            let class = if matches!(o.shape, ObstacleShape::Hole { .. }) {
+                InstanceClass::Hole
+            } else {
+                InstanceClass::Obstacle
+            };
+            instances.push((o.id, class));
+        }
+        let instances: Vec<Instance> = instances
+            .into_iter()
+            .enumerate()
+            .map(|(i, (scene_id, class))| Instance { label: LABEL_FIRST_INSTANCE + i as u16, scene_id, class })
+            .collect();
+        let slope_dir = scene.ground.slope_dir_deg.to_radians();
+        let slope = DVec2::new(slope_dir.cos(), slope_dir.sin()) * scene.ground.slope_deg.to_radians().tan();
+        let body = Body { path: scene.user.path.clone(), gait: config.gait, slope };
+        let ego_from_camera: Vec<Affine3A> = config.rig.cameras.iter().map(ego_from_camera).collect();
+        let imu_camera = config.rig.cameras.iter().position(|c| c.imu).expect("validated: one IMU camera");
+        let episode = Episode::from_scene(&Scene { fps: config.rig.fps as f64, ..scene.clone() });
+        let mut label_material = vec![scene.ground.material; LABEL_FIRST_INSTANCE as usize];
+        for o in &scene.objects {
+            label_material.push(default_material(o.kind, o.id));
+        }
+        for o in &scene.obstacles {
+            label_material.push(o.material.unwrap_or(match o.shape {
+                ObstacleShape::Pole { .. } => Material::Metal,
+                ObstacleShape::Wall { .. } => Material::Concrete,
+                ObstacleShape::Box { .. } => Material::Wood,
+                ObstacleShape::Hole { .. } => scene.ground.material,
+            }));
+        }
+        let world = World {
+            ground: Ground { slope: slope.as_vec2(), material: scene.ground.material, pits: Vec::new() },
+            primitives: Vec::new(),
+            label_material,
+        };
+        let n_cam = config.rig.cameras.len();
+        Ok(Simulator {
+            imu: ImuGenerator::new(config.imu, seed ^ 0x1a2b_3c4d),
+            scene,
+            config,
+            episode,
+            instances,
+            body,
+            ego_from_camera,
+            imu_camera,
+            seed,
+            world,
+            scratch: vec![RenderScratch::default(); n_cam],
+        })
+    }
+
+    pub fn frames(&self) -> usize {
+        self.episode.frames.len()
+    }
+
+    pub fn body(&self) -> &Body {
+        &self.body
+    }
+
+    pub fn ego_from_camera(&self) -> &[Affine3A] {
+        &self.ego_from_camera
+    }
+
+    /// `world_from_camera` of camera `c` at time t (with the gait).
+    pub fn world_from_camera(&self, c: usize, t: f64) -> Affine3A {
+        pose_affine(&self.body.world_from_vest(t)) * self.ego_from_camera[c]
+    }
+
+    /// The IMU (centre camera optical frame) in the vest frame.
+    pub fn vest_from_imu(&self) -> Pose {
+        affine_pose(&self.ego_from_camera[self.imu_camera])
+    }
+
+    /// The IMU frame in the world at t.
+    pub fn world_from_imu(&self, t: f64) -> Pose {
+        self.body.world_from_vest(t).mul(&self.vest_from_imu())
+    }
+
+    /// Rebuilds the primitives of every object and obstacle at time t.
+    pub fn update_world(&mut self, t: f64) {
+        let w = &mut self.world;
+        w.primitives.clear();
+        w.ground.pits.clear();
+        let ground_z = |p: DVec2| self.body.slope.dot(p);
+        for (i, o) in self.scene.objects.iter().enumerate() {
+            let label = LABEL_FIRST_INSTANCE + i as u16;
+            let material = w.label_material[label as usize];
+            if t + 1e-9 < o.mover.appear_s || t > o.mover.vanish_s + 1e-9 {
+                continue;
+            }
+            let s = o.mover.path.sample(t);
+            let z = ground_z(s.p);
+            let h = o.height_m;
+            let mut push = |shape| w.primitives.push(Primitive { shape, label, material });
+            match o.kind {
+                ObjectKind::Person => {
+                    let head = (0.065 * h).clamp(0.06, 0.13);
+                    push(Shape::Cylinder {
+                        center: s.p.as_vec2(),
+                        radius: (0.75 * o.radius_m) as f32,
+                        z0: z as f32,
+                        z1: (z + h - 2.0 * head - 0.05) as f32,
+                    });
+                    push(Shape::Sphere { center: s.p.extend(z + h - head).as_vec3(), radius: head as f32 });
+                }
+                ObjectKind::Cyclist => {
+                    push(yawed_box(s.p, DVec2::new(0.85, 0.25), s.heading, z, z + 1.0));
+                    push(Shape::Cylinder {
+                        center: s.p.as_vec2(),
+                        radius: 0.2,
+                        z0: (z + 1.0) as f32,
+                        z1: (z + h - 0.22) as f32,
+                    });
+                    push(Shape::Sphere { center: s.p.extend(z + h - 0.11).as_vec3(), radius: 0.11 });
+                }
+                ObjectKind::Cart => {
+                    push(yawed_box(
+                        s.p,
+                        DVec2::new(o.radius_m.max(0.5), 0.5 * o.radius_m.max(0.5)),
+                        s.heading,
+                        z,
+                        z + h,
+                    ));
+                }
+            }
+        }
+        let base = self.scene.objects.len();
+        for (i, o) in self.scene.obstacles.iter().enumerate() {
+            let label = LABEL_FIRST_INSTANCE + (base + i) as u16;
+            let material = w.label_material[label as usize];
+            let (e0, e1) = (o.elevation_m, o.elevation_m + o.height_m);
+            let shape = match o.shape {
+                ObstacleShape::Pole { at, radius } => {
+                    let z = ground_z(at);
+                    Shape::Cylinder {
+                        center: at.as_vec2(),
+                        radius: radius as f32,
+                        z0: (z + e0) as f32,
+                        z1: (z + e1) as f32,
+                    }
+                }
+                ObstacleShape::Wall { from, to } => {
+                    let d = to - from;
+                    let c = 0.5 * (from + to);
+                    let z = ground_z(c);
+                    yawed_box(c, DVec2::new(0.5 * d.length(), 0.01), d.y.atan2(d.x), z + e0 - 0.5, z + e1)
+                }
+                ObstacleShape::Box { center, half, yaw } => {
+                    let z = ground_z(center);
+                    yawed_box(center, half, yaw, z + e0, z + e1)
+                }
+                ObstacleShape::Hole { center, half, yaw, depth } => {
+                    w.ground.pits.push(Pit {
+                        center: center.as_vec2(),
+                        half: half.as_vec2(),
+                        cos: yaw.cos() as f32,
+                        sin: yaw.sin() as f32,
+                        depth: depth as f32,
+                        label,
+                    });
+                    continue;
+                }
+            };
+            w.primitives.push(Primitive { shape, label, material });
+        }
+    }
+
+    /// Renders frame `f` into `out` (buffers reused), with the IMU samples
+    /// up to it. Frames must be rendered in order for the IMU stream.
+    pub fn render_frame(&mut self, f: usize, out: &mut SimFrame) {
+        let t = self.episode.frames[f].t_s;
+        self.update_world(t);
+        let n_cam = self.ego_from_camera.len();
+        let k = self.config.rig.intrinsics();
+        let npx = (k.width * k.height) as usize;
+        out.index = f;
+        out.t_s = t;
+        out.depth.resize_with(n_cam, Vec::new);
+        out.labels.resize_with(n_cam, Vec::new);
+        for c in 0..n_cam {
+            let view = View {
+                intrinsics: k,
+                world_from_camera: self.world_from_camera(c, t),
+                min_depth_m: self.config.rig.min_depth_m,
+                max_depth_m: self.config.rig.max_depth_m,
+            };
+            out.labels[c].resize(npx, 0);
+            out.depth[c].resize(npx, 0);
+            render::render_exact(&self.world, &view, &mut self.scratch[c], &mut out.labels[c]);
+            render::apply_profile(
+                &self.config.depth,
+                &view,
+                &self.scratch[c].z,
+                &out.labels[c],
+                &self.world.label_material,
+                self.seed,
+                f as u64,
+                c,
+                &mut out.depth[c],
+            );
+        }
+        out.imu.clear();
+        // IMU samples up to (not including) the next frame's time, so that
+        // every sample is delivered with the latest frame before it.
+        let until = t + 1.0 / self.config.rig.fps as f64;
+        let body = &self.body;
+        let vest_from_imu = self.vest_from_imu();
+        self.imu.samples_until(until, &|t| body.world_from_vest(t).mul(&vest_from_imu), &mut out.imu);
+        out.world_from_ego = Some(self.body.world_from_ego(t));
+        out.world_from_vest = Some(self.body.world_from_vest(t));
+    }
+}
+
+/// A rigid `Affine3A` (f32) as a `Pose` (f64).
+pub fn affine_pose(a: &Affine3A) -> Pose {
+    let m =
+        glam::DMat3::from_cols(a.matrix3.x_axis.as_dvec3(), a.matrix3.y_axis.as_dvec3(), a.matrix3.z_axis.as_dvec3());
+    Pose { rot: glam::DQuat::from_mat3(&m).normalize(), trans: Vec3::from(a.translation).as_dvec3() }
+}
+
+/// A `Pose` (f64) as an `Affine3A` (f32).
+pub fn pose_affine(p: &Pose) -> Affine3A {
+    Affine3A { matrix3: Mat3A::from_quat(p.rot.as_quat()), translation: Vec3::from(p.trans.as_vec3()).into() }
+}
