@@ -369,3 +369,132 @@ pub fn affine_pose(a: &Affine3A) -> Pose {
 pub fn pose_affine(p: &Pose) -> Affine3A {
     Affine3A { matrix3: Mat3A::from_quat(p.rot.as_quat()), translation: Vec3::from(p.trans.as_vec3()).into() }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall_scene(distance: f64) -> Scene {
+        let text = format!(
+            r#"
+name = "wall"
+intent = "a wall straight ahead"
+duration_s = 1
+[user]
+start = [0, 0]
+heading_deg = 0
+path = [{{ pause_s = 1 }}]
+[[obstacles]]
+id = 1
+kind = "wall"
+from = [{x}, -20]
+to = [{x}, 20]
+height_m = 4
+"#,
+            x = distance + 0.01
+        );
+        Scene::parse("wall.toml", &text).unwrap()
+    }
+
+    fn level_rig() -> SimConfig {
+        let mut cfg = SimConfig::default();
+        cfg.rig = RigConfig::half_circle(1.3, 57.0, 0.0, 0.0);
+        cfg
+    }
+
+    /// Depths (m) of the centre camera's pixels that see the wall.
+    fn wall_depths(distance: f64, depth: DepthNoise, seed: u64) -> Vec<f64> {
+        let mut cfg = level_rig();
+        cfg.depth = depth;
+        let mut sim = Simulator::new(wall_scene(distance), cfg, seed).unwrap();
+        let mut frame = SimFrame::default();
+        sim.render_frame(0, &mut frame);
+        let wall = sim.instances[0].label;
+        frame.depth[1]
+            .iter()
+            .zip(&frame.labels[1])
+            .filter(|(d, l)| **l == wall && **d > 0)
+            .map(|(d, _)| *d as f64 / 1000.0)
+            .collect()
+    }
+
+    #[test]
+    fn camera_facing_a_wall_sees_its_distance() {
+        let d = wall_depths(3.0, DepthNoise::default(), 1);
+        assert!(d.len() > 100_000, "{} wall pixels", d.len());
+        assert!(d.iter().all(|z| (z - 3.0).abs() <= 0.0005), "clean depth is exact to the mm");
+        let noisy = wall_depths(3.0, DepthNoise::realsense(), 1);
+        let mean = noisy.iter().sum::<f64>() / noisy.len() as f64;
+        assert!((mean - 3.0).abs() < 0.005, "mean {mean}");
+    }
+
+    /// Standard deviation; the wall fills the view, so no edge or flying
+    /// pixel is in the sample, and millimetre rounding adds only 1/12 mm².
+    fn sd(v: &[f64]) -> f64 {
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    }
+
+    #[test]
+    fn realsense_profile_sigma_matches_the_formula() {
+        let noise = DepthNoise::realsense();
+        let f = level_rig().rig.intrinsics().fx;
+        for z in [1.0, 2.0, 4.0] {
+            let d = wall_depths(z, noise, 9);
+            let measured = sd(&d);
+            let expected = noise.sigma_z(z as f32, f) as f64;
+            let rel = (measured - expected).abs() / expected;
+            assert!(rel < 0.15, "z = {z}: σ {measured:.4} vs formula {expected:.4}");
+        }
+    }
+
+    #[test]
+    fn same_seed_same_bytes_and_dropouts_present() {
+        let a = wall_depths(2.0, DepthNoise::realsense(), 4);
+        let b = wall_depths(2.0, DepthNoise::realsense(), 4);
+        let c = wall_depths(2.0, DepthNoise::realsense(), 5);
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        let clean = wall_depths(2.0, DepthNoise::default(), 4);
+        assert!(a.len() < clean.len(), "some pixels drop out");
+    }
+
+    #[test]
+    fn built_in_scene_renders_people_ground_and_imu() {
+        let scene = crate::catalogue::builtin_scene("crowd").unwrap().unwrap();
+        let mut sim = Simulator::new(scene, SimConfig::default(), 3).unwrap();
+        let mut frame = SimFrame::default();
+        sim.render_frame(0, &mut frame);
+        assert_eq!(frame.depth.len(), 3);
+        assert_eq!(frame.depth[1].len(), 480 * 848);
+        // 200 Hz IMU, 15 Hz frames: 13 or 14 samples per frame.
+        assert!((13..=14).contains(&frame.imu.len()), "{}", frame.imu.len());
+        sim.render_frame(1, &mut frame);
+        assert!((13..=14).contains(&frame.imu.len()));
+        assert!(frame.imu[0].t_s >= 1.0 / 15.0 - 1e-9);
+        // At 3 s the first walkers are 5 m away.
+        sim.render_frame(45, &mut frame);
+        let ground = frame.labels[1].iter().filter(|&&l| l == world::LABEL_GROUND).count();
+        let people = frame.labels.iter().flatten().filter(|&&l| l >= LABEL_FIRST_INSTANCE).count();
+        assert!(ground > 50_000 && people > 5_000, "ground {ground}, people {people}");
+        // Labels only where the depth is in range: every labelled pixel of a
+        // clean render has depth.
+        let mut clean = SimConfig::default();
+        clean.depth = DepthNoise::default();
+        let scene = crate::catalogue::builtin_scene("crowd").unwrap().unwrap();
+        let mut sim = Simulator::new(scene, clean, 3).unwrap();
+        sim.render_frame(0, &mut frame);
+        for (d, l) in frame.depth.iter().flatten().zip(frame.labels.iter().flatten()) {
+            assert_eq!(*d > 0, *l != world::LABEL_NONE);
+        }
+    }
+
+    #[test]
+    fn bad_rig_is_an_error() {
+        let mut cfg = SimConfig::default();
+        cfg.rig.fov_long_deg = 0.0;
+        let scene = wall_scene(2.0);
+        assert!(Simulator::new(scene, cfg, 0).err().unwrap().contains("fov"));
+    }
+}

@@ -93,48 +93,57 @@ pub struct RenderScratch {
     bounds: Vec<(i32, i32, i32, i32)>,
 }
 
-/// Conservative pixel bounds of a primitive, or None when it is behind.
+/// Pixel bounds of a primitive's world AABB, clipped at the near plane
+/// (corners in front, plus where the box's edges cross the near plane), or
+/// None when nothing of it is in front within range.
 fn pixel_bounds(
     prim: &Primitive,
     camera_from_world: &Affine3A,
     k: &Intrinsics,
     max_depth: f32,
 ) -> Option<(i32, i32, i32, i32)> {
+    const NEAR: f32 = 0.05;
     let (lo, hi) = bounds(&prim.shape);
-    let (mut u0, mut u1, mut v0, mut v1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
-    let mut any_front = false;
-    for i in 0..8 {
-        let c = Vec3::new(
+    let corners: [Vec3; 8] = std::array::from_fn(|i| {
+        camera_from_world.transform_point3(Vec3::new(
             if i & 1 == 0 { lo.x } else { hi.x },
             if i & 2 == 0 { lo.y } else { hi.y },
             if i & 4 == 0 { lo.z } else { hi.z },
-        );
-        let p = camera_from_world.transform_point3(c);
-        if p.z <= 0.05 {
-            // A corner behind or at the camera: the projection is unbounded.
-            return if camera_from_world.transform_point3(0.5 * (lo + hi)).z > -(hi - lo).length() {
-                Some((0, k.width as i32 - 1, 0, k.height as i32 - 1))
-            } else {
-                None
-            };
-        }
-        any_front |= p.z < max_depth + (hi - lo).length();
+        ))
+    });
+    if corners.iter().all(|c| c.z <= NEAR) || corners.iter().all(|c| c.z > max_depth + (hi - lo).length()) {
+        return None;
+    }
+    let (mut u0, mut u1, mut v0, mut v1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
+    let mut add = |p: Vec3| {
         let (u, v) = (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy);
         u0 = u0.min(u);
         u1 = u1.max(u);
         v0 = v0.min(v);
         v1 = v1.max(v);
+    };
+    for (i, c) in corners.iter().enumerate() {
+        if c.z > NEAR {
+            add(*c);
+        }
+        // The three edges from this corner to corners differing in one bit.
+        for bit in [1, 2, 4] {
+            let j = i | bit;
+            if j == i {
+                continue;
+            }
+            let (a, b) = (*c, corners[j]);
+            if (a.z > NEAR) != (b.z > NEAR) {
+                add(a + (b - a) * ((NEAR - a.z) / (b.z - a.z)));
+            }
+        }
     }
     let (w, h) = (k.width as f32, k.height as f32);
-    if !any_front || u1 < -1.0 || v1 < -1.0 || u0 > w || v0 > h {
+    if u1 < -1.0 || v1 < -1.0 || u0 > w || v0 > h {
         return None;
     }
-    Some((
-        u0.floor().max(0.0) as i32 - 1,
-        u1.ceil().min(w) as i32 + 1,
-        v0.floor().max(0.0) as i32 - 1,
-        v1.ceil().min(h) as i32 + 1,
-    ))
+    let clamp = |x: f32, hi: f32| x.clamp(-2.0, hi + 2.0) as i32;
+    Some((clamp(u0.floor(), w) - 1, clamp(u1.ceil(), w) + 1, clamp(v0.floor(), h) - 1, clamp(v1.ceil(), h) + 1))
 }
 
 /// Casts one ray per pixel: exact depth Z into `scratch.z` and labels into
@@ -154,44 +163,46 @@ pub fn render_exact(world: &World, view: &View, scratch: &mut RenderScratch, lab
     let rot: Mat3A = view.world_from_camera.matrix3;
     let origin: Vec3 = view.world_from_camera.translation.into();
     let bounds = &scratch.bounds;
+    let (zmin, zmax) = (view.min_depth_m, view.max_depth_m);
     scratch.z.par_chunks_mut(w).zip(labels.par_chunks_mut(w)).enumerate().for_each(|(v, (zrow, lrow))| {
         let yn = (v as f32 - k.cy) / k.fy;
         let row_base: Vec3 = (rot.y_axis * yn + rot.z_axis).into();
         let col: Vec3 = rot.x_axis.into();
-        // The primitives that can appear in this row.
-        let mut cand: [u16; 64] = [0; 64];
-        let mut n_cand = 0;
-        for (i, b) in bounds.iter().enumerate() {
-            if (b.2..=b.3).contains(&(v as i32)) && n_cand < cand.len() {
-                cand[n_cand] = i as u16;
-                n_cand += 1;
+        let ray_at = |u: usize| Ray { o: origin, d: row_base + col * ((u as f32 - k.cx) / k.fx) };
+        // Z-buffer per row: the ground everywhere, then each primitive only
+        // over its own pixel span.
+        for u in 0..w {
+            let (t, label) = intersect_ground(&world.ground, &ray_at(u), 0.0).unwrap_or((f32::INFINITY, LABEL_NONE));
+            zrow[u] = t;
+            lrow[u] = label;
+        }
+        let vi = v as i32;
+        for (p, b) in world.primitives.iter().zip(bounds.iter()) {
+            if vi < b.2 || vi > b.3 {
+                continue;
+            }
+            let (u0, u1) = (b.0.max(0) as usize, (b.1.min(w as i32 - 1)).max(-1));
+            if u1 < 0 {
+                continue;
+            }
+            for u in u0..=u1 as usize {
+                if let Some(t) = intersect(&p.shape, &ray_at(u), 0.0)
+                    && t < zrow[u]
+                {
+                    zrow[u] = t;
+                    lrow[u] = p.label;
+                }
             }
         }
-        let overflow = bounds.iter().filter(|b| (b.2..=b.3).contains(&(v as i32))).count() > cand.len();
-        for u in 0..w {
-            let xn = (u as f32 - k.cx) / k.fx;
-            let ray = Ray { o: origin, d: row_base + col * xn };
-            let (mut t, mut label) = intersect_ground(&world.ground, &ray, 0.0).unwrap_or((f32::INFINITY, LABEL_NONE));
-            let mut test = |i: usize| {
-                let b = bounds[i];
-                if (u as i32) < b.0 || (u as i32) > b.1 {
-                    return;
-                }
-                let p = &world.primitives[i];
-                if let Some(ti) = intersect(&p.shape, &ray, 0.0)
-                    && ti < t
-                {
-                    t = ti;
-                    label = p.label;
-                }
-            };
-            if overflow {
-                (0..bounds.len()).for_each(&mut test);
-            } else {
-                cand[..n_cand].iter().for_each(|&i| test(i as usize));
+        // Labels only where the camera can measure, so that the mask and the
+        // depth agree (objects beyond range are culled anyway).
+        for (z, l) in zrow.iter_mut().zip(lrow.iter_mut()) {
+            if !(*z >= zmin && *z <= zmax) {
+                *l = LABEL_NONE;
             }
-            zrow[u] = if t.is_finite() { t } else { 0.0 };
-            lrow[u] = label;
+            if !z.is_finite() {
+                *z = 0.0;
+            }
         }
     });
 }
@@ -239,10 +250,12 @@ pub fn apply_profile(
         let lrow = &labels[v * w..(v + 1) * w];
         for u in 0..w {
             let zz = zrow[u];
-            // Draw every random number for every pixel, so that one pixel's
+            // Every pixel draws the same amount of randomness (one u64 split
+            // into four 16-bit uniforms, and one normal), so that one pixel's
             // outcome never shifts another's stream.
-            let (r_drop, r_mat, r_fly, r_mix): (f32, f32, f32, f32) =
-                (rng.random(), rng.random(), rng.random(), rng.random());
+            let bits: u64 = rng.random();
+            let unit = |k: u32| ((bits >> (16 * k)) & 0xffff) as f32 * (1.0 / 65536.0);
+            let (r_drop, r_mat, r_fly, r_mix) = (unit(0), unit(1), unit(2), unit(3));
             let gauss: f32 = StandardNormal.sample(&mut rng);
             if zz <= 0.0 || r_drop < noise.dropout {
                 orow[u] = 0;
