@@ -30,6 +30,51 @@ pub enum Command {
     Config(ConfigArgs),
     /// List the built-in scenes with their intent.
     Scenes,
+    /// Render a scene through the simulated vest (three depth cameras and an IMU) into a rosbag2 MCAP bag with ground truth.
+    Simulate(SimulateArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// A built-in scene name (see `pedrisk scenes`) or a scene file.
+    pub scene: String,
+    /// The bag folder to write (metadata.yaml and one .mcap file).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Depth noise profile; overrides `[sim.depth] profile`.
+    #[arg(long, value_enum)]
+    pub noise: Option<NoiseArg>,
+    /// Seed of the depth and IMU noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Config file (pedrisk.toml), for `[sim]`.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Also write DIR/preview.png: the three depth images and a top view.
+    #[arg(long)]
+    pub preview: bool,
+    /// The frame the preview shows (default: the middle one).
+    #[arg(long)]
+    pub preview_frame: Option<usize>,
+    /// Leave out the ground-truth instance masks.
+    #[arg(long)]
+    pub no_masks: bool,
+    /// Chunk compression of the MCAP file.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
+    pub compression: CompressionArg,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoiseArg {
+    Clean,
+    Realsense,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CompressionArg {
+    Zstd,
+    Lz4,
+    None,
 }
 
 #[derive(Args, Debug)]
@@ -129,6 +174,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
                 Err(EngineError::Usage("pedrisk config: give --print-defaults or --check FILE".into()))
             }
         }
+        Command::Simulate(args) => simulate(&args).map(|text| print!("{text}")),
         Command::Scenes => {
             for (name, text) in catalogue::BUILTIN {
                 let scene = Scene::parse(name, text)?;
@@ -137,6 +183,73 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
             Ok(())
         }
     }
+}
+
+/// A built-in scene by name, or a scene file by path.
+pub fn load_scene(name_or_path: &str) -> Result<Scene, EngineError> {
+    let path = Path::new(name_or_path);
+    if path.extension().is_some_and(|e| e == "toml") || path.is_file() {
+        return Ok(Scene::load(path)?);
+    }
+    catalogue::builtin_scene(name_or_path)
+        .unwrap_or_else(|| {
+            Err(pedrisk_scenes::SceneError::Io {
+                file: name_or_path.to_string(),
+                msg: "no built-in scene of that name (see `pedrisk scenes`) and no such file".into(),
+            })
+        })
+        .map_err(EngineError::from)
+}
+
+/// Runs `simulate` and returns what it prints.
+pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
+    use pedrisk_plugins::sim_record::{self, ChunkCompression, RecordOptions};
+    use pedrisk_scenes::sim::{Simulator, render::NoiseProfile};
+    let mut config = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    if let Some(n) = args.noise {
+        config.sim.depth.profile = match n {
+            NoiseArg::Clean => NoiseProfile::Clean,
+            NoiseArg::Realsense => NoiseProfile::Realsense,
+        };
+    }
+    let scene = load_scene(&args.scene)?;
+    let name = scene.name.clone();
+    let started = std::time::Instant::now();
+    let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.seed).map_err(EngineError::Usage)?;
+    let opts = RecordOptions {
+        compression: match args.compression {
+            CompressionArg::Zstd => ChunkCompression::Zstd,
+            CompressionArg::Lz4 => ChunkCompression::Lz4,
+            CompressionArg::None => ChunkCompression::None,
+        },
+        masks: !args.no_masks,
+    };
+    let rec = sim_record::record(&mut sim, &args.out, opts).map_err(EngineError::Output)?;
+    let wall = started.elapsed().as_secs_f64();
+    let size = std::fs::metadata(&rec.mcap).map(|m| m.len()).unwrap_or(0);
+    let seconds = rec.duration_ns as f64 * 1e-9 + 1.0 / config.sim.rig.fps as f64;
+    let mut text = format!(
+        "{name}: {} frames × {} cameras, {} IMU samples, {:.1} s of data in {:.1} s ({:.1}× real time)\n{} ({:.1} MB)\n",
+        rec.frames,
+        config.sim.rig.cameras.len(),
+        rec.imu_samples,
+        seconds,
+        wall,
+        seconds / wall.max(1e-9),
+        rec.mcap.display(),
+        size as f64 / 1e6
+    );
+    if args.preview {
+        let frame = args.preview_frame.unwrap_or(rec.frames / 2);
+        let mut sim = Simulator::new(scene, config.sim, args.seed).map_err(EngineError::Usage)?;
+        let path = args.out.join("preview.png");
+        pedrisk_plugins::preview::write_preview(&mut sim, frame, &path).map_err(EngineError::Output)?;
+        text.push_str(&format!("{}\n", path.display()));
+    }
+    Ok(text)
 }
 
 fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {

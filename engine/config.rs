@@ -4,6 +4,8 @@
 use pedrisk_components::{DistanceParams, HysteresisParams, Method, MetricParams, RiskParams, TtcParams};
 use serde::{Deserialize, Serialize};
 
+use pedrisk_scenes::sim::SimConfig;
+
 use crate::error::EngineError;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -44,7 +46,7 @@ impl Default for WarnConfig {
     }
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     pub engine: EngineConfig,
@@ -54,6 +56,7 @@ pub struct Config {
     pub hysteresis: HysteresisParams,
     pub warn: WarnConfig,
     pub metrics: MetricParams,
+    pub sim: SimConfig,
 }
 
 /// (section, key, meaning) for every parameter; `--print-defaults` prints
@@ -88,7 +91,51 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ("metrics", "release_m", "ideal warning: on until the object is farther than this, m"),
     ("metrics", "lead_s", "ideal warning: starts this long before the bubble is entered, s"),
     ("metrics", "match_gate_m", "tracks farther than this from every ground-truth object match none, m"),
+    ("sim.rig", "width", "image width in portrait (the short side), px"),
+    ("sim.rig", "height", "image height in portrait, px"),
+    ("sim.rig", "fov_long_deg", "field of view along the sensor's long side, degrees (D430: 87)"),
+    ("sim.rig", "fps", "depth frame rate, Hz"),
+    ("sim.rig", "min_depth_m", "closest valid depth, m"),
+    ("sim.rig", "max_depth_m", "farthest valid depth, m"),
+    (
+        "sim.rig",
+        "cameras",
+        "each camera: name, translation_m and rpy_deg of its body frame in the ego frame (pitch > 0 looks down), imu",
+    ),
+    ("sim.depth", "profile", "depth noise profile: \"clean\" or \"realsense\""),
+    ("sim.depth", "subpixel", "realsense: subpixel disparity error"),
+    ("sim.depth", "baseline_m", "realsense: stereo baseline, m"),
+    ("sim.depth", "dropout", "realsense: share of valid pixels dropped at random"),
+    ("sim.depth", "flying_pixel", "realsense: probability of a flying pixel at a depth edge"),
+    ("sim.depth", "edge_ratio", "realsense: a depth step above this fraction of depth + 5 cm is an edge"),
+    ("sim.depth", "materials", "realsense: apply per-material missing-depth probabilities"),
+    ("sim.gait", "step_hz", "steps per second"),
+    ("sim.gait", "bob_m", "vertical bob amplitude (half peak-to-peak), m"),
+    ("sim.gait", "sway_m", "lateral sway amplitude, m"),
+    ("sim.gait", "yaw_deg", "torso yaw oscillation amplitude, degrees"),
+    ("sim.gait", "pitch_deg", "torso pitch oscillation amplitude, degrees"),
+    ("sim.gait", "roll_deg", "torso roll amplitude, degrees"),
+    ("sim.gait", "full_speed_mps", "walking speed of full gait amplitude, m/s"),
+    ("sim.gait", "pivot_m", "height of the torso's rotation pivot, m"),
+    ("sim.imu", "rate_hz", "IMU sample rate, Hz"),
+    ("sim.imu", "gyro_sigma", "gyroscope white noise per sample, rad/s"),
+    ("sim.imu", "gyro_bias_walk", "gyroscope bias random walk, rad/s/√s"),
+    ("sim.imu", "accel_sigma", "accelerometer white noise per sample, m/s²"),
+    ("sim.imu", "accel_bias_walk", "accelerometer bias random walk, m/s²/√s"),
 ];
+
+/// A TOML value for `--print-defaults`: floats that are exactly an `f32`
+/// print in their short `f32` form (0.08, not 0.07999999821186066).
+fn short(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(f) if (*f as f32) as f64 == *f && f.fract() != 0.0 => format!("{}", *f as f32),
+        toml::Value::Array(a) => format!("[{}]", a.iter().map(short).collect::<Vec<_>>().join(", ")),
+        toml::Value::Table(t) => {
+            format!("{{ {} }}", t.iter().map(|(k, v)| format!("{k} = {}", short(v))).collect::<Vec<_>>().join(", "))
+        }
+        other => other.to_string(),
+    }
+}
 
 fn check(ok: bool, section: &str, key: &str, msg: String) -> Result<(), (String, String, String)> {
     if ok { Ok(()) } else { Err((section.to_string(), key.to_string(), msg)) }
@@ -256,6 +303,12 @@ impl Config {
             "compute_threads",
             format!("engine.compute_threads must be at most 1024, got {}", self.engine.compute_threads),
         )?;
+        // The simulator's messages start with the dotted key they are about.
+        self.sim.validate().map_err(|msg| {
+            let path = msg.split_whitespace().next().unwrap_or("sim").trim_end_matches(':');
+            let (section, key) = path.rsplit_once('.').unwrap_or(("sim", path));
+            (section.to_string(), key.to_string(), msg.clone())
+        })?;
         Ok(())
     }
 
@@ -269,7 +322,7 @@ impl Config {
                 out.push_str(&format!("\n[{section}]\n"));
                 for (k, v) in leaves {
                     let doc = DOCS.iter().find(|(s, key, _)| *s == section && key == k).map_or("", |d| d.2);
-                    out.push_str(&format!("{k} = {v}  # {doc}\n"));
+                    out.push_str(&format!("{k} = {}  # {doc}\n", short(v)));
                 }
             }
             for (k, v) in subs {

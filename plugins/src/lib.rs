@@ -3,11 +3,18 @@
 //! * [`truth`]: experiment 1's source, ground-truth object states from a
 //!   sampled scene or real trajectories, with the paper's noise types.
 //! * [`run_files`]: the CSV files every run writes with `--out`.
+//! * [`ros2`]: CDR and the ROS 2 messages of rosbag2 recordings.
+//! * `sim_record` (feature `mcap`): a simulated run as a rosbag2 MCAP bag.
+//! * [`preview`]: a PNG of a simulated frame and the scene from above.
 //!
 //! Hardware and heavy formats (RealSense, audio, MCAP) will come as cargo
 //! features so that a firmware build takes none of them.
 
+pub mod preview;
+pub mod ros2;
 pub mod run_files;
+#[cfg(feature = "mcap")]
+pub mod sim_record;
 pub mod truth;
 
 pub use run_files::{RunFiles, RunFilesPlugin};

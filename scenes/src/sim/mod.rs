@@ -60,8 +60,8 @@ impl SimConfig {
         if !(d.baseline_m.is_finite() && d.baseline_m > 0.001 && d.baseline_m < 1.0) {
             return Err(format!("sim.depth.baseline_m must be in (0.001, 1) m, got {}", d.baseline_m));
         }
-        if !unit(d.dropout) || !unit(d.flying_pixel) || !(d.edge_ratio.is_finite() && d.edge_ratio >= 0.0) {
-            return Err("sim.depth.dropout and flying_pixel must be in [0, 1], edge_ratio ≥ 0".into());
+        if !(unit(d.dropout) && unit(d.flying_pixel) && d.edge_ratio.is_finite() && d.edge_ratio >= 0.0) {
+            return Err("sim.depth.dropout, flying_pixel (in [0, 1]) and edge_ratio (≥ 0) are out of range".into());
         }
         let g = &self.gait;
         let gait_ok = [g.step_hz, g.bob_m, g.sway_m, g.yaw_deg, g.pitch_deg, g.roll_deg, g.pivot_m]
@@ -70,7 +70,7 @@ impl SimConfig {
             && g.full_speed_mps.is_finite()
             && g.full_speed_mps > 0.0;
         if !gait_ok {
-            return Err("sim.gait values must be finite and non-negative (full_speed_mps > 0)".into());
+            return Err("sim.gait: values must be finite and non-negative (full_speed_mps > 0)".into());
         }
         let i = &self.imu;
         let imu_ok = i.rate_hz.is_finite()
@@ -79,7 +79,7 @@ impl SimConfig {
                 .iter()
                 .all(|v| v.is_finite() && *v >= 0.0);
         if !imu_ok {
-            return Err("sim.imu.rate_hz must be in [10, 2000] and the noise terms finite and ≥ 0".into());
+            return Err("sim.imu: rate_hz must be in [10, 2000] and the noise terms finite and ≥ 0".into());
         }
         Ok(())
     }
@@ -367,7 +367,7 @@ pub fn affine_pose(a: &Affine3A) -> Pose {
 
 /// A `Pose` (f64) as an `Affine3A` (f32).
 pub fn pose_affine(p: &Pose) -> Affine3A {
-    Affine3A { matrix3: Mat3A::from_quat(p.rot.as_quat()), translation: Vec3::from(p.trans.as_vec3()).into() }
+    Affine3A { matrix3: Mat3A::from_quat(p.rot.as_quat()), translation: p.trans.as_vec3().into() }
 }
 
 #[cfg(test)]
@@ -397,9 +397,7 @@ height_m = 4
     }
 
     fn level_rig() -> SimConfig {
-        let mut cfg = SimConfig::default();
-        cfg.rig = RigConfig::half_circle(1.3, 57.0, 0.0, 0.0);
-        cfg
+        SimConfig { rig: RigConfig::half_circle(1.3, 57.0, 0.0, 0.0), ..SimConfig::default() }
     }
 
     /// Depths (m) of the centre camera's pixels that see the wall.
@@ -480,8 +478,7 @@ height_m = 4
         assert!(ground > 50_000 && people > 5_000, "ground {ground}, people {people}");
         // Labels only where the depth is in range: every labelled pixel of a
         // clean render has depth.
-        let mut clean = SimConfig::default();
-        clean.depth = DepthNoise::default();
+        let clean = SimConfig { depth: DepthNoise::default(), ..SimConfig::default() };
         let scene = crate::catalogue::builtin_scene("crowd").unwrap().unwrap();
         let mut sim = Simulator::new(scene, clean, 3).unwrap();
         sim.render_frame(0, &mut frame);
@@ -493,7 +490,7 @@ height_m = 4
     #[test]
     fn bad_rig_is_an_error() {
         let mut cfg = SimConfig::default();
-        cfg.rig.fov_long_deg = 0.0;
+        cfg.rig = RigConfig { fov_long_deg: 0.0, ..cfg.rig };
         let scene = wall_scene(2.0);
         assert!(Simulator::new(scene, cfg, 0).err().unwrap().contains("fov"));
     }

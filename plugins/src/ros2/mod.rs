@@ -1,0 +1,4 @@
+//! ROS 2 messages in CDR, as rosbag2 MCAP files carry them.
+
+pub mod cdr;
+pub mod msgs;

@@ -1,0 +1,263 @@
+//! `pedrisk simulate`'s output: a simulated run as a rosbag2 bag folder
+//! (`metadata.yaml` and one `.mcap` file) with realsense-ros topic names
+//! (BRIEF §10.2), three cameras named after the rig config:
+//!
+//! | topic | type |
+//! |---|---|
+//! | `/camera/<name>/depth/image_rect_raw` | sensor_msgs/msg/Image, 16UC1, mm, 0 = invalid |
+//! | `/camera/<name>/depth/camera_info` | sensor_msgs/msg/CameraInfo |
+//! | `/camera/<imu camera>/imu` | sensor_msgs/msg/Imu, gyro and accel at 200 Hz (unite_imu_method) |
+//! | `/tf_static` | tf2_msgs/msg/TFMessage: `base_link` → each `<name>_depth_optical_frame` and the IMU frame |
+//! | `/pedrisk/ground_truth` | pedrisk_msgs/msg/GroundTruth: wearer pose, gait, objects in the ego frame |
+//! | `/pedrisk/<name>/instance_mask` | sensor_msgs/msg/Image, mono16 instance labels |
+//!
+//! `base_link` is the ego frame. The IMU frame is taken to coincide with
+//! its camera's depth optical frame. Times start at 0 s.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use mcap::records::MessageHeader;
+use mcap::{Compression, WriteOptions, Writer};
+use pedrisk_scenes::sim::{InstanceClass, SimFrame, Simulator, affine_pose};
+
+use crate::ros2::cdr::CdrWriter;
+use crate::ros2::msgs::{self, GtObject, Transform};
+
+pub const GROUND_TRUTH_TOPIC: &str = "/pedrisk/ground_truth";
+pub const TF_STATIC_TOPIC: &str = "/tf_static";
+
+pub fn depth_topic(camera: &str) -> String {
+    format!("/camera/{camera}/depth/image_rect_raw")
+}
+pub fn camera_info_topic(camera: &str) -> String {
+    format!("/camera/{camera}/depth/camera_info")
+}
+pub fn imu_topic(camera: &str) -> String {
+    format!("/camera/{camera}/imu")
+}
+pub fn mask_topic(camera: &str) -> String {
+    format!("/pedrisk/{camera}/instance_mask")
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChunkCompression {
+    Zstd,
+    Lz4,
+    None,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct RecordOptions {
+    pub compression: ChunkCompression,
+    pub masks: bool,
+}
+
+impl Default for RecordOptions {
+    fn default() -> Self {
+        Self { compression: ChunkCompression::Zstd, masks: true }
+    }
+}
+
+/// What was written.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Recording {
+    pub mcap: PathBuf,
+    pub frames: usize,
+    pub imu_samples: usize,
+    pub messages: BTreeMap<String, u64>,
+    pub duration_ns: u64,
+}
+
+fn t_ns(t_s: f64) -> u64 {
+    (t_s * 1e9).round().max(0.0) as u64
+}
+
+fn tf(p: &pedrisk_scenes::sim::body::Pose) -> Transform {
+    Transform { translation: p.trans.to_array(), rotation: [p.rot.x, p.rot.y, p.rot.z, p.rot.w] }
+}
+
+struct Channels {
+    depth: Vec<u16>,
+    info: Vec<u16>,
+    mask: Vec<u16>,
+    imu: u16,
+    tf: u16,
+    gt: u16,
+}
+
+/// Renders every frame of `sim` and writes the bag folder `dir`. On an error
+/// the partial file is left for inspection and the error says where.
+pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Recording, String> {
+    let io = |what: &str, e: &dyn std::fmt::Display| format!("{}: {what}: {e}", dir.display());
+    std::fs::create_dir_all(dir).map_err(|e| io("create", &e))?;
+    let name = dir.file_name().map_or_else(|| "bag".to_string(), |n| n.to_string_lossy().into_owned());
+    let mcap_path = dir.join(format!("{name}_0.mcap"));
+    let file = File::create(&mcap_path).map_err(|e| io("create mcap", &e))?;
+    let compression = match opts.compression {
+        ChunkCompression::Zstd => Some(Compression::Zstd),
+        ChunkCompression::Lz4 => Some(Compression::Lz4),
+        ChunkCompression::None => None,
+    };
+    let mut out =
+        Writer::with_options(BufWriter::new(file), WriteOptions::new().compression(compression).profile("ros2"))
+            .map_err(|e| io("mcap", &e))?;
+    let m = |e: mcap::McapError| format!("{}: mcap: {e}", mcap_path.display());
+
+    let cams: Vec<String> = sim.config.rig.cameras.iter().map(|c| c.name.clone()).collect();
+    let imu_cam = sim.config.rig.cameras.iter().find(|c| c.imu).map(|c| c.name.clone()).unwrap_or_default();
+    let image_schema =
+        out.add_schema("sensor_msgs/msg/Image", "ros2msg", msgs::image_schema().as_bytes()).map_err(m)?;
+    let info_schema =
+        out.add_schema("sensor_msgs/msg/CameraInfo", "ros2msg", msgs::camera_info_schema().as_bytes()).map_err(m)?;
+    let imu_schema = out.add_schema("sensor_msgs/msg/Imu", "ros2msg", msgs::imu_schema().as_bytes()).map_err(m)?;
+    let tf_schema =
+        out.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", msgs::tf_message_schema().as_bytes()).map_err(m)?;
+    let gt_schema =
+        out.add_schema("pedrisk_msgs/msg/GroundTruth", "ros2msg", msgs::ground_truth_schema().as_bytes()).map_err(m)?;
+    let no_meta = BTreeMap::new();
+    let mut channel = |schema: u16, topic: &str| out.add_channel(schema, topic, "cdr", &no_meta);
+    let ch = Channels {
+        depth: cams.iter().map(|c| channel(image_schema, &depth_topic(c))).collect::<Result<_, _>>().map_err(m)?,
+        info: cams.iter().map(|c| channel(info_schema, &camera_info_topic(c))).collect::<Result<_, _>>().map_err(m)?,
+        mask: if opts.masks {
+            cams.iter().map(|c| channel(image_schema, &mask_topic(c))).collect::<Result<_, _>>().map_err(m)?
+        } else {
+            Vec::new()
+        },
+        imu: channel(imu_schema, &imu_topic(&imu_cam)).map_err(m)?,
+        tf: channel(tf_schema, TF_STATIC_TOPIC).map_err(m)?,
+        gt: channel(gt_schema, GROUND_TRUTH_TOPIC).map_err(m)?,
+    };
+    let mut topics: BTreeMap<u16, (String, String, u64)> = BTreeMap::new();
+    for (i, c) in cams.iter().enumerate() {
+        topics.insert(ch.depth[i], (depth_topic(c), "sensor_msgs/msg/Image".into(), 0));
+        topics.insert(ch.info[i], (camera_info_topic(c), "sensor_msgs/msg/CameraInfo".into(), 0));
+        if opts.masks {
+            topics.insert(ch.mask[i], (mask_topic(c), "sensor_msgs/msg/Image".into(), 0));
+        }
+    }
+    topics.insert(ch.imu, (imu_topic(&imu_cam), "sensor_msgs/msg/Imu".into(), 0));
+    topics.insert(ch.tf, (TF_STATIC_TOPIC.into(), "tf2_msgs/msg/TFMessage".into(), 0));
+    topics.insert(ch.gt, (GROUND_TRUTH_TOPIC.into(), "pedrisk_msgs/msg/GroundTruth".into(), 0));
+
+    let mut w = CdrWriter::default();
+    let mut write = |out: &mut Writer<BufWriter<File>>, channel: u16, t: u64, data: &[u8]| -> Result<(), String> {
+        let entry = topics.get_mut(&channel).expect("channel registered above");
+        entry.2 += 1;
+        out.write_to_known_channel(
+            &MessageHeader { channel_id: channel, sequence: entry.2 as u32, log_time: t, publish_time: t },
+            data,
+        )
+        .map_err(|e| format!("{}: mcap: {e}", mcap_path.display()))
+    };
+
+    // Static transforms once, at the start.
+    let mut statics: Vec<(String, String, Transform)> = cams
+        .iter()
+        .zip(sim.ego_from_camera())
+        .map(|(c, e)| ("base_link".to_string(), format!("{c}_depth_optical_frame"), tf(&affine_pose(e))))
+        .collect();
+    if let Some(i) = cams.iter().position(|c| *c == imu_cam) {
+        statics.push((
+            "base_link".into(),
+            format!("{imu_cam}_imu_optical_frame"),
+            tf(&affine_pose(&sim.ego_from_camera()[i])),
+        ));
+    }
+    msgs::tf_message(&mut w, 0, &statics);
+    write(&mut out, ch.tf, 0, &w.buf)?;
+
+    let k = sim.config.rig.intrinsics();
+    let label_of: BTreeMap<u32, (u16, u8)> = sim
+        .instances
+        .iter()
+        .map(|i| {
+            let kind = match i.class {
+                InstanceClass::Object => 0,
+                InstanceClass::Obstacle => 1,
+                InstanceClass::Hole => 2,
+            };
+            (i.scene_id, (i.label, kind))
+        })
+        .collect();
+    let mut frame = SimFrame::default();
+    let mut imu_samples = 0;
+    let mut objects = Vec::new();
+    let n = sim.frames();
+    for f in 0..n {
+        sim.render_frame(f, &mut frame);
+        let t = t_ns(frame.t_s);
+        for (i, c) in cams.iter().enumerate() {
+            let optical = format!("{c}_depth_optical_frame");
+            msgs::image_u16(&mut w, t, &optical, k.width, k.height, "16UC1", &frame.depth[i]);
+            write(&mut out, ch.depth[i], t, &w.buf)?;
+            msgs::camera_info(
+                &mut w,
+                t,
+                &optical,
+                k.width,
+                k.height,
+                k.fx as f64,
+                k.fy as f64,
+                k.cx as f64,
+                k.cy as f64,
+            );
+            write(&mut out, ch.info[i], t, &w.buf)?;
+            if opts.masks {
+                msgs::image_u16(&mut w, t, &optical, k.width, k.height, "mono16", &frame.labels[i]);
+                write(&mut out, ch.mask[i], t, &w.buf)?;
+            }
+        }
+        objects.clear();
+        objects.extend(sim.episode.frames[f].objects.iter().map(|o| {
+            let (label, kind) = label_of.get(&o.id).copied().unwrap_or((0, 0));
+            GtObject { id: o.id, label, kind, p: o.p.to_array(), v: o.v.to_array() }
+        }));
+        let user = &sim.episode.user[f];
+        let ego = sim.body().ego_from_vest(frame.t_s);
+        msgs::ground_truth(&mut w, t, [user.p.x, user.p.y, user.heading], &tf(&ego), &objects);
+        write(&mut out, ch.gt, t, &w.buf)?;
+        let imu_frame = format!("{imu_cam}_imu_optical_frame");
+        for s in &frame.imu {
+            let ts = t_ns(s.t_s);
+            msgs::imu(&mut w, ts, &imu_frame, s.gyro.to_array(), s.accel.to_array());
+            write(&mut out, ch.imu, ts, &w.buf)?;
+        }
+        imu_samples += frame.imu.len();
+    }
+    out.finish().map_err(m)?;
+    let duration_ns = t_ns(sim.episode.frames.last().map_or(0.0, |f| f.t_s));
+    let rec = Recording {
+        mcap: mcap_path.clone(),
+        frames: n,
+        imu_samples,
+        messages: topics.values().map(|(t, _, c)| (t.clone(), *c)).collect(),
+        duration_ns,
+    };
+    let meta = metadata_yaml(&rec, &topics.into_values().collect::<Vec<_>>());
+    std::fs::write(dir.join("metadata.yaml"), meta).map_err(|e| io("metadata.yaml", &e))?;
+    Ok(rec)
+}
+
+/// rosbag2's `metadata.yaml` (version 9) for one MCAP file.
+fn metadata_yaml(rec: &Recording, topics: &[(String, String, u64)]) -> String {
+    let file = rec.mcap.file_name().map_or_else(String::new, |f| f.to_string_lossy().into_owned());
+    let total: u64 = topics.iter().map(|t| t.2).sum();
+    let mut y = format!(
+        "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n  duration:\n    nanoseconds: {}\n  starting_time:\n    nanoseconds_since_epoch: 0\n  message_count: {total}\n  topics_with_message_count:\n",
+        rec.duration_ns
+    );
+    for (name, ty, count) in topics {
+        y.push_str(&format!(
+            "    - topic_metadata:\n        name: {name}\n        type: {ty}\n        serialization_format: cdr\n        offered_qos_profiles: \"\"\n        type_description_hash: \"\"\n      message_count: {count}\n"
+        ));
+    }
+    y.push_str(&format!(
+        "  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - {file}\n  files:\n    - path: {file}\n      starting_time:\n        nanoseconds_since_epoch: 0\n      duration:\n        nanoseconds: {}\n      message_count: {total}\n  custom_data: ~\n  ros_distro: jazzy\n",
+        rec.duration_ns
+    ));
+    y
+}
