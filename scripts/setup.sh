@@ -2,10 +2,12 @@
 # Installs what pedrisk's build and tests need on a fresh machine. CI calls
 # this from .ci/run; run it yourself once on a new machine.
 #
-# Today the engine needs only the Rust toolchain (with rustfmt and clippy
-# for the checks). Later stages add Debian packages and Python tools here,
+# The engine needs the Rust toolchain (with rustfmt and clippy for the
+# checks); the cross-check scripts need Python 3 with the packages in
+# scripts/requirements-ci.txt. Everything a test needs is installed here,
 # never by hand.
 set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
 
 need() { command -v "$1" >/dev/null 2>&1 || { echo "setup: '$1' is missing: $2" >&2; exit 1; }; }
 need cargo "install the Rust toolchain (rustup)"
@@ -15,3 +17,6 @@ fi
 cargo --version
 cargo fmt --version
 cargo clippy --version
+need python3 "install Python 3 (Debian: python3 python3-pip)"
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r "$here/requirements-ci.txt"
+python3 -c "import mcap, mcap_ros2, numpy; print('python tools:', 'mcap', mcap.__version__, 'numpy', numpy.__version__)"

@@ -1,0 +1,132 @@
+//! `pedrisk simulate`: the bag it writes reads back (mcap crate + our CDR
+//! reader), matches a direct render, is byte-identical for the same seed,
+//! and bad input is a clear error.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use common::pedrisk;
+use pedrisk_plugins::ros2::cdr::CdrReader;
+use pedrisk_scenes::sim::render::DepthNoise;
+use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
+
+const SCENE: &str = r#"
+name = "short"
+intent = "two seconds: a walker ahead, a pole and a missing slab"
+duration_s = 2
+[user]
+start = [0, 0]
+path = [{ to = [3, 0], speed = 1.2 }]
+[[objects]]
+id = 1
+start = [5, 0.3]
+path = [{ to = [2, 0.3], speed = 1.0 }]
+[[obstacles]]
+id = 2
+kind = "pole"
+at = [3, -1]
+radius_m = 0.1
+[[obstacles]]
+id = 3
+kind = "hole"
+center = [2.5, 0.8]
+size = [0.6, 0.6]
+depth_m = 0.15
+"#;
+
+fn read_bag(dir: &std::path::Path) -> BTreeMap<String, Vec<Vec<u8>>> {
+    let file = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|x| x == "mcap")).unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+    let mut out: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "cdr");
+        out.entry(m.channel.topic.clone()).or_default().push(m.data.into_owned());
+    }
+    out
+}
+
+#[test]
+fn bag_reads_back_and_matches_a_direct_render() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("short.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+    let bag = dir.path().join("bag");
+    let out = pedrisk(&["simulate", scene.to_str().unwrap(), "--out", bag.to_str().unwrap(), "--noise", "realsense", "--seed", "3", "--preview"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(bag.join("metadata.yaml").is_file() && bag.join("preview.png").is_file());
+    let topics = read_bag(&bag);
+    assert_eq!(topics["/camera/center/depth/image_rect_raw"].len(), 31);
+    assert_eq!(topics["/pedrisk/left/instance_mask"].len(), 31);
+    assert_eq!(topics["/tf_static"].len(), 1);
+    let imu = topics["/camera/center/imu"].len();
+    assert!((412..=414).contains(&imu), "{imu} IMU samples in 2.07 s");
+
+    // Frame 10 of the centre camera, decoded, equals a direct render.
+    let mut r = CdrReader::new(&topics["/camera/center/depth/image_rect_raw"][10]).unwrap();
+    let (sec, nsec) = (r.i32().unwrap(), r.u32().unwrap());
+    assert_eq!((sec, nsec), (0, 666_666_667));
+    assert_eq!(r.string().unwrap(), "center_depth_optical_frame");
+    let (h, w) = (r.u32().unwrap(), r.u32().unwrap());
+    assert_eq!((w, h), (480, 848));
+    assert_eq!(r.string().unwrap(), "16UC1");
+    assert_eq!(r.u8().unwrap(), 0);
+    assert_eq!(r.u32().unwrap(), 960);
+    let data = r.bytes().unwrap();
+    let decoded: Vec<u16> = data.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
+    let cfg = SimConfig { depth: DepthNoise::realsense(), ..SimConfig::default() };
+    let mut sim = Simulator::new(pedrisk_scenes::Scene::parse("short.toml", SCENE).unwrap(), cfg, 3).unwrap();
+    let mut frame = SimFrame::default();
+    for f in 0..=10 {
+        sim.render_frame(f, &mut frame);
+    }
+    assert_eq!(decoded, frame.depth[1]);
+    // The hole shows in the masks of some frame as its own instance.
+    let hole = sim.instances.iter().find(|i| i.scene_id == 3).unwrap().label;
+    assert!(frame.labels.iter().flatten().any(|&l| l == hole));
+}
+
+#[test]
+fn same_seed_same_bag_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("short.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+    let run = |name: &str, seed: &str| {
+        let bag = dir.path().join(name);
+        let out = pedrisk(&["simulate", scene.to_str().unwrap(), "--out", bag.to_str().unwrap(), "--noise", "realsense", "--seed", seed, "--no-masks"]);
+        assert!(out.status.success());
+        std::fs::read(bag.join(format!("{name}_0.mcap"))).unwrap()
+    };
+    let (a, b, c) = (run("a", "1"), run("b", "1"), run("c", "2"));
+    assert!(a == b, "same seed, different bytes");
+    assert!(a != c);
+}
+
+#[test]
+fn bad_simulation_input_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("bag");
+    let check = |args: &[&str], needle: &str| {
+        let out = pedrisk(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle) && !err.contains("panicked"), "{args:?}: {err}");
+    };
+    // An object that starts inside the wearer.
+    let inside = dir.path().join("inside.toml");
+    std::fs::write(&inside, SCENE.replace("start = [5, 0.3]", "start = [0.1, 0.0]")).unwrap();
+    check(&["simulate", inside.to_str().unwrap(), "--out", bag.to_str().unwrap()], "inside the wearer");
+    // An unknown shape.
+    let shape = dir.path().join("shape.toml");
+    std::fs::write(&shape, SCENE.replace("kind = \"pole\"", "kind = \"tree\"")).unwrap();
+    check(&["simulate", shape.to_str().unwrap(), "--out", bag.to_str().unwrap()], "shape.toml:14:");
+    let kind = dir.path().join("kind.toml");
+    std::fs::write(&kind, SCENE.replace("id = 1\n", "id = 1\nkind = \"robot\"\n")).unwrap();
+    check(&["simulate", kind.to_str().unwrap(), "--out", bag.to_str().unwrap()], "kind.toml:");
+    // A camera with zero field of view.
+    let cfg = dir.path().join("pedrisk.toml");
+    std::fs::write(&cfg, "[sim.rig]\nfov_long_deg = 0\n").unwrap();
+    check(&["simulate", "head_on", "--out", bag.to_str().unwrap(), "--config", cfg.to_str().unwrap()], "pedrisk.toml:2:");
+    check(&["simulate", "no_such_scene", "--out", bag.to_str().unwrap()], "no built-in scene");
+}
