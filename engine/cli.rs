@@ -36,8 +36,15 @@ pub enum Command {
 
 #[derive(Args, Debug)]
 pub struct SimulateArgs {
-    /// A built-in scene name (see `pedrisk scenes`) or a scene file.
-    pub scene: String,
+    /// A built-in scene name (see `pedrisk scenes`) or a scene file; or use --trajectories.
+    #[arg(required_unless_present = "trajectories")]
+    pub scene: Option<String>,
+    /// A real trajectory CSV whose pedestrians become the simulated people.
+    #[arg(long, value_name = "FILE", conflicts_with = "scene", requires = "wearer")]
+    pub trajectories: Option<PathBuf>,
+    /// With --trajectories: the id of the pedestrian who wears the vest (one who walks at least 4 m).
+    #[arg(long, value_name = "ID")]
+    pub wearer: Option<u32>,
     /// The bag folder to write (metadata.yaml and one .mcap file).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
@@ -53,7 +60,7 @@ pub struct SimulateArgs {
     /// Also write DIR/preview.png: the three depth images and a top view.
     #[arg(long)]
     pub preview: bool,
-    /// The frame the preview shows (default: the middle one).
+    /// The frame the preview shows (default: the first with the most objects in view).
     #[arg(long)]
     pub preview_frame: Option<usize>,
     /// Leave out the ground-truth instance masks.
@@ -215,7 +222,23 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
             NoiseArg::Realsense => NoiseProfile::Realsense,
         };
     }
-    let scene = load_scene(&args.scene)?;
+    let scene = match (&args.scene, &args.trajectories) {
+        (Some(s), _) => load_scene(s)?,
+        (None, Some(file)) => {
+            let set = TrajectorySet::load(file)?;
+            let id = args.wearer.unwrap_or_default();
+            let k = set.user_index(id).ok_or_else(|| {
+                EngineError::Usage(format!(
+                    "{}: pedestrian {id} is not a possible wearer (absent, or walks less than 4 m)",
+                    file.display()
+                ))
+            })?;
+            set.scene(k)
+        }
+        (None, None) => {
+            return Err(EngineError::Usage("simulate: give a scene or --trajectories FILE --wearer ID".into()));
+        }
+    };
     let name = scene.name.clone();
     let started = std::time::Instant::now();
     let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.seed).map_err(EngineError::Usage)?;
@@ -243,13 +266,25 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
         size as f64 / 1e6
     );
     if args.preview {
-        let frame = args.preview_frame.unwrap_or(rec.frames / 2);
         let mut sim = Simulator::new(scene, config.sim, args.seed).map_err(EngineError::Usage)?;
+        let frame = args.preview_frame.unwrap_or_else(|| busiest_frame(&sim));
         let path = args.out.join("preview.png");
         pedrisk_plugins::preview::write_preview(&mut sim, frame, &path).map_err(EngineError::Output)?;
         text.push_str(&format!("{}\n", path.display()));
     }
     Ok(text)
+}
+
+/// The first frame with the most objects inside the rig's view and range.
+fn busiest_frame(sim: &pedrisk_scenes::sim::Simulator) -> usize {
+    let half_fov = (85f64).to_radians();
+    let range = sim.config.rig.max_depth_m as f64;
+    let in_view = |f: &pedrisk_scenes::EgoFrame| {
+        f.objects.iter().filter(|o| o.p.length() < range && o.p.y.atan2(o.p.x).abs() < half_fov).count()
+    };
+    let counts: Vec<usize> = sim.episode.frames.iter().map(in_view).collect();
+    let best = counts.iter().copied().max().unwrap_or(0);
+    counts.iter().position(|&c| c == best).unwrap_or(0)
 }
 
 fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {

@@ -36,7 +36,11 @@ depth_m = 0.15
 "#;
 
 fn read_bag(dir: &std::path::Path) -> BTreeMap<String, Vec<Vec<u8>>> {
-    let file = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|x| x == "mcap")).unwrap();
+    let file = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .unwrap();
     let bytes = std::fs::read(&file).unwrap();
     let mut out: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -53,7 +57,17 @@ fn bag_reads_back_and_matches_a_direct_render() {
     let scene = dir.path().join("short.toml");
     std::fs::write(&scene, SCENE).unwrap();
     let bag = dir.path().join("bag");
-    let out = pedrisk(&["simulate", scene.to_str().unwrap(), "--out", bag.to_str().unwrap(), "--noise", "realsense", "--seed", "3", "--preview"]);
+    let out = pedrisk(&[
+        "simulate",
+        scene.to_str().unwrap(),
+        "--out",
+        bag.to_str().unwrap(),
+        "--noise",
+        "realsense",
+        "--seed",
+        "3",
+        "--preview",
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(bag.join("metadata.yaml").is_file() && bag.join("preview.png").is_file());
     let topics = read_bag(&bag);
@@ -94,7 +108,17 @@ fn same_seed_same_bag_bytes() {
     std::fs::write(&scene, SCENE).unwrap();
     let run = |name: &str, seed: &str| {
         let bag = dir.path().join(name);
-        let out = pedrisk(&["simulate", scene.to_str().unwrap(), "--out", bag.to_str().unwrap(), "--noise", "realsense", "--seed", seed, "--no-masks"]);
+        let out = pedrisk(&[
+            "simulate",
+            scene.to_str().unwrap(),
+            "--out",
+            bag.to_str().unwrap(),
+            "--noise",
+            "realsense",
+            "--seed",
+            seed,
+            "--no-masks",
+        ]);
         assert!(out.status.success());
         std::fs::read(bag.join(format!("{name}_0.mcap"))).unwrap()
     };
@@ -127,6 +151,9 @@ fn bad_simulation_input_is_a_clear_error() {
     // A camera with zero field of view.
     let cfg = dir.path().join("pedrisk.toml");
     std::fs::write(&cfg, "[sim.rig]\nfov_long_deg = 0\n").unwrap();
-    check(&["simulate", "head_on", "--out", bag.to_str().unwrap(), "--config", cfg.to_str().unwrap()], "pedrisk.toml:2:");
+    check(
+        &["simulate", "head_on", "--out", bag.to_str().unwrap(), "--config", cfg.to_str().unwrap()],
+        "pedrisk.toml:2:",
+    );
     check(&["simulate", "no_such_scene", "--out", bag.to_str().unwrap()], "no built-in scene");
 }

@@ -196,12 +196,7 @@ impl TrajectorySet {
                 .collect();
             frames.push(EgoFrame { t_s: t - user.t0, objects });
         }
-        let suffix = self.segments[..ui].iter().filter(|s| s.id == user.id).count();
-        let name = if suffix == 0 {
-            format!("{}/user{}", self.name, user.id)
-        } else {
-            format!("{}/user{}.{}", self.name, user.id, suffix)
-        };
+        let name = self.episode_name(ui);
         Episode {
             name,
             intent: format!("pedestrian {} of {} as the wearer", user.id, self.name),
@@ -271,7 +266,7 @@ fn user_poses(seg: &TrackSegment, times: &[f64]) -> Vec<PathSample> {
 mod tests {
     use super::*;
 
-    const CSV: &str = "t_s,id,x_m,y_m\n0.0,1,0,0\n0.0,2,10,1\n0.4,1,0.5,0\n0.4,2,9.5,1\n0.8,1,1.0,0\n0.8,2,9.0,1\n1.2,1,1.5,0\n1.2,2,8.5,1\n1.6,1,2.0,0\n1.6,2,8.0,1\n2.0,1,2.5,0\n2.0,2,7.5,1\n2.4,1,3.0,0\n2.4,2,7.0,1\n2.8,1,3.5,0\n2.8,2,6.5,1\n3.2,1,4.0,0\n3.2,2,6.0,1\n3.6,1,4.5,0\n3.6,2,5.5,1\n";
+    pub(super) const CSV: &str = "t_s,id,x_m,y_m\n0.0,1,0,0\n0.0,2,10,1\n0.4,1,0.5,0\n0.4,2,9.5,1\n0.8,1,1.0,0\n0.8,2,9.0,1\n1.2,1,1.5,0\n1.2,2,8.5,1\n1.6,1,2.0,0\n1.6,2,8.0,1\n2.0,1,2.5,0\n2.0,2,7.5,1\n2.4,1,3.0,0\n2.4,2,7.0,1\n2.8,1,3.5,0\n2.8,2,6.5,1\n3.2,1,4.0,0\n3.2,2,6.0,1\n3.6,1,4.5,0\n3.6,2,5.5,1\n";
 
     #[test]
     fn wearers_and_ego_frame() {
@@ -325,5 +320,127 @@ mod tests {
         assert!(e.starts_with("b.csv:3:"), "{e}");
         let e = TrajectorySet::parse("b.csv", "b", "t_s,id,x_m,y_m\n0,1,0,0\n0,1,1,0\n").unwrap_err().to_string();
         assert!(e.contains("two rows"), "{e}");
+    }
+}
+
+/// Smallest step that counts as motion when a track becomes a polyline, m.
+const STILL_STEP_M: f64 = 1e-3;
+
+impl TrajectorySet {
+    /// A scene for the simulator in which pedestrian `self.users[k]` is the
+    /// wearer and every other track is a person. Each track becomes a
+    /// polyline through its spline at 15 Hz (a pause where it does not
+    /// move); the wearer's positions are first smoothed over
+    /// ±[`HEADING_HALF_WINDOW_S`] so that the walking heading, which the
+    /// ego frame follows, does not jitter. Times start at the wearer's first
+    /// sample. Objects may come close to the wearer: real people do.
+    pub fn scene(&self, k: usize) -> crate::scene::Scene {
+        use crate::path::{Path, Piece, TimedPiece};
+        use crate::scene::{GroundSpec, Mover, ObjectKind, Scene, SceneObject};
+        let ui = self.users[k];
+        let user = &self.segments[ui];
+        let t0 = user.t0;
+        let dt = 1.0 / DEVICE_FPS;
+        let polyline = |points: &[DVec2], t_start: f64, heading0: f64| -> Path {
+            let mut pieces = Vec::with_capacity(points.len());
+            let mut heading = heading0;
+            for (i, w) in points.windows(2).enumerate() {
+                let d = w[1] - w[0];
+                let piece = if d.length() < STILL_STEP_M {
+                    Piece::Pause { at: w[0], heading }
+                } else {
+                    heading = d.y.atan2(d.x);
+                    Piece::Line { from: w[0], to: w[1] }
+                };
+                pieces.push(TimedPiece { t0: t_start + i as f64 * dt, duration: dt, piece });
+            }
+            Path { start: points[0], start_heading: heading0, t_start, pieces }
+        };
+        let n = ((user.t_end() - t0) * DEVICE_FPS + 1e-9).floor() as usize + 1;
+        let times: Vec<f64> = (0..n).map(|f| t0 + f as f64 / DEVICE_FPS).collect();
+        // Smoothed wearer positions: integrate the smoothed velocity from the first sample.
+        let smooth = smoothed_velocities(user, &times);
+        let mut pts = Vec::with_capacity(n);
+        let mut p = user.sample(t0).0;
+        for (i, v) in smooth.iter().enumerate() {
+            if i > 0 {
+                p += 0.5 * (smooth[i - 1] + *v) * dt;
+            }
+            // Moving slower than the heading threshold counts as standing.
+            pts.push(if v.length() < HEADING_MIN_SPEED && i > 0 { pts[i - 1] } else { p });
+        }
+        let poses = user_poses(user, &times);
+        let user_path = polyline(&pts, 0.0, poses[0].heading);
+        let mut objects = Vec::new();
+        for (i, s) in self.segments.iter().enumerate() {
+            if i == ui || s.id == user.id {
+                continue;
+            }
+            let (a, b) = (s.t0.max(t0), s.t_end().min(user.t_end()));
+            if b <= a {
+                continue;
+            }
+            let m = ((b - a) * DEVICE_FPS).floor() as usize + 1;
+            let pts: Vec<DVec2> = (0..m).map(|j| s.sample(a + j as f64 * dt).0).collect();
+            let v0 = s.sample(a).1;
+            let path = if pts.len() > 1 {
+                polyline(&pts, a - t0, v0.y.atan2(v0.x))
+            } else {
+                Path { start: pts[0], start_heading: 0.0, t_start: a - t0, pieces: Vec::new() }
+            };
+            let copies = self.segments[..i].iter().filter(|x| x.id == s.id).count() as u32;
+            objects.push(SceneObject {
+                id: s.id + copies * 1_000_000,
+                kind: ObjectKind::Person,
+                radius_m: 0.3,
+                height_m: 1.75,
+                mover: Mover { path, appear_s: a - t0, vanish_s: b - t0 },
+            });
+        }
+        let episode_name = self.episode_name(ui);
+        Scene {
+            name: episode_name.replace('/', "_"),
+            intent: format!("real pedestrian motion: {episode_name}"),
+            duration_s: (n - 1) as f64 / DEVICE_FPS,
+            fps: DEVICE_FPS,
+            user: Mover { path: user_path, appear_s: 0.0, vanish_s: (n - 1) as f64 / DEVICE_FPS },
+            objects,
+            obstacles: Vec::new(),
+            ground: GroundSpec::default(),
+        }
+    }
+
+    fn episode_name(&self, ui: usize) -> String {
+        let user = &self.segments[ui];
+        let suffix = self.segments[..ui].iter().filter(|s| s.id == user.id).count();
+        if suffix == 0 {
+            format!("{}/user{}", self.name, user.id)
+        } else {
+            format!("{}/user{}.{}", self.name, user.id, suffix)
+        }
+    }
+
+    /// Index into `users` of the wearer with pedestrian id `id` (first segment).
+    pub fn user_index(&self, id: u32) -> Option<usize> {
+        self.users.iter().position(|&u| self.segments[u].id == id)
+    }
+}
+
+#[cfg(test)]
+mod scene_tests {
+    use super::*;
+
+    #[test]
+    fn trajectories_drive_a_simulated_scene() {
+        let set = TrajectorySet::parse("t.csv", "t", tests::CSV).unwrap();
+        let scene = set.scene(0);
+        assert_eq!(scene.objects.len(), 1);
+        let ep = crate::episode::Episode::from_scene(&scene);
+        let direct = set.episode(0);
+        assert_eq!(ep.frames.len(), direct.frames.len());
+        // The polyline through the spline matches the spline episode closely.
+        for (a, b) in ep.frames.iter().zip(&direct.frames).skip(10).take(30) {
+            assert!((a.objects[0].p - b.objects[0].p).length() < 0.05, "{} vs {}", a.objects[0].p, b.objects[0].p);
+        }
     }
 }
