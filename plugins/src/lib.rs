@@ -6,10 +6,13 @@
 //! * [`ros2`]: CDR and the ROS 2 messages of rosbag2 recordings.
 //! * `sim_record` (feature `mcap`): a simulated run as a rosbag2 MCAP bag.
 //! * [`preview`]: a PNG of a simulated frame and the scene from above.
+//! * [`depth_stats`]: valid-pixel ratio and plane residuals of depth images,
+//!   real and simulated, to ground the noise profile.
 //!
 //! Hardware and heavy formats (RealSense, audio, MCAP) will come as cargo
 //! features so that a firmware build takes none of them.
 
+pub mod depth_stats;
 pub mod preview;
 pub mod ros2;
 pub mod run_files;
