@@ -37,7 +37,7 @@ fn builtin_scenes_score_and_write_documented_files() {
     }
     assert!(ttc_h > 0.8, "TTC+Hysteresis {ttc_h}");
     assert!(iou(&table, "risk", "plain") > 0.7);
-    assert_eq!(table["episodes"].as_array().unwrap().len(), 13);
+    assert_eq!(table["episodes"].as_array().unwrap().len(), 15);
 
     for scene in ["head_on", "crowd", "wall_following"] {
         let dir = out.path().join(scene);
@@ -156,5 +156,5 @@ fn cli_prints_table_and_defaults() {
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("[risk]") && text.contains("escape_rate_hz = 0.5"), "{text}");
     let out = pedrisk(&["scenes"]);
-    assert_eq!(String::from_utf8(out.stdout).unwrap().lines().count(), 13);
+    assert_eq!(String::from_utf8(out.stdout).unwrap().lines().count(), 15);
 }

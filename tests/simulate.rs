@@ -70,6 +70,14 @@ fn bag_reads_back_and_matches_a_direct_render() {
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(bag.join("metadata.yaml").is_file() && bag.join("preview.png").is_file());
+    let (h, truth) = common::read_csv(&bag.join("truth.csv"));
+    assert_eq!(h, ["t_s", "id", "px_m", "py_m"]);
+    assert_eq!(truth.len(), 31 * 3, "a walker, a pole and a hole in each of 31 frames");
+    let (h, poses) = common::read_csv(&bag.join("poses.csv"));
+    assert_eq!(h.len(), 11);
+    assert_eq!(poses.len(), 31);
+    // The wearer walks +x at 1.2 m/s: at frame 15 (1 s) they are at x = 1.2.
+    assert!((poses[15][1].parse::<f64>().unwrap() - 1.2).abs() < 1e-9);
     let topics = read_bag(&bag);
     assert_eq!(topics["/camera/center/depth/image_rect_raw"].len(), 31);
     assert_eq!(topics["/pedrisk/left/instance_mask"].len(), 31);

@@ -13,10 +13,15 @@
 //!
 //! `base_link` is the ego frame. The IMU frame is taken to coincide with
 //! its camera's depth optical frame. Times start at 0 s.
+//!
+//! Beside the bag, the same ground truth as CSV: `truth.csv`
+//! (`t_s,id,px_m,py_m`, the columns every run writes) and `poses.csv`, the
+//! wearer's true pose per frame: the ego frame in the world (`x_m, y_m,
+//! heading_rad`) and the vest in the ego frame (translation and quaternion).
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use mcap::records::MessageHeader;
@@ -27,6 +32,7 @@ use crate::ros2::cdr::CdrWriter;
 use crate::ros2::msgs::{self, GtObject, Transform};
 
 pub const GROUND_TRUTH_TOPIC: &str = "/pedrisk/ground_truth";
+pub const POSES_HEADER: &str = "t_s,x_m,y_m,heading_rad,vest_x_m,vest_y_m,vest_z_m,vest_qx,vest_qy,vest_qz,vest_qw";
 pub const TF_STATIC_TOPIC: &str = "/tf_static";
 
 pub fn depth_topic(camera: &str) -> String {
@@ -183,6 +189,11 @@ pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Re
             (i.scene_id, (i.label, kind))
         })
         .collect();
+    let csv_err = |e: std::io::Error| io("csv", &e);
+    let mut truth_csv = BufWriter::new(File::create(dir.join("truth.csv")).map_err(csv_err)?);
+    let mut poses_csv = BufWriter::new(File::create(dir.join("poses.csv")).map_err(csv_err)?);
+    writeln!(truth_csv, "{}", crate::run_files::TRUTH_HEADER).map_err(csv_err)?;
+    writeln!(poses_csv, "{POSES_HEADER}").map_err(csv_err)?;
     let mut frame = SimFrame::default();
     let mut imu_samples = 0;
     let mut objects = Vec::new();
@@ -219,6 +230,16 @@ pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Re
         let user = &sim.episode.user[f];
         let ego = sim.body().ego_from_vest(frame.t_s);
         msgs::ground_truth(&mut w, t, [user.p.x, user.p.y, user.heading], &tf(&ego), &objects);
+        for o in &sim.episode.frames[f].objects {
+            writeln!(truth_csv, "{},{},{},{}", frame.t_s, o.id, o.p.x, o.p.y).map_err(csv_err)?;
+        }
+        let (et, er) = (ego.trans, ego.rot);
+        writeln!(
+            poses_csv,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            frame.t_s, user.p.x, user.p.y, user.heading, et.x, et.y, et.z, er.x, er.y, er.z, er.w
+        )
+        .map_err(csv_err)?;
         write(&mut out, ch.gt, t, &w.buf)?;
         let imu_frame = format!("{imu_cam}_imu_optical_frame");
         for s in &frame.imu {
@@ -229,6 +250,8 @@ pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Re
         imu_samples += frame.imu.len();
     }
     out.finish().map_err(m)?;
+    truth_csv.flush().map_err(csv_err)?;
+    poses_csv.flush().map_err(csv_err)?;
     let duration_ns = t_ns(sim.episode.frames.last().map_or(0.0, |f| f.t_s));
     let rec = Recording {
         mcap: mcap_path.clone(),

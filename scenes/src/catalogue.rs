@@ -24,6 +24,8 @@ pub const BUILTIN: &[(&str, &str)] = builtin!(
     "corner_turn",
     "converging",
     "near_miss",
+    "drop_off",
+    "head_height_sign",
 );
 
 /// Parses every built-in scene.
@@ -77,6 +79,12 @@ mod tests {
             assert!(d < 0.8, "{scene}/{id} comes only to {d:.2} m");
         }
         assert!((min_of("crossing_miss", 1) - 1.5).abs() < 0.02);
+        // The missing slab passes within reach; the wearer stops 1 m before the step.
+        assert!(min_of("drop_off", 80) < 0.5);
+        assert!((min_of("drop_off", 81) - 1.0).abs() < 0.01);
+        // The sign is 0.2 m off the line; the kerb stays 0.95 m to the right.
+        assert!(min_of("head_height_sign", 90) < 0.3);
+        assert!((min_of("head_height_sign", 91) - 0.95).abs() < 0.01);
         assert!((min_of("near_miss", 1) - 1.1).abs() < 0.02);
         let d = min_of("stops_short", 1);
         assert!(d > 1.3 && d < 1.5, "{d}");
