@@ -43,6 +43,7 @@ def main():
 
     times = {t: [] for t in expected}
     checks = 0
+    blind = {}
     with open(files[0], "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
@@ -64,8 +65,13 @@ def main():
                 img = np.frombuffer(bytes(msg.data), dtype="<u2").reshape(msg.height, msg.width)
                 if (msg.width, msg.height) != (480, 848):
                     fail(f"{topic}: {msg.width}x{msg.height}")
-                if enc == "16UC1" and not (0 < np.count_nonzero(img) and img.max() <= 10000):
-                    fail(f"{topic}: depth values out of range (max {img.max()})")
+                if enc == "16UC1":
+                    if img.max() > 10000:
+                        fail(f"{topic}: depth {img.max()} mm beyond the rig's 10 m")
+                    # A frame can be blind: something nearer than the minimum
+                    # range covers the lens (a walker passing through the
+                    # wearer), and a D4xx reports that as invalid too.
+                    blind[topic] = blind.get(topic, 0) + (np.count_nonzero(img) == 0)
                 checks += 1
             elif topic.endswith("camera_info"):
                 if msg.k[0] <= 0 or msg.k[8] != 1.0 or len(msg.d) != 5:
@@ -93,17 +99,21 @@ def main():
             continue
         if n != want:
             fail(f"{t}: {n} messages, expected {want}")
+    for topic, n in blind.items():
+        if n > 0.05 * n_depth:
+            fail(f"{topic}: {n} of {n_depth} frames have no valid depth")
     rate = lambda ts: (len(ts) - 1) / (ts[-1] - ts[0])
     depth_hz = rate(times["/camera/center/depth/image_rect_raw"])
     imu_hz = rate(times["/camera/center/imu"])
     if abs(depth_hz - 15.0) > 0.05 or abs(imu_hz - 200.0) > 0.5:
         fail(f"rates: depth {depth_hz:.3f} Hz, IMU {imu_hz:.3f} Hz")
     g = np.linalg.norm(np.mean(np.array(accel), axis=0))
-    if abs(g - 9.80665) > 0.5:
+    if abs(g - 9.80665) > 0.1:
         fail(f"mean specific force {g:.3f} m/s², expected about g")
     print(
         f"check_sim_mcap: ok: {len(topics)} topics, {n_depth} frames at {depth_hz:.2f} Hz, "
-        f"{len(times['/camera/center/imu'])} IMU samples at {imu_hz:.1f} Hz, {checks} images decoded, |mean accel| {g:.2f}"
+        f"{len(times['/camera/center/imu'])} IMU samples at {imu_hz:.1f} Hz, {checks} images decoded, "
+        f"{sum(blind.values())} blind depth images, |mean accel| {g:.2f}"
     )
 
 

@@ -35,6 +35,18 @@ size = [0.6, 0.6]
 depth_m = 0.15
 "#;
 
+/// Writes SCENE to `dir` and simulates it into `dir/name` with the
+/// realsense profile; returns the bag folder.
+fn simulate_short(dir: &std::path::Path, name: &str, seed: &str, extra: &str) -> std::path::PathBuf {
+    let scene = dir.join("short.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+    let bag = dir.join(name);
+    let (scene, out) = (scene.to_str().unwrap(), bag.to_str().unwrap());
+    let run = pedrisk(&["simulate", scene, "--out", out, "--noise", "realsense", "--seed", seed, extra]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    bag
+}
+
 fn read_bag(dir: &std::path::Path) -> BTreeMap<String, Vec<Vec<u8>>> {
     let file = std::fs::read_dir(dir)
         .unwrap()
@@ -54,21 +66,7 @@ fn read_bag(dir: &std::path::Path) -> BTreeMap<String, Vec<Vec<u8>>> {
 #[test]
 fn bag_reads_back_and_matches_a_direct_render() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("short.toml");
-    std::fs::write(&scene, SCENE).unwrap();
-    let bag = dir.path().join("bag");
-    let out = pedrisk(&[
-        "simulate",
-        scene.to_str().unwrap(),
-        "--out",
-        bag.to_str().unwrap(),
-        "--noise",
-        "realsense",
-        "--seed",
-        "3",
-        "--preview",
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bag = simulate_short(dir.path(), "bag", "3", "--preview");
     assert!(bag.join("metadata.yaml").is_file() && bag.join("preview.png").is_file());
     let (h, truth) = common::read_csv(&bag.join("truth.csv"));
     assert_eq!(h, ["t_s", "id", "px_m", "py_m"]);
@@ -112,22 +110,8 @@ fn bag_reads_back_and_matches_a_direct_render() {
 #[test]
 fn same_seed_same_bag_bytes() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("short.toml");
-    std::fs::write(&scene, SCENE).unwrap();
     let run = |name: &str, seed: &str| {
-        let bag = dir.path().join(name);
-        let out = pedrisk(&[
-            "simulate",
-            scene.to_str().unwrap(),
-            "--out",
-            bag.to_str().unwrap(),
-            "--noise",
-            "realsense",
-            "--seed",
-            seed,
-            "--no-masks",
-        ]);
-        assert!(out.status.success());
+        let bag = simulate_short(dir.path(), name, seed, "--no-masks");
         std::fs::read(bag.join(format!("{name}_0.mcap"))).unwrap()
     };
     let (a, b, c) = (run("a", "1"), run("b", "1"), run("c", "2"));

@@ -157,8 +157,13 @@ pub struct ImuSample {
 }
 
 /// Step of the central differences that give angular velocity and
-/// acceleration from poses, s.
-const DIFF_H: f64 = 1e-3;
+/// acceleration from poses, s. It acts as the IMU's band limit: scene paths
+/// change speed and heading instantly, and a finer step would turn each such
+/// kink into a spike that the 200 Hz samples hit or miss by chance, so the
+/// samples would no longer integrate to the true change of velocity. At
+/// ±20 ms a kink spreads over about 8 samples, and the 1.8 Hz gait
+/// acceleration is attenuated by 0.4 % (1 − (2πf·h)²/12).
+const DIFF_H: f64 = 0.02;
 
 /// True (noise-free) angular velocity and specific force of a frame moving
 /// with pose `world_from_imu(t)`.
@@ -252,6 +257,39 @@ mod tests {
         assert!(mean_a.y < -9.0, "{mean_a}");
         let sd = (samples.iter().map(|s| (s.accel - mean_a).length_squared()).sum::<f64>() / n / 3.0).sqrt();
         assert!((sd - 0.02).abs() < 0.005, "accel noise σ {sd}");
+    }
+
+    #[test]
+    fn starting_and_stopping_integrate_to_the_change_of_velocity() {
+        // Still for 1 s, walk at 1.2 m/s for 3 s, stop: the accelerometer's
+        // x readings must integrate to +1.2 and then back to 0 m/s.
+        let path = Path {
+            start: DVec2::ZERO,
+            start_heading: 0.0,
+            t_start: 1.0,
+            pieces: vec![TimedPiece {
+                t0: 1.0,
+                duration: 3.0,
+                piece: Piece::Line { from: DVec2::ZERO, to: DVec2::new(3.6, 0.0) },
+            }],
+        };
+        let body = Body {
+            path,
+            gait: GaitParams {
+                bob_m: 0.0,
+                sway_m: 0.0,
+                yaw_deg: 0.0,
+                pitch_deg: 0.0,
+                roll_deg: 0.0,
+                ..GaitParams::default()
+            },
+            slope: DVec2::ZERO,
+        };
+        let f = |t: f64| body.world_from_vest(t);
+        let dt = 1.0 / 200.0;
+        let v_at = |until: f64| (0..(until / dt) as usize).map(|i| true_imu(&f, i as f64 * dt).1.x * dt).sum::<f64>();
+        assert!((v_at(2.5) - 1.2).abs() < 0.05, "{}", v_at(2.5));
+        assert!(v_at(5.0).abs() < 0.05, "{}", v_at(5.0));
     }
 
     #[test]
