@@ -10,6 +10,7 @@ pub mod assess;
 pub mod assign;
 pub mod hysteresis;
 pub mod metrics;
+pub mod perception;
 pub mod timing;
 pub mod warn;
 

@@ -312,9 +312,9 @@ impl Simulator {
         }
     }
 
-    /// Renders frame `f` into `out` (buffers reused), with the IMU samples
-    /// up to it. Frames must be rendered in order for the IMU stream.
-    pub fn render_frame(&mut self, f: usize, out: &mut SimFrame) {
+    /// Renders the cameras of frame `f` only, in any order: `out.imu` is left
+    /// empty. For tests and previews that need depth, not the IMU stream.
+    pub fn render_cameras(&mut self, f: usize, out: &mut SimFrame) {
         let t = self.episode.frames[f].t_s;
         self.update_world(t);
         let n_cam = self.ego_from_camera.len();
@@ -347,14 +347,21 @@ impl Simulator {
             );
         }
         out.imu.clear();
+        out.world_from_ego = Some(self.body.world_from_ego(t));
+        out.world_from_vest = Some(self.body.world_from_vest(t));
+    }
+
+    /// Renders frame `f` into `out` (buffers reused), with the IMU samples
+    /// up to it. Frames must be rendered in order for the IMU stream.
+    pub fn render_frame(&mut self, f: usize, out: &mut SimFrame) {
+        self.render_cameras(f, out);
+        let t = out.t_s;
         // IMU samples up to (not including) the next frame's time, so that
         // every sample is delivered with the latest frame before it.
         let until = t + 1.0 / self.config.rig.fps as f64;
         let body = &self.body;
         let vest_from_imu = self.vest_from_imu();
         self.imu.samples_until(until, &|t| body.world_from_vest(t).mul(&vest_from_imu), &mut out.imu);
-        out.world_from_ego = Some(self.body.world_from_ego(t));
-        out.world_from_vest = Some(self.body.world_from_vest(t));
     }
 }
 

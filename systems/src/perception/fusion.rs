@@ -1,0 +1,182 @@
+//! Deprojection of depth images and their fusion into one cloud in the ego
+//! frame, with voxel downsampling.
+//!
+//! Deprojection follows RealSense: Z = depth·scale, X = (u − cx)·Z/fx,
+//! Y = (v − cy)·Z/fy in the camera's optical frame, then `ego_from_camera`.
+//! Pixels with depth 0 (invalid) or outside [min, max] are skipped. The
+//! voxel grid sorts points by voxel key and averages each voxel, so the
+//! result does not depend on hashing or thread order.
+
+use glam::{Affine3A, Vec3, Vec3A};
+
+/// A pinhole camera with its pose on the vest.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthCameraModel {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    /// Metres per depth unit (0.001 for RealSense 16UC1).
+    pub depth_scale: f32,
+    pub ego_from_camera: Affine3A,
+}
+
+impl DepthCameraModel {
+    /// Intrinsics and pose usable for deprojection (finite, positive focal
+    /// lengths); a camera that fails this is skipped and reported degraded.
+    pub fn is_valid(&self) -> bool {
+        let k = [self.fx, self.fy, self.cx, self.cy, self.depth_scale];
+        k.iter().all(|v| v.is_finite())
+            && self.fx > 0.0
+            && self.fy > 0.0
+            && self.depth_scale > 0.0
+            && self.ego_from_camera.is_finite()
+            && self.width > 0
+            && self.height > 0
+    }
+}
+
+/// Appends the valid pixels of one depth image, deprojected into the ego
+/// frame, to `out`; every `stride`-th pixel in each direction. Returns how
+/// many were appended. An image whose size does not match the model, or a
+/// model that is not valid, appends nothing.
+pub fn deproject_into(
+    cam: &DepthCameraModel,
+    depth: &[u16],
+    stride: usize,
+    range_m: (f32, f32),
+    out: &mut Vec<Vec3>,
+) -> usize {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    if !cam.is_valid() || depth.len() != w * h {
+        return 0;
+    }
+    let stride = stride.max(1);
+    let before = out.len();
+    let m = cam.ego_from_camera.matrix3;
+    let t: Vec3A = cam.ego_from_camera.translation;
+    for v in (0..h).step_by(stride) {
+        let yn = (v as f32 - cam.cy) / cam.fy;
+        // The ray direction in the ego frame for this row, per unit of Z.
+        let row: Vec3A = m.y_axis * yn + m.z_axis;
+        for u in (0..w).step_by(stride) {
+            let d = depth[v * w + u];
+            if d == 0 {
+                continue;
+            }
+            let z = d as f32 * cam.depth_scale;
+            if z < range_m.0 || z > range_m.1 {
+                continue;
+            }
+            let xn = (u as f32 - cam.cx) / cam.fx;
+            out.push((t + (row + m.x_axis * xn) * z).into());
+        }
+    }
+    out.len() - before
+}
+
+/// Buffers of [`voxel_downsample`], reused between frames.
+#[derive(Clone, Debug, Default)]
+pub struct VoxelScratch {
+    keyed: Vec<(u64, u32)>,
+}
+
+fn voxel_key(p: Vec3, inv: f32) -> Option<u64> {
+    // 21 bits per axis around the origin: ±52 km at 5 cm, far beyond any range.
+    let q = (p * inv).floor();
+    if !q.is_finite() || q.abs().max_element() >= (1 << 20) as f32 {
+        return None;
+    }
+    let f = |x: f32| (x as i64 + (1 << 20)) as u64;
+    Some(f(q.x) << 42 | f(q.y) << 21 | f(q.z))
+}
+
+/// Replaces `points` by the centroids of their occupied voxels of size
+/// `voxel_m`, in voxel-key order. Non-finite points are dropped.
+pub fn voxel_downsample(points: &mut Vec<Vec3>, voxel_m: f32, scratch: &mut VoxelScratch) {
+    let inv = 1.0 / voxel_m;
+    scratch.keyed.clear();
+    scratch.keyed.extend(points.iter().enumerate().filter_map(|(i, p)| voxel_key(*p, inv).map(|k| (k, i as u32))));
+    scratch.keyed.sort_unstable();
+    let mut out = Vec::with_capacity(points.len() / 4);
+    let mut i = 0;
+    while i < scratch.keyed.len() {
+        let key = scratch.keyed[i].0;
+        let mut sum = Vec3::ZERO;
+        let mut n = 0u32;
+        while i < scratch.keyed.len() && scratch.keyed[i].0 == key {
+            sum += points[scratch.keyed[i].1 as usize];
+            n += 1;
+            i += 1;
+        }
+        out.push(sum / n as f32);
+    }
+    *points = out;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Mat3A;
+
+    fn forward_camera(w: u32, h: u32) -> DepthCameraModel {
+        // Optical z → ego x, optical x → −y, optical y → −z, 1.3 m up.
+        let m = Mat3A::from_cols(Vec3A::new(0.0, -1.0, 0.0), Vec3A::new(0.0, 0.0, -1.0), Vec3A::new(1.0, 0.0, 0.0));
+        DepthCameraModel {
+            width: w,
+            height: h,
+            fx: 100.0,
+            fy: 100.0,
+            cx: (w as f32 - 1.0) / 2.0,
+            cy: (h as f32 - 1.0) / 2.0,
+            depth_scale: 0.001,
+            ego_from_camera: Affine3A { matrix3: m, translation: Vec3A::new(0.0, 0.0, 1.3) },
+        }
+    }
+
+    #[test]
+    fn deprojects_like_realsense_into_the_ego_frame() {
+        let cam = forward_camera(5, 5);
+        let mut depth = vec![0u16; 25];
+        depth[2 * 5 + 2] = 2000; // centre pixel at 2 m
+        depth[2 * 5 + 4] = 1000; // two pixels right of centre at 1 m
+        let mut out = Vec::new();
+        assert_eq!(deproject_into(&cam, &depth, 1, (0.1, 10.0), &mut out), 2);
+        assert!((out[0] - Vec3::new(2.0, 0.0, 1.3)).length() < 1e-6);
+        // x_opt = 2 px · 1 m / 100 px = 0.02 m to the right = −y in the ego frame.
+        assert!((out[1] - Vec3::new(1.0, -0.02, 1.3)).length() < 1e-6);
+    }
+
+    #[test]
+    fn bad_input_appends_nothing() {
+        let mut cam = forward_camera(4, 4);
+        let mut out = Vec::new();
+        assert_eq!(deproject_into(&cam, &[1000; 15], 1, (0.1, 10.0), &mut out), 0, "wrong size");
+        assert_eq!(deproject_into(&cam, &[0; 16], 1, (0.1, 10.0), &mut out), 0, "all invalid");
+        cam.fx = f32::NAN;
+        assert_eq!(deproject_into(&cam, &[1000; 16], 1, (0.1, 10.0), &mut out), 0, "NaN intrinsics");
+        cam.fx = f32::INFINITY;
+        assert!(!cam.is_valid());
+    }
+
+    #[test]
+    fn voxels_average_and_are_deterministic() {
+        let mut pts =
+            vec![Vec3::new(0.01, 0.01, 0.01), Vec3::new(0.03, 0.03, 0.03), Vec3::new(0.51, 0.0, 0.0), Vec3::NAN];
+        let mut s = VoxelScratch::default();
+        voxel_downsample(&mut pts, 0.05, &mut s);
+        assert_eq!(pts.len(), 2);
+        assert!((pts[0] - Vec3::splat(0.02)).length() < 1e-6);
+        let mut a: Vec<Vec3> =
+            (0..1000).map(|i| Vec3::new((i % 37) as f32 * 0.013, (i % 11) as f32 * 0.07, 0.0)).collect();
+        let mut b: Vec<Vec3> = a.iter().rev().copied().collect();
+        voxel_downsample(&mut a, 0.05, &mut s);
+        voxel_downsample(&mut b, 0.05, &mut s);
+        assert_eq!(a.len(), b.len());
+        for (p, q) in a.iter().zip(&b) {
+            assert!((*p - *q).length() < 1e-5, "order of input does not matter");
+        }
+    }
+}
