@@ -90,15 +90,17 @@ pub fn symmetric_eigen(m: Mat3) -> ([f32; 3], Mat3) {
             let t = if theta == 0.0 { 1.0 } else { t };
             let c = 1.0 / (t * t + 1.0).sqrt();
             let s = t * c;
-            for k in 0..3 {
-                let (akp, akq) = (a[k][p], a[k][q]);
-                a[k][p] = c * akp - s * akq;
-                a[k][q] = s * akp + c * akq;
+            for row in a.iter_mut() {
+                let (akp, akq) = (row[p], row[q]);
+                row[p] = c * akp - s * akq;
+                row[q] = s * akp + c * akq;
             }
-            for k in 0..3 {
-                let (apk, aqk) = (a[p][k], a[q][k]);
-                a[p][k] = c * apk - s * aqk;
-                a[q][k] = s * apk + c * aqk;
+            // p < q: rows p and q borrowed apart.
+            let (lo, hi) = a.split_at_mut(q);
+            for (x, y) in lo[p].iter_mut().zip(hi[0].iter_mut()) {
+                let (apk, aqk) = (*x, *y);
+                *x = c * apk - s * aqk;
+                *y = s * apk + c * aqk;
             }
             for row in &mut v {
                 let (vp, vq) = (row[p], row[q]);
