@@ -6,14 +6,45 @@ use glam::Vec3;
 use pedrisk_scenes::catalogue::builtin_scene;
 use pedrisk_scenes::sim::render::DepthNoise;
 use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
+use pedrisk_systems::perception::cluster::{Cluster, ClusterParams, ClusterScratch, cluster_points};
 use pedrisk_systems::perception::fusion::{DepthCameraModel, VoxelScratch, deproject_into, voxel_downsample};
 use pedrisk_systems::perception::ground::{GroundParams, PointClass, classify, fit_ground};
+
+/// Clusters of the object points of a vest-frame cloud, in the walking
+/// (ego) frame of the ground truth via the true vest pose.
+fn clusters(sim: &Simulator, f: usize, pts: &[Vec3]) -> Option<Vec<Cluster>> {
+    let plane = fit_ground(pts, Vec3::Z, None, &GroundParams::default(), 1)?;
+    let ego_from_vest = sim.body().ego_from_vest(f as f64 / 15.0);
+    let to_ego = pedrisk_scenes::sim::pose_affine(&ego_from_vest);
+    let objects: Vec<Vec3> = pts
+        .iter()
+        .filter(|p| classify(**p, &plane, &GroundParams::default()) == PointClass::Object)
+        .map(|p| to_ego.transform_point3(*p))
+        .collect();
+    let mut out = Vec::new();
+    cluster_points(&objects, &ClusterParams::default(), &mut ClusterScratch::default(), &mut out);
+    Some(out)
+}
 
 /// Frame `f` of a built-in scene as one cloud in the vest frame (the
 /// cameras' nominal extrinsics), voxel-downsampled at 5 cm.
 fn cloud(scene: &str, f: usize) -> (Simulator, Vec<Vec3>) {
+    cloud_of(builtin_scene(scene).unwrap().unwrap(), f)
+}
+
+fn cloud_with_labels(scene: &str, f: usize) -> (Simulator, Vec<Vec3>, Vec<u16>) {
+    let (sim, pts, frame) = render(builtin_scene(scene).unwrap().unwrap(), f);
+    (sim, pts, frame.labels.concat())
+}
+
+fn cloud_of(scene: pedrisk_scenes::Scene, f: usize) -> (Simulator, Vec<Vec3>) {
+    let (sim, pts, _) = render(scene, f);
+    (sim, pts)
+}
+
+fn render(scene: pedrisk_scenes::Scene, f: usize) -> (Simulator, Vec<Vec3>, SimFrame) {
     let cfg = SimConfig { depth: DepthNoise::realsense(), ..SimConfig::default() };
-    let mut sim = Simulator::new(builtin_scene(scene).unwrap().unwrap(), cfg, 7).unwrap();
+    let mut sim = Simulator::new(scene, cfg, 7).unwrap();
     let mut frame = SimFrame::default();
     sim.render_cameras(f, &mut frame);
     let k = sim.config.rig.intrinsics();
@@ -32,7 +63,7 @@ fn cloud(scene: &str, f: usize) -> (Simulator, Vec<Vec3>) {
         deproject_into(&cam, depth, 2, (0.2, 10.0), &mut pts);
     }
     voxel_downsample(&mut pts, 0.05, &mut VoxelScratch::default());
-    (sim, pts)
+    (sim, pts, frame)
 }
 
 #[test]
@@ -72,4 +103,82 @@ fn step_down_of_15_cm_at_2_m_is_a_hole() {
     let before = holes.iter().filter(window).count();
     let all = pts.iter().filter(window).count();
     assert!(all > 500 && (before as f64) < 0.01 * all as f64, "{before} of {all} pavement points read as hole");
+}
+
+#[test]
+fn two_people_0_8_m_apart_at_3_m_are_not_merged() {
+    let scene = pedrisk_scenes::Scene::parse(
+        "pair.toml",
+        r#"
+name = "pair"
+intent = "two people side by side, 0.8 m apart, 3 m ahead"
+duration_s = 1
+[user]
+start = [0, 0]
+heading_deg = 0
+path = [{ pause_s = 1 }]
+[[objects]]
+id = 1
+start = [3, 0.4]
+path = [{ pause_s = 1 }]
+[[objects]]
+id = 2
+start = [3, -0.4]
+path = [{ pause_s = 1 }]
+"#,
+    )
+    .unwrap();
+    let (sim, pts) = cloud_of(scene, 5);
+    let cl = clusters(&sim, 5, &pts).expect("ground in view");
+    let near = |y: f32| cl.iter().filter(|c| (c.centroid.truncate() - glam::Vec2::new(3.0, y)).length() < 0.4).count();
+    assert_eq!((near(0.4), near(-0.4)), (1, 1), "{cl:?}");
+    assert!(cl.iter().all(|c| c.max.y - c.min.y < 0.6), "no cluster spans both people: {cl:?}");
+}
+
+#[test]
+fn recall_of_visible_people_within_5_m_is_at_least_95_percent() {
+    let (mut seen, mut found) = (0, 0);
+    for (scene, frames) in [
+        ("crowd", 15..120),
+        ("converging", 15..110),
+        ("corner_turn", 90..200),
+        ("side_left", 15..95),
+        ("head_on", 15..110),
+    ] {
+        for f in frames.step_by(3) {
+            let (sim, pts, labels) = cloud_with_labels(scene, f);
+            // A frame with no ground in view is one where a walker passing
+            // through the wearer covers the lenses: nothing is visible.
+            let Some(cl) = clusters(&sim, f, &pts) else { continue };
+            // One-to-one: a cluster found for one person cannot count for another.
+            let mut used = vec![false; cl.len()];
+            for inst in sim.instances.iter().filter(|i| i.class == pedrisk_scenes::sim::InstanceClass::Object) {
+                let Some(o) = sim.episode.frames[f].objects.iter().find(|o| o.id == inst.scene_id) else { continue };
+                let d = o.p.length();
+                // Visible: enough of the person is in the masks (not occluded, in view).
+                let pixels = labels.iter().filter(|&&l| l == inst.label).count();
+                if d > 5.0 || pixels < 500 {
+                    continue;
+                }
+                seen += 1;
+                let p = o.p.as_vec2();
+                let best = cl
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, c)| !used[*i] && (c.centroid.truncate() - p).length() < 0.5)
+                    .min_by(|a, b| {
+                        (a.1.centroid.truncate() - p).length().total_cmp(&(b.1.centroid.truncate() - p).length())
+                    });
+                if let Some((i, _)) = best {
+                    used[i] = true;
+                    found += 1;
+                } else {
+                    eprintln!("{scene} frame {f}: person {} at {d:.2} m ({pixels} px) not found", o.id);
+                }
+            }
+        }
+    }
+    let recall = found as f64 / seen as f64;
+    eprintln!("recall {found}/{seen} = {recall:.3}");
+    assert!(seen >= 100 && recall >= 0.95, "recall {found}/{seen}");
 }

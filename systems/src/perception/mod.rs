@@ -3,5 +3,6 @@
 //! with point classification. Plain functions over plain data; the stage
 //! systems that run them each frame come with the tracker.
 
+pub mod cluster;
 pub mod fusion;
 pub mod ground;
