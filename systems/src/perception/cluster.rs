@@ -66,7 +66,7 @@ pub fn cluster_points(points: &[Vec3], params: &ClusterParams, s: &mut ClusterSc
             .filter(|(_, p)| p.is_finite())
             .map(|(i, p)| ((*p * inv).floor().as_ivec3(), i as u32)),
     );
-    s.keyed.sort_unstable_by(|a, b| (a.0.x, a.0.y, a.0.z, a.1).cmp(&(b.0.x, b.0.y, b.0.z, b.1)));
+    s.keyed.sort_unstable_by_key(|a| (a.0.x, a.0.y, a.0.z, a.1));
     // Occupied voxels with their range in `keyed`.
     s.voxels.clear();
     let mut i = 0;
