@@ -12,6 +12,7 @@ pub mod hysteresis;
 pub mod metrics;
 pub mod perception;
 pub mod timing;
+pub mod track;
 pub mod warn;
 
 use bevy_app::{App, Plugin, Update};

@@ -1,0 +1,282 @@
+//! Tracking: a constant-velocity Kalman filter per object in the 2D ground
+//! frame (BRIEF §1, stage 6), with Hungarian assignment of detections to
+//! tracks on Mahalanobis distance inside a χ² gate, and track management:
+//! a new track per unassigned detection, confirmed after `confirm_hits`
+//! hits, deleted after `max_misses` consecutive misses (a tentative track
+//! at its first miss). Ids are never reused.
+//!
+//! x = [p, v], F = [[I, Δt·I], [0, I]], Q = q·[[Δt³/3·I, Δt²/2·I],
+//! [Δt²/2·I, Δt·I]], H = [I 0], R = σ(r)²·I with σ(r) = σ0 + k·r² growing
+//! with range r like stereo depth error. Written in 2×2 blocks.
+
+use glam::{DMat2, DVec2};
+use pedrisk_components::ObjectState;
+
+use crate::assign::{self, AssignScratch, FORBIDDEN};
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackerParams {
+    /// q: spectral density of the random acceleration, m²/s³.
+    pub process_accel: f64,
+    /// σ0 of a detection's position, m.
+    pub meas_sigma0_m: f64,
+    /// k of σ(r) = σ0 + k·r², 1/m.
+    pub meas_sigma_per_m2: f64,
+    /// σ of a new track's velocity, m/s.
+    pub init_speed_sigma: f64,
+    /// Mahalanobis² gate (9.21 = 99 % for 2 degrees of freedom).
+    pub gate_chi2: f64,
+    /// Hits before a track is confirmed (reported).
+    pub confirm_hits: u32,
+    /// Consecutive misses before a confirmed track is deleted.
+    pub max_misses: u32,
+}
+
+impl Default for TrackerParams {
+    fn default() -> Self {
+        Self {
+            // Walkers change velocity by ~0.5 m/s within a second.
+            process_accel: 0.3,
+            meas_sigma0_m: 0.05,
+            meas_sigma_per_m2: 0.01,
+            init_speed_sigma: 1.5,
+            gate_chi2: 9.21,
+            confirm_hits: 3,
+            max_misses: 5,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KalmanTrack {
+    pub id: u32,
+    pub p: DVec2,
+    pub v: DVec2,
+    pub cov_pp: DMat2,
+    pub cov_pv: DMat2,
+    pub cov_vv: DMat2,
+    pub hits: u32,
+    pub misses: u32,
+    pub confirmed: bool,
+}
+
+impl KalmanTrack {
+    pub fn state(&self) -> ObjectState {
+        ObjectState { p: self.p, v: self.v }
+    }
+
+    fn predict(&mut self, dt: f64, q: f64) {
+        self.p += self.v * dt;
+        let (pp, pv, vv) = (self.cov_pp, self.cov_pv, self.cov_vv);
+        let i = DMat2::IDENTITY;
+        self.cov_pp = pp + (pv + pv.transpose()) * dt + vv * (dt * dt) + i * (q * dt.powi(3) / 3.0);
+        self.cov_pv = pv + vv * dt + i * (q * dt * dt / 2.0);
+        self.cov_vv = vv + i * (q * dt);
+    }
+
+    /// Innovation covariance S = P_pp + R.
+    fn innovation_cov(&self, r: f64) -> DMat2 {
+        self.cov_pp + DMat2::IDENTITY * (r * r)
+    }
+
+    fn update(&mut self, z: DVec2, r: f64) {
+        let s_inv = self.innovation_cov(r).inverse();
+        let y = z - self.p;
+        let k_p = self.cov_pp * s_inv;
+        let k_v = self.cov_pv.transpose() * s_inv;
+        self.p += k_p * y;
+        self.v += k_v * y;
+        let (pp, pv, vv) = (self.cov_pp, self.cov_pv, self.cov_vv);
+        self.cov_pp = pp - k_p * pp;
+        self.cov_pv = pv - k_p * pv;
+        self.cov_vv = vv - k_v * pv;
+        // Keep the blocks symmetric against rounding.
+        self.cov_pp = (self.cov_pp + self.cov_pp.transpose()) * 0.5;
+        self.cov_vv = (self.cov_vv + self.cov_vv.transpose()) * 0.5;
+    }
+}
+
+/// All tracks and the buffers of one tracker.
+#[derive(Clone, Debug, Default)]
+pub struct Tracker {
+    pub params: TrackerParams,
+    pub tracks: Vec<KalmanTrack>,
+    next_id: u32,
+    cost: Vec<f64>,
+    assigned: Vec<Option<usize>>,
+    det_used: Vec<bool>,
+    scratch: AssignScratch,
+}
+
+impl Tracker {
+    pub fn new(params: TrackerParams) -> Self {
+        Self { params, next_id: 1, ..Self::default() }
+    }
+
+    fn sigma(&self, z: DVec2) -> f64 {
+        self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z.length_squared()
+    }
+
+    /// One frame: predict by `dt`, assign `detections` (ground-plane
+    /// positions), update, and manage tracks. Non-finite detections are
+    /// ignored; a non-finite or negative `dt` only ages the tracks.
+    pub fn step(&mut self, dt: f64, detections: &[DVec2]) {
+        let dt = if dt.is_finite() && dt >= 0.0 { dt.min(5.0) } else { 0.0 };
+        let q = self.params.process_accel;
+        for t in &mut self.tracks {
+            t.predict(dt, q);
+        }
+        let (n, m) = (self.tracks.len(), detections.len());
+        self.cost.clear();
+        for t in &self.tracks {
+            for z in detections {
+                let cost = if z.is_finite() {
+                    let y = *z - t.p;
+                    let d2 = y.dot(t.innovation_cov(self.sigma(*z)).inverse() * y);
+                    if d2 <= self.params.gate_chi2 { d2 } else { FORBIDDEN }
+                } else {
+                    FORBIDDEN
+                };
+                self.cost.push(cost);
+            }
+        }
+        assign::solve(&self.cost, n, m, &mut self.scratch, &mut self.assigned);
+        self.det_used.clear();
+        self.det_used.resize(m, false);
+        for ti in 0..n {
+            match self.assigned[ti].filter(|&di| self.cost[ti * m + di] < FORBIDDEN) {
+                Some(di) => {
+                    let z = detections[di];
+                    let r = self.sigma(z);
+                    let t = &mut self.tracks[ti];
+                    t.update(z, r);
+                    t.hits += 1;
+                    t.misses = 0;
+                    t.confirmed |= t.hits >= self.params.confirm_hits;
+                    self.det_used[di] = true;
+                }
+                None => self.tracks[ti].misses += 1,
+            }
+        }
+        let max_misses = self.params.max_misses;
+        self.tracks.retain(|t| if t.confirmed { t.misses <= max_misses } else { t.misses == 0 });
+        for (di, z) in detections.iter().enumerate() {
+            if self.det_used[di] || !z.is_finite() {
+                continue;
+            }
+            let r = self.sigma(*z);
+            let s2 = self.params.init_speed_sigma.powi(2);
+            self.tracks.push(KalmanTrack {
+                id: self.next_id,
+                p: *z,
+                v: DVec2::ZERO,
+                cov_pp: DMat2::IDENTITY * (r * r),
+                cov_pv: DMat2::ZERO,
+                cov_vv: DMat2::IDENTITY * s2,
+                hits: 1,
+                misses: 0,
+                confirmed: self.params.confirm_hits <= 1,
+            });
+            self.next_id = self.next_id.wrapping_add(1).max(1);
+        }
+    }
+
+    /// The confirmed tracks' states s = [id, p, v].
+    pub fn confirmed(&self) -> impl Iterator<Item = (u32, ObjectState)> + '_ {
+        self.tracks.iter().filter(|t| t.confirmed).map(|t| (t.id, t.state()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Normal};
+
+    const DT: f64 = 1.0 / 15.0;
+
+    #[test]
+    fn converges_on_a_constant_velocity_target() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let noise = Normal::new(0.0, 0.05).unwrap();
+        // The filter told the noise it gets: 5 cm at every range.
+        let mut tr = Tracker::new(TrackerParams { meas_sigma_per_m2: 0.0, ..TrackerParams::default() });
+        let v = DVec2::new(-1.2, 0.3);
+        for f in 0..60 {
+            let p = DVec2::new(6.0, -1.0) + v * (f as f64 * DT);
+            tr.step(DT, &[p + DVec2::new(noise.sample(&mut rng), noise.sample(&mut rng))]);
+        }
+        let tracks: Vec<_> = tr.confirmed().collect();
+        assert_eq!(tracks.len(), 1);
+        assert_eq!(tracks[0].0, 1, "one id all along");
+        // Consistent with its own covariance, and far smoother than
+        // differencing positions (σ_v ≈ 21·σ_p = 1.05 m/s at 15 Hz).
+        let t = &tr.tracks[0];
+        let sigma_v = (t.cov_vv.x_axis.x.max(t.cov_vv.y_axis.y)).sqrt();
+        let err = (tracks[0].1.v - v).length();
+        assert!(err < 3.0 * sigma_v * std::f64::consts::SQRT_2, "error {err} vs σ {sigma_v}");
+        assert!(sigma_v < 1.05 / 3.0, "σ_v {sigma_v}");
+    }
+
+    #[test]
+    fn birth_confirmation_and_deletion() {
+        let mut tr = Tracker::new(TrackerParams::default());
+        let z = [DVec2::new(3.0, 0.0)];
+        tr.step(DT, &z);
+        tr.step(DT, &z);
+        assert_eq!(tr.confirmed().count(), 0, "tentative after 2 hits");
+        tr.step(DT, &z);
+        assert_eq!(tr.confirmed().count(), 1);
+        for _ in 0..5 {
+            tr.step(DT, &[]);
+        }
+        assert_eq!(tr.confirmed().count(), 1, "coasts through 5 misses");
+        tr.step(DT, &[]);
+        assert_eq!(tr.tracks.len(), 0, "deleted at the 6th");
+        // A tentative track dies at its first miss; ids are not reused.
+        tr.step(DT, &z);
+        tr.step(DT, &[]);
+        assert!(tr.tracks.is_empty());
+        tr.step(DT, &z);
+        assert_eq!(tr.tracks[0].id, 3);
+    }
+
+    #[test]
+    fn far_detections_are_gated_out_and_bad_input_is_ignored() {
+        let mut tr = Tracker::new(TrackerParams::default());
+        for _ in 0..3 {
+            tr.step(DT, &[DVec2::new(3.0, 0.0)]);
+        }
+        tr.step(DT, &[DVec2::new(3.0, 2.0), DVec2::new(f64::NAN, 0.0)]);
+        // The jump of 2 m is outside the gate: the track misses, a new one starts.
+        assert_eq!(tr.tracks.len(), 2);
+        assert_eq!(tr.tracks[0].misses, 1);
+        tr.step(f64::NAN, &[]);
+        assert!(tr.tracks.iter().all(|t| t.p.is_finite()));
+    }
+
+    #[test]
+    fn two_crossing_walkers_keep_their_ids() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let noise = Normal::new(0.0, 0.05).unwrap();
+        let mut tr = Tracker::new(TrackerParams::default());
+        let mut ids_at_start = (0, 0);
+        for f in 0..90 {
+            let t = f as f64 * DT;
+            let a = DVec2::new(4.0, -3.0 + 1.0 * t);
+            let b = DVec2::new(4.0 + 0.0 * t, 3.0 - 1.0 * t);
+            let n = |rng: &mut ChaCha8Rng| DVec2::new(noise.sample(rng), noise.sample(rng));
+            tr.step(DT, &[a + n(&mut rng), b + n(&mut rng)]);
+            let find =
+                |p: DVec2| tr.confirmed().min_by(|x, y| x.1.p.distance(p).total_cmp(&y.1.p.distance(p))).map(|x| x.0);
+            if f == 10 {
+                ids_at_start = (find(a).unwrap(), find(b).unwrap());
+            }
+            if f == 89 {
+                assert_eq!((find(a).unwrap(), find(b).unwrap()), ids_at_start, "ids swapped");
+            }
+        }
+    }
+}
