@@ -182,3 +182,70 @@ fn recall_of_visible_people_within_5_m_is_at_least_95_percent() {
     eprintln!("recall {found}/{seen} = {recall:.3}");
     assert!(seen >= 100 && recall >= 0.95, "recall {found}/{seen}");
 }
+
+#[test]
+fn imu_attitude_is_a_tight_gravity_prior_while_walking() {
+    use pedrisk_scenes::sim::body::{ImuGenerator, ImuParams};
+    use pedrisk_systems::imu::{AttitudeFilter, AttitudeParams};
+    let sim = Simulator::new(builtin_scene("corner_turn").unwrap().unwrap(), SimConfig::default(), 3).unwrap();
+    let vest_from_imu = sim.vest_from_imu();
+    let world_from_imu = |t: f64| sim.body().world_from_vest(t).mul(&vest_from_imu);
+    let mut samples = Vec::new();
+    ImuGenerator::new(ImuParams::default(), 11).samples_until(14.0, &world_from_imu, &mut samples);
+    let mut filter = AttitudeFilter::new(AttitudeParams::default());
+    let (mut worst, mut worst_t): (f64, f64) = (0.0, 0.0);
+    for s in &samples {
+        filter.update(s.t_s, s.gyro, s.accel);
+        if s.t_s > 3.0 {
+            let truth = world_from_imu(s.t_s).rot.inverse() * glam::DVec3::Z;
+            let e = filter.up_in_imu().angle_between(truth).to_degrees();
+            if e > worst {
+                (worst, worst_t) = (e, s.t_s);
+            }
+        }
+    }
+    eprintln!("worst {worst:.2}° at {worst_t:.2} s");
+    // The attitude is the ground fit's prior (a 15° window) and levels the
+    // cloud; the fit itself gets the normal within 1°. Measured: 1.48° at
+    // worst, at the end of the 1.5 m-radius turn, where the centripetal
+    // acceleration (0.67 m/s²) reads as a 3.9° tilt of gravity.
+    assert!(worst < 2.0, "gravity off by up to {worst:.2}° (at {worst_t:.2} s) over a walk round a corner");
+    // The rotation between two frames (what the tracker must undo) is the
+    // true one to within 0.1°.
+    let mut f3 = AttitudeFilter::new(AttitudeParams::default());
+    let (mut q_prev, mut t_prev) = (None, 0.0);
+    let mut worst_step: f64 = 0.0;
+    for s in &samples {
+        f3.update(s.t_s, s.gyro, s.accel);
+        if f3.is_level() && s.t_s - t_prev >= 1.0 / 15.0 - 1e-9 {
+            if let Some(q0) = q_prev {
+                let est: glam::DQuat = f3.q * glam::DQuat::inverse(q0);
+                let truth = world_from_imu(s.t_s).rot * world_from_imu(t_prev).rot.inverse();
+                // Compare the rotation angles of the frame-to-frame steps.
+                let (_, a_est) = est.to_axis_angle();
+                let (_, a_true) = truth.to_axis_angle();
+                worst_step = worst_step.max((a_est - a_true).abs().to_degrees());
+            }
+            (q_prev, t_prev) = (Some(f3.q), s.t_s);
+        }
+    }
+    assert!(worst_step < 0.1, "frame-to-frame rotation off by {worst_step:.3}°");
+    assert_eq!(filter.gaps, 0);
+
+    // A 1 s gap re-levels and is counted; the filter keeps working.
+    let mut f2 = AttitudeFilter::new(AttitudeParams::default());
+    // On the straight after the corner (re-levelling inside a turn inherits
+    // its centripetal tilt, as above).
+    for s in samples.iter().filter(|s| !(9.0..10.0).contains(&s.t_s)) {
+        f2.update(s.t_s, s.gyro, s.accel);
+    }
+    assert_eq!(f2.gaps, 1);
+    let t_end = samples.last().unwrap().t_s;
+    let truth = world_from_imu(t_end).rot.inverse() * glam::DVec3::Z;
+    assert!(f2.is_level() && f2.up_in_imu().angle_between(truth).to_degrees() < 1.0);
+    // NaN samples and a clock jump backwards do not break it.
+    f2.update(f64::NAN, glam::DVec3::ZERO, glam::DVec3::Z);
+    f2.update(t_end - 5.0, glam::DVec3::ZERO, glam::DVec3::new(0.0, -9.8, 0.0));
+    assert_eq!(f2.gaps, 2);
+    assert!(f2.q.is_finite());
+}

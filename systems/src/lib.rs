@@ -9,6 +9,7 @@
 pub mod assess;
 pub mod assign;
 pub mod hysteresis;
+pub mod imu;
 pub mod metrics;
 pub mod perception;
 pub mod timing;
