@@ -8,7 +8,7 @@ use pedrisk_scenes::{Episode, Scene, TrajectorySet, catalogue};
 
 use crate::config::Config;
 use crate::error::EngineError;
-use crate::experiment::{RunOptions, pool, run_batch};
+use crate::experiment::{EpisodeSource, RunOptions, pool, run_batch};
 use crate::report::{self, TableRow};
 
 #[derive(Parser, Debug)]
@@ -101,7 +101,7 @@ pub enum CompressionArg {
 
 #[derive(Args, Debug)]
 pub struct EvaluateArgs {
-    /// Experiment number (1 = ground-truth object states; 2–5 need the perception pipeline).
+    /// Experiment: 1 ground-truth object states; 2 simulated with mask clustering; 3 simulated through the full pipeline; 4 and 5 the same on `realsense`-noise depth (noisy simulation, not camera data).
     #[arg(long, default_value_t = 1)]
     pub experiment: u32,
     /// Only these built-in scenes (repeatable); default: all.
@@ -402,11 +402,14 @@ fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
 
 /// Runs `evaluate` and returns what it prints.
 pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
-    if args.experiment != 1 {
-        return Err(EngineError::Usage(format!(
-            "experiment {} needs the sensor simulator and the perception pipeline, which this build does not have yet; only --experiment 1 runs",
-            args.experiment
-        )));
+    if !(1..=5).contains(&args.experiment) {
+        return Err(EngineError::Usage(format!("--experiment must be 1 to 5, got {}", args.experiment)));
+    }
+    if args.experiment > 1 && !args.trajectories.is_empty() {
+        return Err(EngineError::Usage(
+            "--trajectories runs experiment 1 (object states); experiments 2–5 render scenes through the simulator"
+                .into(),
+        ));
     }
     if !(args.noise_sigma.is_finite() && (0.0..=10.0).contains(&args.noise_sigma)) {
         return Err(EngineError::Usage(format!("--noise-sigma must be in [0, 10] m, got {}", args.noise_sigma)));
@@ -430,6 +433,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
             },
         },
         out: args.out.clone(),
+        experiment: args.experiment,
     };
 
     let use_builtin = args.trajectories.is_empty() || args.builtin;
@@ -471,17 +475,26 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     let mut text = String::new();
     workers.install(|| -> Result<(), EngineError> {
         if !scenes.is_empty() {
-            let results = run_batch(&config, scenes.len(), |i| Ok(Episode::from_scene(&scenes[i])), &opts)?;
-            let label = if args.scene_files.is_empty() {
-                format!("1 {} ({} scenes)", report::EXPERIMENT_NAMES[0], results.len())
-            } else {
-                format!("1 scene files ({})", results.len())
+            let e = args.experiment;
+            let make = |i: usize| {
+                Ok(if e == 1 {
+                    EpisodeSource::Truth(Episode::from_scene(&scenes[i]))
+                } else {
+                    EpisodeSource::Simulated { scene: scenes[i].clone(), experiment: e }
+                })
             };
-            rows.push(TableRow { label, scores: pool_scores(&results), paper: Some(0) });
+            let results = run_batch(&config, scenes.len(), make, &opts)?;
+            let name = report::EXPERIMENT_NAMES[e as usize - 1];
+            let label = if args.scene_files.is_empty() {
+                format!("{e} {name} ({} scenes)", results.len())
+            } else {
+                format!("{e} {name}, scene files ({})", results.len())
+            };
+            rows.push(TableRow { label, scores: pool_scores(&results), paper: Some(e as usize - 1) });
             all.extend(results);
         }
         for set in &sets {
-            let results = run_batch(&config, set.users.len(), |k| Ok(set.episode(k)), &opts)?;
+            let results = run_batch(&config, set.users.len(), |k| Ok(EpisodeSource::Truth(set.episode(k))), &opts)?;
             rows.push(TableRow {
                 label: format!("1 {} ({} wearers)", set.name, results.len()),
                 scores: pool_scores(&results),

@@ -5,6 +5,7 @@ use pedrisk_components::{DistanceParams, HysteresisParams, Method, MetricParams,
 use serde::{Deserialize, Serialize};
 
 use pedrisk_scenes::sim::SimConfig;
+use pedrisk_systems::perception::stage::PerceptionParams;
 
 use crate::error::EngineError;
 
@@ -57,6 +58,7 @@ pub struct Config {
     pub warn: WarnConfig,
     pub metrics: MetricParams,
     pub sim: SimConfig,
+    pub perception: PerceptionParams,
 }
 
 /// (section, key, meaning) for every parameter; `--print-defaults` prints
@@ -122,6 +124,36 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ("sim.imu", "gyro_bias_walk", "gyroscope bias random walk, rad/s/√s"),
     ("sim.imu", "accel_sigma", "accelerometer white noise per sample, m/s²"),
     ("sim.imu", "accel_bias_walk", "accelerometer bias random walk, m/s²/√s"),
+    ("perception", "pixel_stride", "deproject every n-th pixel in each direction"),
+    ("perception", "voxel_m", "voxel grid of the fused cloud, m"),
+    ("perception", "min_depth_m", "closest depth used, m"),
+    ("perception", "max_depth_m", "farthest depth used, m"),
+    ("perception", "mask_min_points", "fewest points of a mask group that make a detection (experiments 2, 4)"),
+    (
+        "perception",
+        "compact_extent_m",
+        "clusters up to this wide are detected at their centroid, wider ones at their nearest point, m",
+    ),
+    ("perception.ground", "iterations", "RANSAC hypotheses per frame"),
+    ("perception.ground", "inlier_m", "RANSAC inlier distance to the plane, m"),
+    ("perception.ground", "prior_deg", "largest angle of the ground normal from the IMU's up, degrees"),
+    ("perception.ground", "ground_band_m", "points within this height of the plane are ground, m"),
+    ("perception.ground", "hole_depth_m", "points lower than this below the plane are holes, m"),
+    ("perception.ground", "max_height_m", "points higher than this are ignored (above head height), m"),
+    ("perception.ground", "score_stride", "score RANSAC hypotheses on every n-th point"),
+    ("perception.cluster", "voxel_m", "voxel edge of the connected-components clustering, m"),
+    ("perception.cluster", "min_points", "clusters with fewer points are clutter"),
+    ("perception.tracker", "process_accel", "Kalman random-acceleration density q, m²/s³"),
+    ("perception.tracker", "meas_sigma0_m", "detection σ at zero range, m"),
+    ("perception.tracker", "meas_sigma_per_m2", "detection σ growth k in σ0 + k·r², 1/m"),
+    ("perception.tracker", "init_speed_sigma", "σ of a new track's velocity, m/s"),
+    ("perception.tracker", "gate_chi2", "Mahalanobis² gate (9.21 = 99 %)"),
+    ("perception.tracker", "confirm_hits", "hits before a track is reported"),
+    ("perception.tracker", "max_misses", "consecutive misses before a track is deleted"),
+    ("perception.attitude", "kp", "IMU attitude: gravity correction gain, 1/s"),
+    ("perception.attitude", "ki", "IMU attitude: gyro bias gain, 1/s²"),
+    ("perception.attitude", "init_s", "IMU attitude: levelling window, s"),
+    ("perception.attitude", "max_gap_s", "IMU attitude: longest gap integrated through, s"),
 ];
 
 /// A TOML value for `--print-defaults`: floats that are exactly an `f32`
@@ -303,8 +335,8 @@ impl Config {
             "compute_threads",
             format!("engine.compute_threads must be at most 1024, got {}", self.engine.compute_threads),
         )?;
-        // The simulator's messages start with the dotted key they are about.
-        self.sim.validate().map_err(|msg| {
+        // The simulator's and perception's messages start with the dotted key they are about.
+        self.sim.validate().and_then(|_| self.perception.validate()).map_err(|msg| {
             let path = msg.split_whitespace().next().unwrap_or("sim").trim_end_matches(':');
             let (section, key) = path.rsplit_once('.').unwrap_or(("sim", path));
             (section.to_string(), key.to_string(), msg.clone())

@@ -5,9 +5,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use pedrisk_components::perception::Segmentation;
 use pedrisk_components::{Method, Variant, WarningScores};
+use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
 use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSourcePlugin};
-use pedrisk_scenes::Episode;
+use pedrisk_scenes::sim::Simulator;
+use pedrisk_scenes::sim::render::NoiseProfile;
+use pedrisk_scenes::{Episode, Scene};
+use pedrisk_systems::perception::stage::PerceptionPlugin;
 use pedrisk_systems::timing::StageTiming;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -23,6 +28,8 @@ pub struct RunOptions {
     pub noise: StateNoise,
     /// Write each episode's files under this directory.
     pub out: Option<PathBuf>,
+    /// The experiment (1–5) these episodes belong to.
+    pub experiment: u32,
 }
 
 /// What one episode produced.
@@ -45,21 +52,62 @@ impl EpisodeResult {
     }
 }
 
+/// Where an episode's frames come from.
+pub enum EpisodeSource {
+    /// Experiment 1: ground-truth object states.
+    Truth(Episode),
+    /// Experiments 2–5: the scene rendered by the sensor simulator through
+    /// the perception pipeline.
+    Simulated { scene: Scene, experiment: u32 },
+}
+
+impl EpisodeSource {
+    fn name(&self) -> String {
+        match self {
+            EpisodeSource::Truth(e) => e.name.clone(),
+            EpisodeSource::Simulated { scene, .. } => scene.name.clone(),
+        }
+    }
+}
+
+/// The perception setup of experiments 2–5: masks (2, 4) or clusters
+/// (3, 5), on clean (2, 3) or `realsense`-noise (4, 5) depth.
+pub fn experiment_setup(experiment: u32) -> (Segmentation, NoiseProfile) {
+    let seg = if experiment.is_multiple_of(2) { Segmentation::Masks } else { Segmentation::Clusters };
+    let noise = if experiment >= 4 { NoiseProfile::Realsense } else { NoiseProfile::Clean };
+    (seg, noise)
+}
+
 /// Runs one episode through the engine.
 pub fn run_episode(
     config: &Config,
-    episode: Episode,
+    source: EpisodeSource,
     opts: &RunOptions,
     out_dir: Option<&Path>,
 ) -> Result<EpisodeResult, EngineError> {
     let started = Instant::now();
-    let name = episode.name.clone();
-    let intent = episode.intent.clone();
-    let objects = episode.object_ids().len();
-    let n_frames = episode.frames.len() as u64;
     let mut app = engine_app(config);
-    app.insert_resource(TruthSource::new(episode, opts.noise, &config.metrics));
-    app.add_plugins(TruthSourcePlugin);
+    let (name, intent, objects, n_frames) = match source {
+        EpisodeSource::Truth(episode) => {
+            let meta =
+                (episode.name.clone(), episode.intent.clone(), episode.object_ids().len(), episode.frames.len() as u64);
+            app.insert_resource(TruthSource::new(episode, opts.noise, &config.metrics));
+            app.add_plugins(TruthSourcePlugin);
+            meta
+        }
+        EpisodeSource::Simulated { scene, experiment } => {
+            let (seg, profile) = experiment_setup(experiment);
+            let mut sim_config = config.sim.clone();
+            sim_config.depth.profile = profile;
+            let sim = Simulator::new(scene, sim_config, opts.noise.seed).map_err(EngineError::Usage)?;
+            let meta =
+                (sim.scene.name.clone(), sim.scene.intent.clone(), sim.episode.object_ids().len(), sim.frames() as u64);
+            app.insert_resource(SimSource::new(sim, &config.metrics));
+            app.insert_resource(seg).insert_resource(config.perception);
+            app.add_plugins((SimSourcePlugin, PerceptionPlugin));
+            meta
+        }
+    };
     app.insert_resource(StageTiming::enabled());
     if let Some(dir) = out_dir {
         app.insert_resource(RunFiles::create(dir).map_err(EngineError::Output)?);
@@ -102,14 +150,14 @@ pub fn run_batch<F>(
     opts: &RunOptions,
 ) -> Result<Vec<EpisodeResult>, EngineError>
 where
-    F: Fn(usize) -> Result<Episode, EngineError> + Sync,
+    F: Fn(usize) -> Result<EpisodeSource, EngineError> + Sync,
 {
     (0..count)
         .into_par_iter()
         .map(|i| {
-            let episode = make(i)?;
-            let dir = opts.out.as_ref().map(|o| episode_dir(o, &episode.name));
-            run_episode(config, episode, opts, dir.as_deref())
+            let source = make(i)?;
+            let dir = opts.out.as_ref().map(|o| episode_dir(o, &source.name()));
+            run_episode(config, source, opts, dir.as_deref())
         })
         .collect()
 }

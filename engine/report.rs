@@ -52,7 +52,7 @@ pub fn write_episode_report(
     let value = json!({
         "scene": r.name,
         "intent": r.intent,
-        "experiment": 1,
+        "experiment": opts.experiment,
         "frames": r.frames,
         "objects": r.objects,
         "noise": opts.noise,

@@ -53,7 +53,10 @@ fn unknown_config_key_and_absurd_values() {
     expect_input_error(&["config", "--check", f.to_str().unwrap()], "pedrisk.toml:2:");
     expect_input_error(&["evaluate", "--noise-sigma", "nan"], "--noise-sigma");
     expect_input_error(&["evaluate", "--id-swap", "1.5"], "--id-swap");
-    expect_input_error(&["evaluate", "--experiment", "3"], "experiment 3");
+    expect_input_error(&["evaluate", "--experiment", "6"], "--experiment must be 1 to 5");
+    expect_input_error(&["evaluate", "--experiment", "3", "--trajectories", f.to_str().unwrap()], "experiments 2–5");
+    std::fs::write(&f, "[perception]\npixel_stride = 0\n").unwrap();
+    expect_input_error(&["evaluate", "--config", f.to_str().unwrap()], "pedrisk.toml:2:");
 }
 
 #[test]

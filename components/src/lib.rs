@@ -9,6 +9,7 @@
 pub mod assess;
 pub mod frame;
 pub mod params;
+pub mod perception;
 pub mod track;
 pub mod truth;
 pub mod warn;

@@ -2,6 +2,7 @@
 //!
 //! * [`truth`]: experiment 1's source, ground-truth object states from a
 //!   sampled scene or real trajectories, with the paper's noise types.
+//! * [`sim_source`]: experiments 2–5's source, the sensor simulator.
 //! * [`run_files`]: the CSV files every run writes with `--out`.
 //! * [`ros2`]: CDR and the ROS 2 messages of rosbag2 recordings.
 //! * `sim_record` (feature `mcap`): a simulated run as a rosbag2 MCAP bag.
@@ -18,6 +19,7 @@ pub mod ros2;
 pub mod run_files;
 #[cfg(feature = "mcap")]
 pub mod sim_record;
+pub mod sim_source;
 pub mod truth;
 
 pub use run_files::{RunFiles, RunFilesPlugin};

@@ -7,54 +7,27 @@
 //! voxel grid sorts points by voxel key and averages each voxel, so the
 //! result does not depend on hashing or thread order.
 
-use glam::{Affine3A, Vec3, Vec3A};
+use glam::{Vec3, Vec3A};
 
-/// A pinhole camera with its pose on the vest.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DepthCameraModel {
-    pub width: u32,
-    pub height: u32,
-    pub fx: f32,
-    pub fy: f32,
-    pub cx: f32,
-    pub cy: f32,
-    /// Metres per depth unit (0.001 for RealSense 16UC1).
-    pub depth_scale: f32,
-    pub ego_from_camera: Affine3A,
-}
+pub use pedrisk_components::perception::DepthCameraModel;
 
-impl DepthCameraModel {
-    /// Intrinsics and pose usable for deprojection (finite, positive focal
-    /// lengths); a camera that fails this is skipped and reported degraded.
-    pub fn is_valid(&self) -> bool {
-        let k = [self.fx, self.fy, self.cx, self.cy, self.depth_scale];
-        k.iter().all(|v| v.is_finite())
-            && self.fx > 0.0
-            && self.fy > 0.0
-            && self.depth_scale > 0.0
-            && self.ego_from_camera.is_finite()
-            && self.width > 0
-            && self.height > 0
-    }
-}
-
-/// Appends the valid pixels of one depth image, deprojected into the ego
-/// frame, to `out`; every `stride`-th pixel in each direction. Returns how
-/// many were appended. An image whose size does not match the model, or a
-/// model that is not valid, appends nothing.
-pub fn deproject_into(
+/// Calls `visit(pixel index, point in the ego frame)` for every valid
+/// pixel of one depth image, every `stride`-th pixel in each direction.
+/// Returns how many were visited. An image whose size does not match the
+/// model, or a model that is not valid, visits nothing.
+pub fn deproject_each(
     cam: &DepthCameraModel,
     depth: &[u16],
     stride: usize,
     range_m: (f32, f32),
-    out: &mut Vec<Vec3>,
+    mut visit: impl FnMut(usize, Vec3),
 ) -> usize {
     let (w, h) = (cam.width as usize, cam.height as usize);
     if !cam.is_valid() || depth.len() != w * h {
         return 0;
     }
     let stride = stride.max(1);
-    let before = out.len();
+    let mut n = 0;
     let m = cam.ego_from_camera.matrix3;
     let t: Vec3A = cam.ego_from_camera.translation;
     for v in (0..h).step_by(stride) {
@@ -62,7 +35,8 @@ pub fn deproject_into(
         // The ray direction in the ego frame for this row, per unit of Z.
         let row: Vec3A = m.y_axis * yn + m.z_axis;
         for u in (0..w).step_by(stride) {
-            let d = depth[v * w + u];
+            let i = v * w + u;
+            let d = depth[i];
             if d == 0 {
                 continue;
             }
@@ -71,10 +45,23 @@ pub fn deproject_into(
                 continue;
             }
             let xn = (u as f32 - cam.cx) / cam.fx;
-            out.push((t + (row + m.x_axis * xn) * z).into());
+            visit(i, (t + (row + m.x_axis * xn) * z).into());
+            n += 1;
         }
     }
-    out.len() - before
+    n
+}
+
+/// Appends the valid pixels of one depth image, deprojected into the ego
+/// frame, to `out` (see [`deproject_each`]).
+pub fn deproject_into(
+    cam: &DepthCameraModel,
+    depth: &[u16],
+    stride: usize,
+    range_m: (f32, f32),
+    out: &mut Vec<Vec3>,
+) -> usize {
+    deproject_each(cam, depth, stride, range_m, |_, p| out.push(p))
 }
 
 /// Buffers of [`voxel_downsample`], reused between frames.
@@ -119,7 +106,7 @@ pub fn voxel_downsample(points: &mut Vec<Vec3>, voxel_m: f32, scratch: &mut Voxe
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::Mat3A;
+    use glam::{Affine3A, Mat3A};
 
     fn forward_camera(w: u32, h: u32) -> DepthCameraModel {
         // Optical z → ego x, optical x → −y, optical y → −z, 1.3 m up.

@@ -1,8 +1,8 @@
-//! Perception building blocks (issue 4, in progress): deprojection and
-//! fusion of the depth images into one ego-frame cloud, and the ground plane
-//! with point classification. Plain functions over plain data; the stage
-//! systems that run them each frame come with the tracker.
+//! Perception: deprojection and fusion of the depth images into one cloud,
+//! the ground plane with point classification, clustering, and the stage
+//! systems ([`stage`]) that run them with the IMU attitude and the tracker.
 
 pub mod cluster;
 pub mod fusion;
 pub mod ground;
+pub mod stage;

@@ -1,0 +1,101 @@
+//! Plain data of the perception stages: the depth images and IMU samples a
+//! source brings in, the cloud, and the detections handed to tracking.
+
+use bevy_ecs::resource::Resource;
+use glam::{Affine3A, DVec2, DVec3, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// A pinhole depth camera with its pose on the vest (`ego_from_camera`,
+/// from its optical frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthCameraModel {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    /// Metres per depth unit (0.001 for RealSense 16UC1).
+    pub depth_scale: f32,
+    pub ego_from_camera: Affine3A,
+}
+
+impl DepthCameraModel {
+    /// Intrinsics and pose usable for deprojection (finite, positive focal
+    /// lengths); a camera that fails this is skipped and reported degraded.
+    pub fn is_valid(&self) -> bool {
+        let k = [self.fx, self.fy, self.cx, self.cy, self.depth_scale];
+        k.iter().all(|v| v.is_finite())
+            && self.fx > 0.0
+            && self.fy > 0.0
+            && self.depth_scale > 0.0
+            && self.ego_from_camera.is_finite()
+            && self.width > 0
+            && self.height > 0
+    }
+}
+
+/// One camera's image of this frame. `present` is false when the camera
+/// delivered nothing this frame.
+#[derive(Clone, Debug, Default)]
+pub struct DepthImageIn {
+    pub model: Option<DepthCameraModel>,
+    pub depth: Vec<u16>,
+    /// Ground-truth instance labels, where the source has them (simulator).
+    pub labels: Vec<u16>,
+    pub present: bool,
+}
+
+/// The depth images of the current frame (buffers reused).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct DepthFrames {
+    pub cameras: Vec<DepthImageIn>,
+    /// The camera whose optical frame the IMU shares, and `vest_from_imu`.
+    pub imu_camera: Option<usize>,
+}
+
+/// IMU samples since the last frame, in the IMU frame.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct ImuSamples {
+    pub samples: Vec<(f64, DVec3, DVec3)>,
+}
+
+/// How objects are segmented.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Segmentation {
+    /// 3D clustering of the object points (experiments 3 and 5).
+    #[default]
+    Clusters,
+    /// Points grouped by the ground-truth instance masks (experiments 2 and 4).
+    Masks,
+}
+
+/// The fused cloud of this frame in the levelled vest frame, and its object points.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct SceneCloud {
+    pub points: Vec<Vec3>,
+    pub objects: Vec<Vec3>,
+    /// Label of each object point in mask mode (parallel to `objects`).
+    pub object_labels: Vec<u16>,
+}
+
+/// Detections handed to tracking: ground-plane positions in the 2D ego frame.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Detections {
+    pub positions: Vec<DVec2>,
+}
+
+/// What is wrong with the sensors now, for the cue stage to announce.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Degraded {
+    pub cameras_missing: u32,
+    pub no_ground: bool,
+    pub imu_gap: bool,
+}
+
+impl Degraded {
+    pub fn any(&self) -> bool {
+        self.cameras_missing > 0 || self.no_ground || self.imu_gap
+    }
+}

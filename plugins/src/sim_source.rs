@@ -1,0 +1,93 @@
+//! Experiments 2–5's source: the sensor simulator rendering a scene frame
+//! by frame into the perception stages' inputs (depth images with their
+//! camera models and, for the mask experiments, instance labels; the IMU
+//! samples), with the scene's ground truth and ideal warnings for scoring.
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use pedrisk_components::perception::{DepthCameraModel, DepthFrames, ImuSamples};
+use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, StreamEnd, TruthObject};
+use pedrisk_scenes::sim::{SimFrame, Simulator};
+use pedrisk_systems::PedriskSet;
+
+use crate::truth::ideal_warnings;
+
+#[derive(Resource)]
+pub struct SimSource {
+    pub sim: Simulator,
+    ideal: Vec<Vec<bool>>,
+    frame: SimFrame,
+    next: usize,
+}
+
+impl SimSource {
+    pub fn new(sim: Simulator, metric: &MetricParams) -> Self {
+        let ideal = ideal_warnings(&sim.episode, metric);
+        Self { sim, ideal, frame: SimFrame::default(), next: 0 }
+    }
+
+    pub fn frames(&self) -> usize {
+        self.sim.frames()
+    }
+}
+
+pub struct SimSourcePlugin;
+
+impl Plugin for SimSourcePlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<DepthFrames>().init_resource::<ImuSamples>();
+        app.add_systems(Update, ingest_simulated_frame.in_set(PedriskSet::Ingest));
+    }
+}
+
+pub fn ingest_simulated_frame(
+    mut source: ResMut<SimSource>,
+    mut frames: ResMut<DepthFrames>,
+    mut imu: ResMut<ImuSamples>,
+    mut clock: ResMut<FrameClock>,
+    mut end: ResMut<StreamEnd>,
+    mut truth: ResMut<GroundTruthFrame>,
+) {
+    let src = &mut *source;
+    let f = src.next;
+    if f >= src.sim.frames() {
+        end.0 = true;
+        return;
+    }
+    src.next += 1;
+    end.0 = src.next >= src.sim.frames();
+    src.sim.render_frame(f, &mut src.frame);
+    let rig = &src.sim.config.rig;
+    let k = rig.intrinsics();
+    let n_cam = src.frame.depth.len();
+    frames.cameras.resize_with(n_cam, Default::default);
+    frames.imu_camera = rig.cameras.iter().position(|c| c.imu);
+    for c in 0..n_cam {
+        let cam = &mut frames.cameras[c];
+        cam.model = Some(DepthCameraModel {
+            width: k.width,
+            height: k.height,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            depth_scale: 0.001,
+            ego_from_camera: src.sim.ego_from_camera()[c],
+        });
+        // Swap rather than copy: the simulator refills its buffers next frame.
+        std::mem::swap(&mut cam.depth, &mut src.frame.depth[c]);
+        std::mem::swap(&mut cam.labels, &mut src.frame.labels[c]);
+        cam.present = true;
+    }
+    imu.samples.clear();
+    imu.samples.extend(src.frame.imu.iter().map(|s| (s.t_s, s.gyro, s.accel)));
+    let ef = &src.sim.episode.frames[f];
+    *clock = FrameClock { index: f as u64, t_ns: (ef.t_s * 1e9).round() as u64, dt_s: 1.0 / src.sim.episode.fps };
+    truth.available = true;
+    truth.objects.clear();
+    truth.objects.extend(ef.objects.iter().zip(&src.ideal[f]).map(|(o, &ideal)| TruthObject {
+        id: o.id,
+        p: o.p,
+        ideal,
+    }));
+}

@@ -1,0 +1,343 @@
+//! The perception stages as systems: Fuse (IMU attitude, deprojection of
+//! every camera into one cloud, levelled with the attitude, voxel grid),
+//! Segment (ground plane, point classes), Cluster (3D clusters, or the
+//! ground-truth masks) and Track (Kalman tracks as `TrackId` +
+//! `ObjectState` entities for the assessment).
+//!
+//! The 2D ego frame of the tracks is the levelled vest frame: origin under
+//! the vest, x along the torso's heading. The torso's yaw oscillation
+//! (±3° at the stride frequency) is therefore in the object states; undoing
+//! it with the IMU yaw rate between frames is still to come.
+
+use std::collections::BTreeMap;
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use glam::{Quat, Vec3};
+use pedrisk_components::perception::{Degraded, DepthFrames, Detections, ImuSamples, SceneCloud, Segmentation};
+use pedrisk_components::{FrameClock, ObjectState, TrackId};
+use serde::{Deserialize, Serialize};
+
+use super::cluster::{Cluster, ClusterParams, ClusterScratch, cluster_points};
+use super::fusion::{VoxelScratch, deproject_each, voxel_downsample};
+use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
+use crate::PedriskSet;
+use crate::imu::{AttitudeFilter, AttitudeParams};
+use crate::track::{Tracker, TrackerParams};
+
+/// Mask labels from this value up are object or obstacle instances (0 is
+/// nothing, 1 ground, 2 reserved), as the simulator writes them.
+pub const FIRST_INSTANCE_LABEL: u16 = 3;
+
+/// The `[perception]` section of `pedrisk.toml`.
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PerceptionParams {
+    /// Deproject every n-th pixel in each direction.
+    pub pixel_stride: usize,
+    /// Voxel grid of the fused cloud, m.
+    pub voxel_m: f32,
+    /// Depth range used, m.
+    pub min_depth_m: f32,
+    pub max_depth_m: f32,
+    /// Fewest points of a mask group that counts as a detection.
+    pub mask_min_points: usize,
+    /// A cluster at most this wide is detected at its centroid, a wider one
+    /// at its point nearest the wearer, m.
+    pub compact_extent_m: f32,
+    pub ground: GroundParams,
+    pub cluster: ClusterParams,
+    pub tracker: TrackerParams,
+    pub attitude: AttitudeParams,
+}
+
+impl Default for PerceptionParams {
+    fn default() -> Self {
+        Self {
+            pixel_stride: 3,
+            voxel_m: 0.05,
+            min_depth_m: 0.2,
+            max_depth_m: 8.0,
+            mask_min_points: 8,
+            compact_extent_m: 1.0,
+            ground: GroundParams::default(),
+            cluster: ClusterParams::default(),
+            tracker: TrackerParams::default(),
+            attitude: AttitudeParams::default(),
+        }
+    }
+}
+
+impl PerceptionParams {
+    /// Rejects values the stages cannot work with; messages start with the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let ok = |c: bool, msg: &str| if c { Ok(()) } else { Err(msg.to_string()) };
+        ok((1..=16).contains(&self.pixel_stride), "perception.pixel_stride must be in 1..=16")?;
+        ok(
+            self.voxel_m.is_finite() && self.voxel_m >= 0.005 && self.voxel_m <= 1.0,
+            "perception.voxel_m must be in [0.005, 1] m",
+        )?;
+        ok(
+            self.min_depth_m.is_finite()
+                && self.min_depth_m > 0.0
+                && self.max_depth_m > self.min_depth_m
+                && self.max_depth_m <= 65.0,
+            "perception.max_depth_m must exceed min_depth_m > 0, at most 65 m",
+        )?;
+        let g = &self.ground;
+        ok((1..=10_000).contains(&g.iterations), "perception.ground.iterations must be in 1..=10000")?;
+        ok(
+            g.inlier_m.is_finite() && g.inlier_m > 0.0 && g.inlier_m < 1.0,
+            "perception.ground.inlier_m must be in (0, 1) m",
+        )?;
+        ok(
+            g.prior_deg.is_finite() && g.prior_deg > 0.0 && g.prior_deg <= 90.0,
+            "perception.ground.prior_deg must be in (0, 90]",
+        )?;
+        ok(
+            g.ground_band_m.is_finite() && g.ground_band_m > 0.0 && g.hole_depth_m.is_finite() && g.hole_depth_m > 0.0,
+            "perception.ground.ground_band_m and hole_depth_m must be positive",
+        )?;
+        ok(
+            g.max_height_m.is_finite() && g.max_height_m > g.ground_band_m,
+            "perception.ground.max_height_m must exceed ground_band_m",
+        )?;
+        ok(g.score_stride >= 1, "perception.ground.score_stride must be at least 1")?;
+        let c = &self.cluster;
+        ok(
+            c.voxel_m.is_finite() && c.voxel_m >= 0.01 && c.voxel_m <= 2.0,
+            "perception.cluster.voxel_m must be in [0.01, 2] m",
+        )?;
+        let t = &self.tracker;
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        ok(
+            pos(t.process_accel) && pos(t.meas_sigma0_m) && pos(t.init_speed_sigma) && pos(t.gate_chi2),
+            "perception.tracker: process_accel, meas_sigma0_m, init_speed_sigma and gate_chi2 must be positive",
+        )?;
+        ok(
+            t.meas_sigma_per_m2.is_finite() && t.meas_sigma_per_m2 >= 0.0,
+            "perception.tracker.meas_sigma_per_m2 must be ≥ 0",
+        )?;
+        ok(
+            (1..=1000).contains(&t.confirm_hits) && t.max_misses <= 1000,
+            "perception.tracker.confirm_hits must be in 1..=1000, max_misses at most 1000",
+        )?;
+        let a = &self.attitude;
+        ok(
+            [a.kp, a.ki, a.init_s].iter().all(|v| v.is_finite() && *v >= 0.0) && pos(a.max_gap_s),
+            "perception.attitude: gains and init_s must be ≥ 0, max_gap_s > 0",
+        )?;
+        Ok(())
+    }
+}
+
+/// State the perception stages keep from frame to frame.
+#[derive(Resource, Default)]
+pub struct PerceptionState {
+    pub attitude: AttitudeFilter,
+    pub ground: Option<GroundPlane>,
+    pub tracker: Tracker,
+    pub clusters: Vec<Cluster>,
+    labels: Vec<u16>,
+    voxel: VoxelScratch,
+    cluster: ClusterScratch,
+    entities: BTreeMap<u32, Entity>,
+    groups: BTreeMap<u16, Cluster>,
+    last_t: Option<f64>,
+    started: bool,
+}
+
+pub struct PerceptionPlugin;
+
+impl Plugin for PerceptionPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<PerceptionParams>()
+            .init_resource::<PerceptionState>()
+            .init_resource::<DepthFrames>()
+            .init_resource::<ImuSamples>()
+            .init_resource::<SceneCloud>()
+            .init_resource::<Detections>()
+            .init_resource::<Degraded>()
+            .init_resource::<Segmentation>();
+        app.add_systems(Update, fuse.in_set(PedriskSet::Fuse))
+            .add_systems(Update, segment.in_set(PedriskSet::Segment))
+            .add_systems(Update, detect.in_set(PedriskSet::Cluster))
+            .add_systems(Update, track.in_set(PedriskSet::Track));
+    }
+}
+
+pub fn fuse(
+    params: Res<PerceptionParams>,
+    mode: Res<Segmentation>,
+    frames: Res<DepthFrames>,
+    imu: Res<ImuSamples>,
+    mut state: ResMut<PerceptionState>,
+    mut cloud: ResMut<SceneCloud>,
+    mut degraded: ResMut<Degraded>,
+) {
+    let state = &mut *state;
+    if !state.started {
+        state.attitude = AttitudeFilter::new(params.attitude);
+        state.tracker = Tracker::new(params.tracker);
+        state.started = true;
+    }
+    let gaps = state.attitude.gaps;
+    for (t, g, a) in &imu.samples {
+        state.attitude.update(*t, *g, *a);
+    }
+    degraded.imu_gap = state.attitude.gaps > gaps || !state.attitude.is_level();
+    // Level the vest frame: rotate the estimated up onto z, keeping the yaw.
+    let level = frames
+        .imu_camera
+        .and_then(|c| frames.cameras.get(c))
+        .and_then(|c| c.model)
+        .filter(|_| state.attitude.is_level())
+        .map(|m| {
+            let r = m.ego_from_camera.matrix3;
+            let up_imu = state.attitude.up_in_imu().as_vec3();
+            let up_vest = (r * glam::Vec3A::from(up_imu)).into();
+            Quat::from_rotation_arc(up_vest, Vec3::Z)
+        })
+        .unwrap_or(Quat::IDENTITY);
+    cloud.points.clear();
+    state.labels.clear();
+    degraded.cameras_missing = 0;
+    for cam in &frames.cameras {
+        let Some(model) = cam.model.filter(|m| cam.present && m.is_valid()) else {
+            degraded.cameras_missing += 1;
+            continue;
+        };
+        let with_labels = *mode == Segmentation::Masks && cam.labels.len() == cam.depth.len();
+        let (points, labels) = (&mut cloud.points, &mut state.labels);
+        deproject_each(&model, &cam.depth, params.pixel_stride, (params.min_depth_m, params.max_depth_m), |i, p| {
+            points.push(level * p);
+            if with_labels {
+                labels.push(cam.labels[i]);
+            }
+        });
+    }
+    // Masks keep every point with its label; clusters work on the voxel grid.
+    if *mode == Segmentation::Clusters {
+        voxel_downsample(&mut cloud.points, params.voxel_m, &mut state.voxel);
+    }
+}
+
+pub fn segment(
+    params: Res<PerceptionParams>,
+    mode: Res<Segmentation>,
+    clock: Res<FrameClock>,
+    mut state: ResMut<PerceptionState>,
+    mut cloud: ResMut<SceneCloud>,
+    mut degraded: ResMut<Degraded>,
+) {
+    let state = &mut *state;
+    let cloud = &mut *cloud;
+    let plane = fit_ground(&cloud.points, Vec3::Z, state.ground, &params.ground, clock.index ^ 0x5eed);
+    degraded.no_ground = plane.is_none();
+    if plane.is_some() {
+        state.ground = plane;
+    }
+    cloud.objects.clear();
+    cloud.object_labels.clear();
+    // Without ground this frame, the last plane still classifies (or none:
+    // then nothing is an object, rather than everything).
+    let Some(plane) = state.ground else { return };
+    let masks = *mode == Segmentation::Masks && state.labels.len() == cloud.points.len();
+    for (i, p) in cloud.points.iter().enumerate() {
+        if classify(*p, &plane, &params.ground) == PointClass::Object {
+            cloud.objects.push(*p);
+            if masks {
+                cloud.object_labels.push(state.labels[i]);
+            }
+        }
+    }
+}
+
+pub fn detect(
+    params: Res<PerceptionParams>,
+    mode: Res<Segmentation>,
+    cloud: Res<SceneCloud>,
+    mut state: ResMut<PerceptionState>,
+    mut detections: ResMut<Detections>,
+) {
+    let state = &mut *state;
+    match *mode {
+        Segmentation::Clusters => {
+            cluster_points(&cloud.objects, &params.cluster, &mut state.cluster, &mut state.clusters)
+        }
+        Segmentation::Masks => {
+            state.groups.clear();
+            for (p, l) in cloud.objects.iter().zip(&cloud.object_labels) {
+                if *l < FIRST_INSTANCE_LABEL {
+                    continue;
+                }
+                let g = state.groups.entry(*l).or_insert(Cluster {
+                    centroid: Vec3::ZERO,
+                    nearest_xy: p.truncate(),
+                    min: *p,
+                    max: *p,
+                    points: 0,
+                });
+                g.centroid += *p;
+                g.points += 1;
+                g.min = g.min.min(*p);
+                g.max = g.max.max(*p);
+                if p.truncate().length() < g.nearest_xy.length() {
+                    g.nearest_xy = p.truncate();
+                }
+            }
+            let min = params.mask_min_points.max(1) as u32;
+            state.clusters.clear();
+            state.clusters.extend(
+                state
+                    .groups
+                    .values()
+                    .filter(|g| g.points >= min)
+                    .map(|g| Cluster { centroid: g.centroid / g.points as f32, ..*g }),
+            );
+        }
+    }
+    // Like the ground truth: a compact (person-sized) object at its centroid,
+    // an extended one (a wall, a kerb) at its point nearest the wearer.
+    let compact = params.compact_extent_m;
+    detections.positions.clear();
+    detections.positions.extend(state.clusters.iter().map(|c| {
+        let extent = (c.max - c.min).truncate().max_element();
+        if extent <= compact { c.centroid.truncate().as_dvec2() } else { c.nearest_xy.as_dvec2() }
+    }));
+}
+
+pub fn track(
+    mut commands: Commands,
+    clock: Res<FrameClock>,
+    detections: Res<Detections>,
+    mut state: ResMut<PerceptionState>,
+    mut tracks: Query<&mut ObjectState, With<TrackId>>,
+) {
+    let state = &mut *state;
+    let t = clock.t_s();
+    let dt = state.last_t.map_or(clock.dt_s, |last| t - last);
+    state.last_t = Some(t);
+    state.tracker.step(dt, &detections.positions);
+    // Confirmed tracks are entities; the rest end.
+    let confirmed: BTreeMap<u32, ObjectState> = state.tracker.confirmed().collect();
+    state.entities.retain(|id, e| {
+        let keep = confirmed.contains_key(id);
+        if !keep {
+            commands.entity(*e).despawn();
+        }
+        keep
+    });
+    for (id, st) in confirmed {
+        match state.entities.get(&id) {
+            Some(&e) => {
+                if let Ok(mut s) = tracks.get_mut(e) {
+                    *s = st;
+                }
+            }
+            None => {
+                state.entities.insert(id, commands.spawn((TrackId(id), st)).id());
+            }
+        }
+    }
+}

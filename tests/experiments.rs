@@ -1,0 +1,116 @@
+//! Experiments 2–5: built-in scenes rendered by the simulator through the
+//! perception pipeline (or the ground-truth masks), scored like experiment 1.
+
+mod common;
+
+use bevy_app::App;
+use glam::{Affine3A, DVec3, Mat3A, Vec3A};
+use pedrisk::cli::{EvaluateArgs, evaluate};
+use pedrisk_components::perception::{Degraded, DepthCameraModel, DepthFrames, DepthImageIn, ImuSamples};
+use pedrisk_components::{FrameClock, ObjectState, TrackId};
+use pedrisk_systems::perception::stage::PerceptionPlugin;
+use serde_json::Value;
+
+fn run(experiment: u32, threads: usize, out: &std::path::Path) -> String {
+    let args = EvaluateArgs {
+        experiment,
+        scenes: vec!["side_left".into(), "pole_in_path".into(), "converging".into()],
+        out: Some(out.to_path_buf()),
+        threads: Some(threads),
+        seed: 5,
+        ..Default::default()
+    };
+    evaluate(&args).unwrap()
+}
+
+fn iou(out: &std::path::Path, method: &str, variant: &str) -> f64 {
+    let t: Value = serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    t["rows"][0]["scores"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["method"] == method && s["variant"] == variant)
+        .unwrap()["iou"]
+        .as_f64()
+        .unwrap()
+}
+
+#[test]
+fn full_pipeline_and_mask_experiments_score_and_are_deterministic() {
+    for e in [2, 3, 5] {
+        let a = tempfile::tempdir().unwrap();
+        let text = run(e, 2, a.path());
+        assert!(text.starts_with("IoU") && text.contains(&format!("\n{e} ")), "{text}");
+        // Measured 2026-12-14 on these three scenes: Risk + Hysteresis 0.6–0.8.
+        let r = iou(a.path(), "risk", "hysteresis");
+        assert!(r > 0.45, "experiment {e}: Risk + Hysteresis {r}");
+        let (h, states) = common::read_csv(&a.path().join("side_left/states.csv"));
+        assert_eq!(h, ["t_s", "id", "px_m", "py_m", "vx_mps", "vy_mps"]);
+        assert!(!states.is_empty(), "tracks reached the assessment");
+        let report: Value =
+            serde_json::from_str(&std::fs::read_to_string(a.path().join("side_left/report.json")).unwrap()).unwrap();
+        assert_eq!(report["experiment"], e);
+        if e == 3 {
+            let b = tempfile::tempdir().unwrap();
+            run(e, 1, b.path());
+            for f in ["states.csv", "warnings.csv"] {
+                assert!(
+                    std::fs::read(a.path().join("converging").join(f)).unwrap()
+                        == std::fs::read(b.path().join("converging").join(f)).unwrap(),
+                    "{f} differs between 1 and 2 threads"
+                );
+            }
+        }
+    }
+}
+
+/// A perception-only app fed by hand, for the degraded cases.
+fn perception_app() -> App {
+    let mut app = pedrisk::engine_app(&pedrisk::Config::default());
+    app.add_plugins(PerceptionPlugin);
+    app
+}
+
+fn camera(depth: Vec<u16>) -> DepthImageIn {
+    let m = Mat3A::from_cols(Vec3A::new(0.0, -1.0, 0.0), Vec3A::new(0.0, 0.0, -1.0), Vec3A::new(1.0, 0.0, 0.0));
+    let model = DepthCameraModel {
+        width: 64,
+        height: 48,
+        fx: 40.0,
+        fy: 40.0,
+        cx: 31.5,
+        cy: 23.5,
+        depth_scale: 0.001,
+        ego_from_camera: Affine3A { matrix3: Mat3A::from_rotation_y(0.0) * m, translation: Vec3A::new(0.0, 0.0, 1.3) },
+    };
+    DepthImageIn { model: Some(model), depth, labels: Vec::new(), present: true }
+}
+
+#[test]
+fn degraded_inputs_keep_running_and_are_flagged() {
+    let mut app = perception_app();
+    // One camera missing, one with NaN intrinsics, one all-zero depth.
+    let mut nan = camera(vec![1500; 64 * 48]);
+    nan.model.as_mut().unwrap().fx = f32::NAN;
+    let frames = DepthFrames {
+        cameras: vec![DepthImageIn { present: false, ..Default::default() }, nan, camera(vec![0; 64 * 48])],
+        imu_camera: Some(2),
+    };
+    app.insert_resource(frames);
+    let mut imu = ImuSamples::default();
+    for i in 0..20 {
+        imu.samples.push((i as f64 * 0.005, DVec3::ZERO, DVec3::new(0.0, -9.80665, 0.0)));
+    }
+    // … then a 1 s gap.
+    imu.samples.push((1.2, DVec3::ZERO, DVec3::new(0.0, -9.80665, 0.0)));
+    app.insert_resource(imu);
+    for f in 0..3 {
+        app.world_mut().resource_mut::<FrameClock>().index = f;
+        app.update();
+    }
+    let d = *app.world().resource::<Degraded>();
+    assert_eq!(d.cameras_missing, 2, "absent and NaN cameras");
+    assert!(d.no_ground && d.imu_gap && d.any());
+    let mut q = app.world_mut().query::<(&TrackId, &ObjectState)>();
+    assert_eq!(q.iter(app.world()).count(), 0);
+}
