@@ -54,3 +54,46 @@ fn bad_depth_files_are_errors() {
     let out = common::pedrisk(&["depth-stats", p.to_str().unwrap(), "--camera-info", j.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn real_frames_deproject_and_give_a_plausible_ground_or_none() {
+    use pedrisk_components::perception::DepthCameraModel;
+    use pedrisk_systems::perception::fusion::{VoxelScratch, deproject_into, voxel_downsample};
+    use pedrisk_systems::perception::ground::{GroundParams, fit_ground};
+    let Some(data) = common::shared_data() else { return };
+    let dir = data.join("realsense");
+    let cam = load_camera_info(&dir.join("camera_info.json")).unwrap();
+    let k = cam.intrinsics;
+    // The recording has no extrinsics: take the camera as level, in the
+    // body convention (x forward, z up), at the origin.
+    let model = DepthCameraModel {
+        width: k.width,
+        height: k.height,
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        depth_scale: 0.001,
+        ego_from_camera: glam::Affine3A {
+            matrix3: pedrisk_scenes::sim::rig::body_from_optical(),
+            translation: glam::Vec3A::ZERO,
+        },
+    };
+    for name in ["depth_0.png", "depth_1.png"] {
+        let img = load_depth_png(&dir.join(name)).unwrap();
+        let mut pts = Vec::new();
+        let n = deproject_into(&model, &img.mm, 1, (0.2, 10.0), &mut pts);
+        assert!(n > 250_000, "{name}: {n} points");
+        // Depth 0.34–3.18 m: every point is within that range of the camera.
+        assert!(pts.iter().all(|p| p.length() > 0.3 && p.length() < 4.0));
+        voxel_downsample(&mut pts, 0.05, &mut VoxelScratch::default());
+        match fit_ground(&pts, glam::Vec3::Z, None, &GroundParams::default(), 1) {
+            // A floor (or a table top) below the camera, normal near up.
+            Some(plane) => {
+                eprintln!("{name}: plane normal {} at {:.2} m below", plane.normal, plane.d);
+                assert!(plane.normal.z > 0.96 && plane.d > 0.1 && plane.d < 2.5, "{plane:?}");
+            }
+            None => eprintln!("{name}: no ground in view"),
+        }
+    }
+}
