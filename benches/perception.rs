@@ -3,7 +3,6 @@
 //! the crowd scene at 3 s), against the budget of 4 ms for the three.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use pedrisk_components::perception::DepthCameraModel;
 use pedrisk_scenes::catalogue::builtin_scene;
 use pedrisk_scenes::sim::render::DepthNoise;
 use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
@@ -18,20 +17,7 @@ fn perception(c: &mut Criterion) {
     let mut frame = SimFrame::default();
     sim.render_cameras(45, &mut frame);
     let k = sim.config.rig.intrinsics();
-    let models: Vec<DepthCameraModel> = sim
-        .ego_from_camera()
-        .iter()
-        .map(|e| DepthCameraModel {
-            width: k.width,
-            height: k.height,
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            depth_scale: 0.001,
-            ego_from_camera: *e,
-        })
-        .collect();
+    let models: Vec<_> = sim.ego_from_camera().iter().map(|e| k.depth_camera(*e)).collect();
     let p = PerceptionParams::default();
     let (mut pts, mut objects, mut clusters) = (Vec::new(), Vec::new(), Vec::new());
     let (mut vs, mut cs) = (VoxelScratch::default(), ClusterScratch::default());

@@ -23,18 +23,6 @@ fn run(experiment: u32, threads: usize, out: &std::path::Path) -> String {
     evaluate(&args).unwrap()
 }
 
-fn iou(out: &std::path::Path, method: &str, variant: &str) -> f64 {
-    let t: Value = serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
-    t["rows"][0]["scores"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["method"] == method && s["variant"] == variant)
-        .unwrap()["iou"]
-        .as_f64()
-        .unwrap()
-}
-
 #[test]
 fn full_pipeline_and_mask_experiments_score_and_are_deterministic() {
     for e in [2, 3, 5] {
@@ -42,7 +30,7 @@ fn full_pipeline_and_mask_experiments_score_and_are_deterministic() {
         let text = run(e, 2, a.path());
         assert!(text.starts_with("IoU") && text.contains(&format!("\n{e} ")), "{text}");
         // Measured 2026-12-14 on these three scenes: Risk + Hysteresis 0.6–0.8.
-        let r = iou(a.path(), "risk", "hysteresis");
+        let r = common::table_iou(a.path(), "risk", "hysteresis");
         assert!(r > 0.45, "experiment {e}: Risk + Hysteresis {r}");
         let (h, states) = common::read_csv(&a.path().join("side_left/states.csv"));
         assert_eq!(h, ["t_s", "id", "px_m", "py_m", "vx_mps", "vy_mps"]);

@@ -7,7 +7,7 @@ use pedrisk_scenes::catalogue::builtin_scene;
 use pedrisk_scenes::sim::render::DepthNoise;
 use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{Cluster, ClusterParams, ClusterScratch, cluster_points};
-use pedrisk_systems::perception::fusion::{DepthCameraModel, VoxelScratch, deproject_into, voxel_downsample};
+use pedrisk_systems::perception::fusion::{VoxelScratch, deproject_into, voxel_downsample};
 use pedrisk_systems::perception::ground::{GroundParams, PointClass, classify, fit_ground};
 
 /// Clusters of the object points of a vest-frame cloud, in the walking
@@ -50,16 +50,7 @@ fn render(scene: pedrisk_scenes::Scene, f: usize) -> (Simulator, Vec<Vec3>, SimF
     let k = sim.config.rig.intrinsics();
     let mut pts = Vec::new();
     for (c, depth) in frame.depth.iter().enumerate() {
-        let cam = DepthCameraModel {
-            width: k.width,
-            height: k.height,
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            depth_scale: 0.001,
-            ego_from_camera: sim.ego_from_camera()[c],
-        };
+        let cam = k.depth_camera(sim.ego_from_camera()[c]);
         deproject_into(&cam, depth, 2, (0.2, 10.0), &mut pts);
     }
     voxel_downsample(&mut pts, 0.05, &mut VoxelScratch::default());

@@ -57,7 +57,6 @@ fn bad_depth_files_are_errors() {
 
 #[test]
 fn real_frames_deproject_and_give_a_plausible_ground_or_none() {
-    use pedrisk_components::perception::DepthCameraModel;
     use pedrisk_systems::perception::fusion::{VoxelScratch, deproject_into, voxel_downsample};
     use pedrisk_systems::perception::ground::{GroundParams, fit_ground};
     let Some(data) = common::shared_data() else { return };
@@ -66,19 +65,10 @@ fn real_frames_deproject_and_give_a_plausible_ground_or_none() {
     let k = cam.intrinsics;
     // The recording has no extrinsics: take the camera as level, in the
     // body convention (x forward, z up), at the origin.
-    let model = DepthCameraModel {
-        width: k.width,
-        height: k.height,
-        fx: k.fx,
-        fy: k.fy,
-        cx: k.cx,
-        cy: k.cy,
-        depth_scale: 0.001,
-        ego_from_camera: glam::Affine3A {
-            matrix3: pedrisk_scenes::sim::rig::body_from_optical(),
-            translation: glam::Vec3A::ZERO,
-        },
-    };
+    let model = k.depth_camera(glam::Affine3A {
+        matrix3: pedrisk_scenes::sim::rig::body_from_optical(),
+        translation: glam::Vec3A::ZERO,
+    });
     for name in ["depth_0.png", "depth_1.png"] {
         let img = load_depth_png(&dir.join(name)).unwrap();
         let mut pts = Vec::new();

@@ -5,7 +5,7 @@
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
-use pedrisk_components::perception::{DepthCameraModel, DepthFrames, ImuSamples};
+use pedrisk_components::perception::{DepthFrames, ImuSamples};
 use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, StreamEnd, TruthObject};
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::PedriskSet;
@@ -64,16 +64,7 @@ pub fn ingest_simulated_frame(
     frames.imu_camera = rig.cameras.iter().position(|c| c.imu);
     for c in 0..n_cam {
         let cam = &mut frames.cameras[c];
-        cam.model = Some(DepthCameraModel {
-            width: k.width,
-            height: k.height,
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            depth_scale: 0.001,
-            ego_from_camera: src.sim.ego_from_camera()[c],
-        });
+        cam.model = Some(k.depth_camera(src.sim.ego_from_camera()[c]));
         // Swap rather than copy: the simulator refills its buffers next frame.
         std::mem::swap(&mut cam.depth, &mut src.frame.depth[c]);
         std::mem::swap(&mut cam.labels, &mut src.frame.labels[c]);

@@ -27,3 +27,16 @@ pub fn read_csv(path: &std::path::Path) -> (Vec<String>, Vec<csv::StringRecord>)
     let rows = r.records().map(|x| x.unwrap()).collect();
     (header, rows)
 }
+
+/// IoU of one method and variant in the first row of a run's table.json.
+pub fn table_iou(out: &std::path::Path, method: &str, variant: &str) -> f64 {
+    let t: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    t["rows"][0]["scores"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["method"] == method && s["variant"] == variant)
+        .unwrap()["iou"]
+        .as_f64()
+        .unwrap()
+}

@@ -19,6 +19,23 @@ pub struct Intrinsics {
     pub cy: f32,
 }
 
+impl Intrinsics {
+    /// The perception stages' camera model for these intrinsics at a pose
+    /// (16-bit depth in millimetres).
+    pub fn depth_camera(&self, ego_from_camera: Affine3A) -> pedrisk_components::perception::DepthCameraModel {
+        pedrisk_components::perception::DepthCameraModel {
+            width: self.width,
+            height: self.height,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            depth_scale: 0.001,
+            ego_from_camera,
+        }
+    }
+}
+
 /// One camera of the rig as configured: its body (REP-103 `<name>_link`)
 /// pose in the ego frame as translation and roll/pitch/yaw.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
