@@ -13,6 +13,7 @@ use std::path::Path;
 use pedrisk_scenes::sim::render::{self, DepthNoise, RenderScratch, View, World};
 use pedrisk_scenes::sim::rig::Intrinsics;
 use pedrisk_scenes::sim::world::{Ground, LABEL_FIRST_INSTANCE, Material, Primitive, Shape};
+use pedrisk_systems::perception::ground::symmetric_eigen;
 use serde::Deserialize;
 
 pub const PATCH: usize = 16;
@@ -84,22 +85,6 @@ pub fn load_camera_info(path: &Path) -> Result<DepthCamera, String> {
     })
 }
 
-/// Smallest eigenvalue of a symmetric 3×3 matrix (closed form).
-fn smallest_eigenvalue(a: [[f64; 3]; 3]) -> f64 {
-    let p1 = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
-    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
-    if p1 == 0.0 {
-        return a[0][0].min(a[1][1]).min(a[2][2]);
-    }
-    let p2 = (a[0][0] - q).powi(2) + (a[1][1] - q).powi(2) + (a[2][2] - q).powi(2) + 2.0 * p1;
-    let p = (p2 / 6.0).sqrt();
-    let b = |i: usize, j: usize| (a[i][j] - if i == j { q } else { 0.0 }) / p;
-    let det = b(0, 0) * (b(1, 1) * b(2, 2) - b(1, 2) * b(2, 1)) - b(0, 1) * (b(1, 0) * b(2, 2) - b(1, 2) * b(2, 0))
-        + b(0, 2) * (b(1, 0) * b(2, 1) - b(1, 1) * b(2, 0));
-    let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
-    q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos()
-}
-
 /// (mean range, plane residual RMS) of every patch with enough valid depth.
 pub fn patch_residuals(img: &DepthImage, k: &Intrinsics) -> Vec<(f64, f64)> {
     let mut out = Vec::new();
@@ -134,7 +119,8 @@ pub fn patch_residuals(img: &DepthImage, k: &Intrinsics) -> Vec<(f64, f64)> {
                 }
             }
             let range = (mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]).sqrt();
-            out.push((range, smallest_eigenvalue(cov).max(0.0).sqrt()));
+            let m = glam::DMat3::from_cols_array_2d(&cov).as_mat3();
+            out.push((range, (symmetric_eigen(m).0[0] as f64).max(0.0).sqrt()));
         }
     }
     out
@@ -246,13 +232,6 @@ pub fn simulated_reference(cam: &DepthCamera, seed: u64, frame: u64) -> DepthIma
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn eigenvalue_of_known_matrices() {
-        assert!((smallest_eigenvalue([[2.0, 0.0, 0.0], [0.0, 3.0, 0.0], [0.0, 0.0, 1.0]]) - 1.0).abs() < 1e-12);
-        // [[2,1,0],[1,2,0],[0,0,5]] has eigenvalues 1, 3, 5.
-        assert!((smallest_eigenvalue([[2.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 5.0]]) - 1.0).abs() < 1e-12);
-    }
 
     #[test]
     fn simulated_reference_residual_follows_the_formula() {

@@ -143,6 +143,7 @@ pub struct PerceptionState {
     cluster: ClusterScratch,
     entities: BTreeMap<u32, Entity>,
     groups: BTreeMap<u16, Cluster>,
+    confirmed: Vec<(u32, ObjectState)>,
     last_t: Option<f64>,
     started: bool,
 }
@@ -320,15 +321,18 @@ pub fn track(
     state.last_t = Some(t);
     state.tracker.step(dt, &detections.positions);
     // Confirmed tracks are entities; the rest end.
-    let confirmed: BTreeMap<u32, ObjectState> = state.tracker.confirmed().collect();
+    let mut confirmed = std::mem::take(&mut state.confirmed);
+    confirmed.clear();
+    confirmed.extend(state.tracker.confirmed());
+    confirmed.sort_unstable_by_key(|c| c.0);
     state.entities.retain(|id, e| {
-        let keep = confirmed.contains_key(id);
+        let keep = confirmed.binary_search_by_key(id, |c| c.0).is_ok();
         if !keep {
             commands.entity(*e).despawn();
         }
         keep
     });
-    for (id, st) in confirmed {
+    for &(id, st) in &confirmed {
         match state.entities.get(&id) {
             Some(&e) => {
                 if let Ok(mut s) = tracks.get_mut(e) {
@@ -340,4 +344,5 @@ pub fn track(
             }
         }
     }
+    state.confirmed = confirmed;
 }
