@@ -7,17 +7,6 @@ use common::{pedrisk, read_csv};
 use pedrisk::cli::{EvaluateArgs, evaluate};
 use serde_json::Value;
 
-fn iou(table: &Value, method: &str, variant: &str) -> f64 {
-    table["rows"][0]["scores"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["method"] == method && s["variant"] == variant)
-        .unwrap()["iou"]
-        .as_f64()
-        .unwrap()
-}
-
 #[test]
 fn builtin_scenes_score_and_write_documented_files() {
     let out = tempfile::tempdir().unwrap();
@@ -26,17 +15,18 @@ fn builtin_scenes_score_and_write_documented_files() {
     assert!(text.contains("Scene Object States"), "{text}");
 
     let table: Value = serde_json::from_str(&std::fs::read_to_string(out.path().join("table.json")).unwrap()).unwrap();
-    let risk_h = iou(&table, "risk", "hysteresis");
-    let dist_h = iou(&table, "distance", "hysteresis");
-    let ttc_h = iou(&table, "ttc", "hysteresis");
+    let iou = |m: &str, v: &str| common::table_iou(out.path(), m, v);
+    let risk_h = iou("risk", "hysteresis");
+    let dist_h = iou("distance", "hysteresis");
+    let ttc_h = iou("ttc", "hysteresis");
     assert!(risk_h >= 0.85, "Risk+Hysteresis IoU {risk_h}");
     assert!(risk_h > dist_h, "risk {risk_h} not above distance {dist_h}");
     for (m, v) in [("risk", "plain"), ("ttc", "plain"), ("distance", "plain"), ("ttc", "hysteresis")] {
-        let x = iou(&table, m, v);
+        let x = iou(m, v);
         assert!((0.0..=1.0).contains(&x));
     }
     assert!(ttc_h > 0.8, "TTC+Hysteresis {ttc_h}");
-    assert!(iou(&table, "risk", "plain") > 0.7);
+    assert!(iou("risk", "plain") > 0.7);
     assert_eq!(table["episodes"].as_array().unwrap().len(), 15);
 
     for scene in ["head_on", "crowd", "wall_following"] {

@@ -6,11 +6,11 @@
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use pedrisk_components::perception::{DepthFrames, ImuSamples};
-use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, StreamEnd, TruthObject};
+use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, StreamEnd};
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::PedriskSet;
 
-use crate::truth::ideal_warnings;
+use crate::truth::{ideal_warnings, publish_frame};
 
 #[derive(Resource)]
 pub struct SimSource {
@@ -72,13 +72,5 @@ pub fn ingest_simulated_frame(
     }
     imu.samples.clear();
     imu.samples.extend(src.frame.imu.iter().map(|s| (s.t_s, s.gyro, s.accel)));
-    let ef = &src.sim.episode.frames[f];
-    *clock = FrameClock { index: f as u64, t_ns: (ef.t_s * 1e9).round() as u64, dt_s: 1.0 / src.sim.episode.fps };
-    truth.available = true;
-    truth.objects.clear();
-    truth.objects.extend(ef.objects.iter().zip(&src.ideal[f]).map(|(o, &ideal)| TruthObject {
-        id: o.id,
-        p: o.p,
-        ideal,
-    }));
+    publish_frame(&src.sim.episode, &src.ideal, f, &mut clock, &mut truth);
 }

@@ -167,6 +167,26 @@ pub fn ideal_warnings(episode: &Episode, params: &MetricParams) -> Vec<Vec<bool>
         .collect()
 }
 
+/// Sets the clock to frame `f` of `episode` and publishes its ground truth
+/// with the ideal warnings (`ideal` as from [`ideal_warnings`]).
+pub fn publish_frame(
+    episode: &Episode,
+    ideal: &[Vec<bool>],
+    f: usize,
+    clock: &mut FrameClock,
+    truth: &mut GroundTruthFrame,
+) {
+    let frame = &episode.frames[f];
+    *clock = FrameClock { index: f as u64, t_ns: (frame.t_s * 1e9).round() as u64, dt_s: 1.0 / episode.fps };
+    truth.available = true;
+    truth.objects.clear();
+    truth.objects.extend(frame.objects.iter().zip(&ideal[f]).map(|(o, &ideal)| TruthObject {
+        id: o.id,
+        p: o.p,
+        ideal,
+    }));
+}
+
 /// The episode being replayed, and its per-frame cursor.
 #[derive(Resource)]
 pub struct TruthSource {
@@ -215,16 +235,7 @@ pub fn ingest_truth_states(
     }
     src.next_frame += 1;
     end.0 = src.next_frame >= src.episode.frames.len();
-    let frame = &src.episode.frames[f];
-    *clock = FrameClock { index: f as u64, t_ns: (frame.t_s * 1e9).round() as u64, dt_s: 1.0 / src.episode.fps };
-
-    truth.available = true;
-    truth.objects.clear();
-    truth.objects.extend(frame.objects.iter().zip(&src.ideal[f]).map(|(o, &ideal)| TruthObject {
-        id: o.id,
-        p: o.p,
-        ideal,
-    }));
+    publish_frame(&src.episode, &src.ideal, f, &mut clock, &mut truth);
 
     src.noise.frame(&src.episode, f, &mut src.reported);
     // Tracks whose id is not reported this frame end; new ids start tracks.
