@@ -7,7 +7,7 @@ use pedrisk_scenes::catalogue::builtin_scene;
 use pedrisk_scenes::sim::render::DepthNoise;
 use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{Cluster, ClusterParams, ClusterScratch, cluster_points};
-use pedrisk_systems::perception::fusion::{VoxelScratch, deproject_into, voxel_downsample};
+use pedrisk_systems::perception::fusion::{VoxelGrid, deproject_into, voxel_downsample};
 use pedrisk_systems::perception::ground::{GroundParams, PointClass, classify, fit_ground};
 
 /// Clusters of the object points of a vest-frame cloud, in the walking
@@ -53,7 +53,7 @@ fn render(scene: pedrisk_scenes::Scene, f: usize) -> (Simulator, Vec<Vec3>, SimF
         let cam = k.depth_camera(sim.ego_from_camera()[c]);
         deproject_into(&cam, depth, 2, (0.2, 10.0), &mut pts);
     }
-    voxel_downsample(&mut pts, 0.05, &mut VoxelScratch::default());
+    voxel_downsample(&mut pts, 0.05, &mut VoxelGrid::default());
     (sim, pts, frame)
 }
 

@@ -2,13 +2,18 @@
 //! (26-connectivity), the voxel-grid variant of Euclidean clustering
 //! (BRIEF §1a).
 //!
-//! Chosen over DBSCAN because it is linear after one sort, needs no k-d
-//! tree, and on the device's downsampled clouds (a few thousand object
-//! points) it separates people whose bodies are more than about two voxels
-//! apart: with 0.1 m voxels, two people 0.8 m apart (a 0.35 m gap) stay
-//! two clusters. Deterministic: voxels are visited in key order.
+//! Chosen over DBSCAN because it is linear (one hash-table pass, 13
+//! neighbour look-ups per occupied voxel, union-find), needs no k-d tree,
+//! and on the device's downsampled clouds (a few thousand object points) it
+//! separates people whose bodies are more than about two voxels apart:
+//! with 0.1 m voxels, two people 0.8 m apart (a 0.35 m gap) stay two
+//! clusters. Deterministic: voxels are numbered in input order and unions
+//! go towards the smaller number. The measured comparison with Open3D's
+//! DBSCAN is in the README.
 
-use glam::{IVec3, Vec2, Vec3};
+use glam::{Vec2, Vec3};
+
+use super::fusion::VoxelGrid;
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -39,8 +44,9 @@ pub struct Cluster {
 /// Buffers reused between frames.
 #[derive(Clone, Debug, Default)]
 pub struct ClusterScratch {
-    keyed: Vec<(IVec3, u32)>,
-    voxels: Vec<(IVec3, u32, u32)>,
+    grid: VoxelGrid,
+    /// Voxel of each point (u32::MAX: dropped).
+    voxel_of: Vec<u32>,
     parent: Vec<u32>,
     acc: Vec<(Vec3, Vec2, f32, Vec3, Vec3, u32)>,
 }
@@ -57,39 +63,20 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 /// their nearest point to the wearer.
 pub fn cluster_points(points: &[Vec3], params: &ClusterParams, s: &mut ClusterScratch, out: &mut Vec<Cluster>) {
     out.clear();
-    let inv = 1.0 / params.voxel_m;
-    s.keyed.clear();
-    s.keyed.extend(
-        points
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| p.is_finite())
-            .map(|(i, p)| ((*p * inv).floor().as_ivec3(), i as u32)),
-    );
-    s.keyed.sort_unstable_by_key(|a| (a.0.x, a.0.y, a.0.z, a.1));
-    // Occupied voxels with their range in `keyed`.
-    s.voxels.clear();
-    let mut i = 0;
-    while i < s.keyed.len() {
-        let key = s.keyed[i].0;
-        let start = i;
-        while i < s.keyed.len() && s.keyed[i].0 == key {
-            i += 1;
-        }
-        s.voxels.push((key, start as u32, i as u32));
+    s.grid.begin(params.voxel_m, points.len());
+    s.voxel_of.clear();
+    for p in points {
+        let v = s.grid.add_indexed(*p).unwrap_or(u32::MAX);
+        s.voxel_of.push(v);
     }
-    let n = s.voxels.len();
+    let n = s.grid.len();
     s.parent.clear();
     s.parent.extend(0..n as u32);
-    let lookup = |voxels: &[(IVec3, u32, u32)], k: IVec3| {
-        voxels.binary_search_by(|v| (v.0.x, v.0.y, v.0.z).cmp(&(k.x, k.y, k.z))).ok()
-    };
-    for vi in 0..n {
-        let k = s.voxels[vi].0;
+    for vi in 0..n as u32 {
         // Half of the 26 neighbours suffice: each pair is seen once.
-        for (dx, dy, dz) in NEIGHBOURS {
-            if let Some(vj) = lookup(&s.voxels, k + IVec3::new(dx, dy, dz)) {
-                let (a, b) = (find(&mut s.parent, vi as u32), find(&mut s.parent, vj as u32));
+        for off in NEIGHBOURS {
+            if let Some(vj) = s.grid.neighbour(vi, off) {
+                let (a, b) = (find(&mut s.parent, vi), find(&mut s.parent, vj));
                 if a != b {
                     // Union towards the smaller index: deterministic roots.
                     let (lo, hi) = (a.min(b), a.max(b));
@@ -103,22 +90,21 @@ pub fn cluster_points(points: &[Vec3], params: &ClusterParams, s: &mut ClusterSc
         n,
         (Vec3::ZERO, Vec2::ZERO, f32::INFINITY, Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY), 0),
     );
-    for vi in 0..n {
-        let root = find(&mut s.parent, vi as u32) as usize;
-        let (_, a, b) = s.voxels[vi];
-        for &(_, pi) in &s.keyed[a as usize..b as usize] {
-            let p = points[pi as usize];
-            let acc = &mut s.acc[root];
-            acc.0 += p;
-            let d = p.truncate().length();
-            if d < acc.2 {
-                acc.2 = d;
-                acc.1 = p.truncate();
-            }
-            acc.3 = acc.3.min(p);
-            acc.4 = acc.4.max(p);
-            acc.5 += 1;
+    for (p, &v) in points.iter().zip(&s.voxel_of) {
+        if v == u32::MAX {
+            continue;
         }
+        let root = find(&mut s.parent, v) as usize;
+        let acc = &mut s.acc[root];
+        acc.0 += *p;
+        let d = p.truncate().length();
+        if d < acc.2 {
+            acc.2 = d;
+            acc.1 = p.truncate();
+        }
+        acc.3 = acc.3.min(*p);
+        acc.4 = acc.4.max(*p);
+        acc.5 += 1;
     }
     out.extend(s.acc.iter().filter(|a| a.5 >= params.min_points.max(1)).map(|a| Cluster {
         centroid: a.0 / a.5 as f32,

@@ -4,8 +4,8 @@
 //! Deprojection follows RealSense: Z = depth·scale, X = (u − cx)·Z/fx,
 //! Y = (v − cy)·Z/fy in the camera's optical frame, then `ego_from_camera`.
 //! Pixels with depth 0 (invalid) or outside [min, max] are skipped. The
-//! voxel grid sorts points by voxel key and averages each voxel, so the
-//! result does not depend on hashing or thread order.
+//! voxel grid averages the points of each voxel; the stage feeds it while
+//! deprojecting, so the full-resolution cloud is never stored.
 
 use glam::{Vec3, Vec3A};
 
@@ -64,79 +64,182 @@ pub fn deproject_into(
     deproject_each(cam, depth, stride, range_m, |_, p| out.push(p))
 }
 
-/// Buffers of [`voxel_downsample`], reused between frames: an
-/// open-addressing table of occupied voxels (key, sum, count).
+/// An open-addressing table of occupied voxels, filled point by point and
+/// reused between frames (no allocation once it has grown).
+///
+/// The table holds 4-byte indices into a dense accumulator list, so that
+/// for a 75 000-point frame it stays at 512 KiB and in cache; voxels come
+/// out in the order they were first touched, which is deterministic for a
+/// given input (sorting them by key was a quarter of the time, measured).
 #[derive(Clone, Debug, Default)]
-pub struct VoxelScratch {
-    slots: Vec<(u64, Vec3, u32)>,
-    occupied: Vec<u32>,
+pub struct VoxelGrid {
+    table: Vec<u32>,
+    /// (key, sum, count) per occupied voxel, in first-touch order.
+    voxels: Vec<(u64, Vec3, u32)>,
+    inv: f32,
+    last: Option<(u64, u32)>,
+    /// Direct-mapped cache of recently touched voxels (key, index), small
+    /// enough for L1: the voxels of the row above are usually still in it,
+    /// so most points skip the table, whose probes miss the cache.
+    recent: Vec<(u64, u32)>,
 }
 
-/// Marks an empty slot (no real key reaches it: keys use 63 bits).
-const EMPTY: u64 = u64::MAX;
+const RECENT: usize = 1024;
 
+/// Marks an empty table slot.
+const EMPTY: u32 = u32::MAX;
+
+/// floor() without the libm call (baseline x86-64 has no SSE4.1 `roundps`:
+/// `f32::floor` was 11 % of fusion time). Exact for |x| < 2³¹.
+#[inline]
+fn floor_i64(x: f32) -> i64 {
+    let i = x as i64;
+    i - ((i as f32) > x) as i64
+}
+
+#[inline]
 fn voxel_key(p: Vec3, inv: f32) -> Option<u64> {
     // 21 bits per axis around the origin: ±52 km at 5 cm, far beyond any range.
-    let q = (p * inv).floor();
-    if !q.is_finite() || q.abs().max_element() >= (1 << 20) as f32 {
+    const LIM: f32 = (1 << 20) as f32;
+    let q = p * inv;
+    // Also false for NaN.
+    if !(q.x.abs() < LIM && q.y.abs() < LIM && q.z.abs() < LIM) {
         return None;
     }
-    let f = |x: f32| (x as i64 + (1 << 20)) as u64;
+    let f = |x: f32| (floor_i64(x) + (1 << 20)) as u64;
     Some(f(q.x) << 42 | f(q.y) << 21 | f(q.z))
 }
 
-/// Replaces `points` by the centroids of their occupied voxels of size
-/// `voxel_m`, in voxel-key order (so the result does not depend on the
-/// input order or the table). Non-finite points are dropped.
-///
-/// Accumulates in a hash table and sorts only the occupied voxels: sorting
-/// every point was 8 ms for a 75 000-point frame, measured.
-pub fn voxel_downsample(points: &mut Vec<Vec3>, voxel_m: f32, s: &mut VoxelScratch) {
-    let inv = 1.0 / voxel_m;
-    // At most one voxel per point, so the table never fills; it stays small
-    // enough to sit in cache.
-    let cap = (points.len() + 1).next_power_of_two().max(16);
-    s.slots.clear();
-    s.slots.resize(cap, (EMPTY, Vec3::ZERO, 0));
-    s.occupied.clear();
-    let mask = cap - 1;
-    let mut last: Option<(u64, usize)> = None;
-    for p in points.iter() {
-        let Some(key) = voxel_key(*p, inv) else { continue };
+impl VoxelGrid {
+    /// Starts a frame of voxels of edge `voxel_m`, sized for about
+    /// `expected` occupied voxels (more are accepted: the table doubles
+    /// and keeps its size for the next frames).
+    pub fn begin(&mut self, voxel_m: f32, expected: usize) {
+        self.inv = 1.0 / voxel_m;
+        // Load factor at most 1/2.
+        let cap = (2 * expected + 2).next_power_of_two().max(64).max(self.table.len());
+        self.table.clear();
+        self.table.resize(cap, EMPTY);
+        self.voxels.clear();
+        self.last = None;
+        self.recent.clear();
+        self.recent.resize(RECENT, (u64::MAX, EMPTY));
+    }
+
+    /// Adds one point; non-finite points are dropped.
+    #[inline]
+    pub fn add(&mut self, p: Vec3) {
+        self.add_indexed(p);
+    }
+
+    /// Adds one point and returns the index of its voxel (None for a
+    /// non-finite point).
+    #[inline]
+    pub fn add_indexed(&mut self, p: Vec3) -> Option<u32> {
+        let key = voxel_key(p, self.inv)?;
         // Points arrive in scanline order: most share the previous voxel.
-        if let Some((k, i)) = last
+        if let Some((k, i)) = self.last
             && k == key
         {
-            s.slots[i].1 += *p;
-            s.slots[i].2 += 1;
-            continue;
+            let v = &mut self.voxels[i as usize];
+            v.1 += p;
+            v.2 += 1;
+            return Some(i);
         }
+        let h = key.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let r = (h >> 54) as usize & (RECENT - 1);
+        if self.recent[r].0 == key {
+            let i = self.recent[r].1;
+            let v = &mut self.voxels[i as usize];
+            v.1 += p;
+            v.2 += 1;
+            self.last = Some((key, i));
+            return Some(i);
+        }
+        if 2 * self.voxels.len() + 2 > self.table.len() {
+            self.grow();
+        }
+        let i = match self.slot(key) {
+            Ok(i) => {
+                let v = &mut self.voxels[i as usize];
+                v.1 += p;
+                v.2 += 1;
+                i
+            }
+            Err(s) => {
+                let i = self.voxels.len() as u32;
+                self.table[s] = i;
+                self.voxels.push((key, p, 1));
+                i
+            }
+        };
+        self.last = Some((key, i));
+        self.recent[r] = (key, i);
+        Some(i)
+    }
+
+    /// The voxel with this key, or the empty slot where it would go.
+    #[inline]
+    fn slot(&self, key: u64) -> Result<u32, usize> {
+        let mask = self.table.len() - 1;
         // Fibonacci hashing, linear probing.
-        let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+        let mut s = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
         loop {
-            let slot = &mut s.slots[i];
-            if slot.0 == key {
-                slot.1 += *p;
-                slot.2 += 1;
-                last = Some((key, i));
-                break;
+            match self.table[s] {
+                EMPTY => return Err(s),
+                i if self.voxels[i as usize].0 == key => return Ok(i),
+                _ => s = (s + 1) & mask,
             }
-            if slot.0 == EMPTY {
-                *slot = (key, *p, 1);
-                s.occupied.push(i as u32);
-                last = Some((key, i));
-                break;
-            }
-            i = (i + 1) & mask;
         }
     }
-    let slots = &s.slots;
-    s.occupied.sort_unstable_by_key(|&i| slots[i as usize].0);
+
+    /// The index of the voxel `(dx, dy, dz)` voxels away from voxel `i`, if
+    /// it is occupied.
+    #[inline]
+    pub fn neighbour(&self, i: u32, (dx, dy, dz): (i32, i32, i32)) -> Option<u32> {
+        let key = self.voxels[i as usize].0;
+        let off = ((dx as i64) << 42) + ((dy as i64) << 21) + dz as i64;
+        self.slot(key.wrapping_add(off as u64)).ok()
+    }
+
+    fn grow(&mut self) {
+        let cap = self.table.len() * 2;
+        self.table.clear();
+        self.table.resize(cap, EMPTY);
+        let mask = cap - 1;
+        for (i, v) in self.voxels.iter().enumerate() {
+            let mut s = (v.0.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+            while self.table[s] != EMPTY {
+                s = (s + 1) & mask;
+            }
+            self.table[s] = i as u32;
+        }
+    }
+
+    /// Number of occupied voxels so far.
+    pub fn len(&self) -> usize {
+        self.voxels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.voxels.is_empty()
+    }
+
+    /// Appends the voxel centroids to `out`.
+    pub fn finish_into(&self, out: &mut Vec<Vec3>) {
+        out.extend(self.voxels.iter().map(|&(_, sum, n)| sum / n as f32));
+    }
+}
+
+/// Replaces `points` by the centroids of their occupied voxels of size
+/// `voxel_m`, in first-touch order. Non-finite points are dropped.
+pub fn voxel_downsample(points: &mut Vec<Vec3>, voxel_m: f32, grid: &mut VoxelGrid) {
+    grid.begin(voxel_m, points.len());
+    for p in points.iter() {
+        grid.add(*p);
+    }
     points.clear();
-    points.extend(s.occupied.iter().map(|&i| {
-        let (_, sum, n) = slots[i as usize];
-        sum / n as f32
-    }));
+    grid.finish_into(points);
 }
 
 #[cfg(test)]
@@ -188,7 +291,7 @@ mod tests {
     fn voxels_average_and_are_deterministic() {
         let mut pts =
             vec![Vec3::new(0.01, 0.01, 0.01), Vec3::new(0.03, 0.03, 0.03), Vec3::new(0.51, 0.0, 0.0), Vec3::NAN];
-        let mut s = VoxelScratch::default();
+        let mut s = VoxelGrid::default();
         voxel_downsample(&mut pts, 0.05, &mut s);
         assert_eq!(pts.len(), 2);
         assert!((pts[0] - Vec3::splat(0.02)).length() < 1e-6);
@@ -198,8 +301,22 @@ mod tests {
         voxel_downsample(&mut a, 0.05, &mut s);
         voxel_downsample(&mut b, 0.05, &mut s);
         assert_eq!(a.len(), b.len());
+        let key = |p: &Vec3| voxel_key(*p, 20.0).unwrap();
+        a.sort_by_key(key);
+        b.sort_by_key(key);
         for (p, q) in a.iter().zip(&b) {
-            assert!((*p - *q).length() < 1e-5, "order of input does not matter");
+            assert!((*p - *q).length() < 1e-5, "the same voxels whatever the input order");
         }
+        // The table grows past its first size without losing voxels.
+        let mut grid = VoxelGrid::default();
+        grid.begin(0.05, 1);
+        for i in 0..5000 {
+            grid.add(Vec3::new(i as f32 * 0.1, 0.0, 0.0));
+            grid.add(Vec3::new(i as f32 * 0.1 + 0.01, 0.0, 0.0));
+        }
+        assert_eq!(grid.len(), 5000);
+        assert_eq!(floor_i64(-0.5), -1);
+        assert_eq!(floor_i64(-1.0), -1);
+        assert_eq!(floor_i64(2.7), 2);
     }
 }

@@ -27,8 +27,13 @@ impl GroundPlane {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GroundParams {
-    /// RANSAC hypotheses per frame.
+    /// Most RANSAC hypotheses per frame.
     pub iterations: u32,
+    /// RANSAC stops once a better plane would have been sampled with this
+    /// probability, given the best plane's inlier share (the standard
+    /// adaptive rule; with the last frame's plane as the first hypothesis
+    /// it usually stops after about ten).
+    pub confidence: f32,
     /// Inlier distance to the plane, m (about 3σ_z at the ground's range).
     pub inlier_m: f32,
     /// Largest angle between the plane normal and the gravity prior, degrees.
@@ -47,6 +52,7 @@ impl Default for GroundParams {
     fn default() -> Self {
         Self {
             iterations: 60,
+            confidence: 0.999,
             inlier_m: 0.04,
             prior_deg: 15.0,
             ground_band_m: 0.08,
@@ -181,7 +187,17 @@ pub fn fit_ground(
         |pl: &GroundPlane| points.iter().step_by(stride).filter(|p| pl.height(**p).abs() < params.inlier_m).count();
     let mut best: Option<(usize, GroundPlane)> = warm.filter(|w| w.normal.dot(up) >= cos_prior).map(|w| (score(&w), w));
     let mut rng = SplitMix(seed);
-    for _ in 0..params.iterations {
+    let scored = points.len().div_ceil(stride) as f64;
+    let log_miss = (1.0 - params.confidence.clamp(0.0, 0.999_999) as f64).ln();
+    for k in 0..params.iterations {
+        // Samples needed to draw three inliers with this confidence.
+        if let Some((s, _)) = best {
+            let w = s as f64 / scored;
+            let all_inliers = w * w * w;
+            if all_inliers >= 1.0 || k as f64 >= log_miss / (1.0 - all_inliers).ln() {
+                break;
+            }
+        }
         let (a, b, c) =
             (points[rng.below(points.len())], points[rng.below(points.len())], points[rng.below(points.len())]);
         let n = (b - a).cross(c - a);

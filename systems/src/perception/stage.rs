@@ -19,7 +19,7 @@ use pedrisk_components::{FrameClock, ObjectState, TrackId};
 use serde::{Deserialize, Serialize};
 
 use super::cluster::{Cluster, ClusterParams, ClusterScratch, cluster_points};
-use super::fusion::{VoxelScratch, deproject_each, voxel_downsample};
+use super::fusion::{VoxelGrid, deproject_each};
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
 use crate::PedriskSet;
 use crate::imu::{AttitudeFilter, AttitudeParams};
@@ -87,6 +87,10 @@ impl PerceptionParams {
         let g = &self.ground;
         ok((1..=10_000).contains(&g.iterations), "perception.ground.iterations must be in 1..=10000")?;
         ok(
+            g.confidence.is_finite() && g.confidence > 0.0 && g.confidence < 1.0,
+            "perception.ground.confidence must be in (0, 1)",
+        )?;
+        ok(
             g.inlier_m.is_finite() && g.inlier_m > 0.0 && g.inlier_m < 1.0,
             "perception.ground.inlier_m must be in (0, 1) m",
         )?;
@@ -139,7 +143,7 @@ pub struct PerceptionState {
     pub tracker: Tracker,
     pub clusters: Vec<Cluster>,
     labels: Vec<u16>,
-    voxel: VoxelScratch,
+    voxel: VoxelGrid,
     cluster: ClusterScratch,
     entities: BTreeMap<u32, Entity>,
     groups: BTreeMap<u16, Cluster>,
@@ -203,23 +207,35 @@ pub fn fuse(
     cloud.points.clear();
     state.labels.clear();
     degraded.cameras_missing = 0;
+    // Masks keep every point with its label; clusters work on the voxel
+    // grid, fed while deprojecting.
+    let voxels = *mode == Segmentation::Clusters;
+    let stride = params.pixel_stride.max(1);
+    // Stride 3 at 5 cm gives about one voxel per three pixels read.
+    let expected: usize = frames.cameras.iter().map(|c| c.depth.len().div_ceil(stride * stride) / 3).sum();
+    state.voxel.begin(params.voxel_m, expected);
     for cam in &frames.cameras {
         let Some(model) = cam.model.filter(|m| cam.present && m.is_valid()) else {
             degraded.cameras_missing += 1;
             continue;
         };
-        let with_labels = *mode == Segmentation::Masks && cam.labels.len() == cam.depth.len();
+        let range = (params.min_depth_m, params.max_depth_m);
+        if voxels {
+            let grid = &mut state.voxel;
+            deproject_each(&model, &cam.depth, stride, range, |_, p| grid.add(level * p));
+            continue;
+        }
+        let with_labels = cam.labels.len() == cam.depth.len();
         let (points, labels) = (&mut cloud.points, &mut state.labels);
-        deproject_each(&model, &cam.depth, params.pixel_stride, (params.min_depth_m, params.max_depth_m), |i, p| {
+        deproject_each(&model, &cam.depth, stride, range, |i, p| {
             points.push(level * p);
             if with_labels {
                 labels.push(cam.labels[i]);
             }
         });
     }
-    // Masks keep every point with its label; clusters work on the voxel grid.
-    if *mode == Segmentation::Clusters {
-        voxel_downsample(&mut cloud.points, params.voxel_m, &mut state.voxel);
+    if voxels {
+        state.voxel.finish_into(&mut cloud.points);
     }
 }
 
