@@ -76,6 +76,8 @@ pub enum Segmentation {
 pub struct SceneCloud {
     pub points: Vec<Vec3>,
     pub objects: Vec<Vec3>,
+    /// Points below the ground plane (holes, drop-offs).
+    pub holes: Vec<Vec3>,
     /// Label of each object point in mask mode (parallel to `objects`).
     pub object_labels: Vec<u16>,
 }

@@ -48,6 +48,10 @@ pub struct AttitudeFilter {
     init: Option<(f64, DQuat, DVec3, u32)>,
     /// Gaps and clock jumps seen.
     pub gaps: u32,
+    /// Rotation about the up axis integrated since the start, rad
+    /// (counter-clockwise seen from above; not wrapped). Differences between
+    /// frames are what the tracker uses.
+    pub yaw_rad: f64,
 }
 
 const G: f64 = 9.80665;
@@ -96,6 +100,8 @@ impl AttitudeFilter {
             if angle > 0.0 { (q * DQuat::from_axis_angle(w / w.length(), angle)).normalize() } else { q }
         };
         if let Some((t0, rel, sum, n)) = self.init {
+            // Before levelling, the specific force stands in for up.
+            self.yaw_rad += gyro.dot(accel.normalize()) * dt;
             let rel = step(rel, gyro);
             // Only readings near |g| enter the mean: a burst of acceleration
             // (setting off) would tilt it.
@@ -115,6 +121,7 @@ impl AttitudeFilter {
         // Mahony: e = measured × estimated, both pointing up.
         let err = accel.normalize().cross(self.up_in_imu()) * trust;
         self.gyro_bias -= err * (self.params.ki * dt);
+        self.yaw_rad += (gyro - self.gyro_bias).dot(self.up_in_imu()) * dt;
         self.q = step(self.q, gyro - self.gyro_bias + err * self.params.kp);
     }
 }

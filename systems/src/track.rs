@@ -118,6 +118,24 @@ impl Tracker {
         self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z.length_squared()
     }
 
+    /// Re-expresses every track in the ego frame after it has turned by
+    /// `yaw` (rad, counter-clockwise) since the last frame: p, v and their
+    /// covariance rotate by −yaw. This is how the IMU keeps tracks steady
+    /// while the torso turns; a non-finite angle is ignored.
+    pub fn rotate_frame(&mut self, yaw: f64) {
+        if !yaw.is_finite() || yaw == 0.0 {
+            return;
+        }
+        let r = DMat2::from_angle(-yaw);
+        for t in &mut self.tracks {
+            t.p = r * t.p;
+            t.v = r * t.v;
+            t.cov_pp = r * t.cov_pp * r.transpose();
+            t.cov_pv = r * t.cov_pv * r.transpose();
+            t.cov_vv = r * t.cov_vv * r.transpose();
+        }
+    }
+
     /// One frame: predict by `dt`, assign `detections` (ground-plane
     /// positions), update, and manage tracks. Non-finite detections are
     /// ignored; a non-finite or negative `dt` only ages the tracks.

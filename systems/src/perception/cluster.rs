@@ -39,6 +39,77 @@ pub struct Cluster {
     pub min: Vec3,
     pub max: Vec3,
     pub points: u32,
+    /// Smallest and largest azimuth of its points seen from the wearer, rad.
+    pub azimuth: (f32, f32),
+}
+
+impl Cluster {
+    /// Width across the line of sight, m.
+    pub fn across_m(&self) -> f32 {
+        let range = self.centroid.truncate().length();
+        2.0 * range * ((self.azimuth.1 - self.azimuth.0) / 2.0).clamp(0.0, std::f32::consts::FRAC_PI_2).sin()
+    }
+
+    /// Width of its footprint along the wider ground axis, m.
+    pub fn extent_m(&self) -> f32 {
+        (self.max - self.min).truncate().max_element()
+    }
+}
+
+/// Sums of one cluster's points while they are gathered.
+#[derive(Clone, Copy, Debug)]
+pub struct ClusterAcc {
+    sum: Vec3,
+    nearest: (f32, Vec2),
+    min: Vec3,
+    max: Vec3,
+    azimuth: (f32, f32),
+    points: u32,
+}
+
+impl Default for ClusterAcc {
+    fn default() -> Self {
+        Self {
+            sum: Vec3::ZERO,
+            nearest: (f32::INFINITY, Vec2::ZERO),
+            min: Vec3::splat(f32::INFINITY),
+            max: Vec3::splat(f32::NEG_INFINITY),
+            azimuth: (f32::INFINITY, f32::NEG_INFINITY),
+            points: 0,
+        }
+    }
+}
+
+impl ClusterAcc {
+    #[inline]
+    pub fn add(&mut self, p: Vec3) {
+        self.sum += p;
+        let xy = p.truncate();
+        let d = xy.length();
+        if d < self.nearest.0 {
+            self.nearest = (d, xy);
+        }
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+        let az = xy.y.atan2(xy.x);
+        self.azimuth = (self.azimuth.0.min(az), self.azimuth.1.max(az));
+        self.points += 1;
+    }
+
+    pub fn points(&self) -> u32 {
+        self.points
+    }
+
+    pub fn finish(&self) -> Cluster {
+        Cluster {
+            centroid: self.sum / self.points.max(1) as f32,
+            nearest_xy: self.nearest.1,
+            min: self.min,
+            max: self.max,
+            points: self.points,
+            azimuth: self.azimuth,
+        }
+    }
 }
 
 /// Buffers reused between frames.
@@ -48,7 +119,7 @@ pub struct ClusterScratch {
     /// Voxel of each point (u32::MAX: dropped).
     voxel_of: Vec<u32>,
     parent: Vec<u32>,
-    acc: Vec<(Vec3, Vec2, f32, Vec3, Vec3, u32)>,
+    acc: Vec<ClusterAcc>,
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -86,33 +157,15 @@ pub fn cluster_points(points: &[Vec3], params: &ClusterParams, s: &mut ClusterSc
         }
     }
     s.acc.clear();
-    s.acc.resize(
-        n,
-        (Vec3::ZERO, Vec2::ZERO, f32::INFINITY, Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY), 0),
-    );
+    s.acc.resize(n, ClusterAcc::default());
     for (p, &v) in points.iter().zip(&s.voxel_of) {
-        if v == u32::MAX {
-            continue;
+        if v != u32::MAX {
+            let root = find(&mut s.parent, v) as usize;
+            s.acc[root].add(*p);
         }
-        let root = find(&mut s.parent, v) as usize;
-        let acc = &mut s.acc[root];
-        acc.0 += *p;
-        let d = p.truncate().length();
-        if d < acc.2 {
-            acc.2 = d;
-            acc.1 = p.truncate();
-        }
-        acc.3 = acc.3.min(*p);
-        acc.4 = acc.4.max(*p);
-        acc.5 += 1;
     }
-    out.extend(s.acc.iter().filter(|a| a.5 >= params.min_points.max(1)).map(|a| Cluster {
-        centroid: a.0 / a.5 as f32,
-        nearest_xy: a.1,
-        min: a.3,
-        max: a.4,
-        points: a.5,
-    }));
+    let min = params.min_points.max(1);
+    out.extend(s.acc.iter().filter(|a| a.points() >= min).map(ClusterAcc::finish));
     out.sort_by(|a, b| a.nearest_xy.length().total_cmp(&b.nearest_xy.length()));
 }
 

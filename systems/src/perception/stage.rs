@@ -5,9 +5,10 @@
 //! `ObjectState` entities for the assessment).
 //!
 //! The 2D ego frame of the tracks is the levelled vest frame: origin under
-//! the vest, x along the torso's heading. The torso's yaw oscillation
-//! (±3° at the stride frequency) is therefore in the object states; undoing
-//! it with the IMU yaw rate between frames is still to come.
+//! the vest, x along the torso's heading. Between frames the tracks are
+//! turned by the vest's yaw measured by the gyro, so that the torso's yaw
+//! oscillation (±3° at the stride frequency) does not enter the tracks'
+//! velocities.
 
 use std::collections::BTreeMap;
 
@@ -18,7 +19,7 @@ use pedrisk_components::perception::{Degraded, DepthFrames, Detections, ImuSampl
 use pedrisk_components::{FrameClock, ObjectState, TrackId};
 use serde::{Deserialize, Serialize};
 
-use super::cluster::{Cluster, ClusterParams, ClusterScratch, cluster_points};
+use super::cluster::{Cluster, ClusterAcc, ClusterParams, ClusterScratch, cluster_points};
 use super::fusion::{VoxelGrid, deproject_each};
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
 use crate::PedriskSet;
@@ -45,6 +46,18 @@ pub struct PerceptionParams {
     /// A cluster at most this wide is detected at its centroid, a wider one
     /// at its point nearest the wearer, m.
     pub compact_extent_m: f32,
+    /// A compact cluster's centroid is moved away from the wearer by this
+    /// times half its width across the line of sight (the visible surface's
+    /// centroid lies in front of the body's axis; 0 turns it off).
+    pub surface_offset: f32,
+    /// Undo the vest's yaw between frames in the tracks (IMU gyro).
+    pub yaw_compensation: bool,
+    /// Smallest hole region reported, across both ground axes, m.
+    pub hole_min_m: f32,
+    /// Time constant of the smoothed turn rate whose apparent motion is
+    /// added to the tracks' velocities, s (0: none, the default: on the
+    /// built-in scenes 0.5 / 1 / 2 s cost 2.5–5 IoU points, measured).
+    pub turn_tau_s: f64,
     pub ground: GroundParams,
     pub cluster: ClusterParams,
     pub tracker: TrackerParams,
@@ -60,6 +73,10 @@ impl Default for PerceptionParams {
             max_depth_m: 8.0,
             mask_min_points: 8,
             compact_extent_m: 1.0,
+            surface_offset: 0.7,
+            yaw_compensation: true,
+            hole_min_m: 0.2,
+            turn_tau_s: 0.0,
             ground: GroundParams::default(),
             cluster: ClusterParams::default(),
             tracker: TrackerParams::default(),
@@ -83,6 +100,18 @@ impl PerceptionParams {
                 && self.max_depth_m > self.min_depth_m
                 && self.max_depth_m <= 65.0,
             "perception.max_depth_m must exceed min_depth_m > 0, at most 65 m",
+        )?;
+        ok(
+            self.surface_offset.is_finite() && (0.0..=2.0).contains(&self.surface_offset),
+            "perception.surface_offset must be in [0, 2]",
+        )?;
+        ok(
+            self.turn_tau_s.is_finite() && (0.0..=60.0).contains(&self.turn_tau_s),
+            "perception.turn_tau_s must be in [0, 60] s",
+        )?;
+        ok(
+            self.hole_min_m.is_finite() && self.hole_min_m > 0.0 && self.hole_min_m <= 10.0,
+            "perception.hole_min_m must be in (0, 10] m",
         )?;
         let g = &self.ground;
         ok((1..=10_000).contains(&g.iterations), "perception.ground.iterations must be in 1..=10000")?;
@@ -142,14 +171,21 @@ pub struct PerceptionState {
     pub ground: Option<GroundPlane>,
     pub tracker: Tracker,
     pub clusters: Vec<Cluster>,
+    /// Hole regions of this frame (z = 0).
+    pub holes: Vec<Cluster>,
+    hole_points: Vec<Vec3>,
     labels: Vec<u16>,
     voxel: VoxelGrid,
     cluster: ClusterScratch,
     entities: BTreeMap<u32, Entity>,
-    groups: BTreeMap<u16, Cluster>,
+    groups: BTreeMap<u16, ClusterAcc>,
     confirmed: Vec<(u32, ObjectState)>,
     last_t: Option<f64>,
     started: bool,
+    /// Yaw of the vest since the last frame, rad.
+    pub frame_yaw: f64,
+    /// Smoothed yaw rate, rad/s.
+    pub turn_rate: f64,
 }
 
 pub struct PerceptionPlugin;
@@ -186,10 +222,13 @@ pub fn fuse(
         state.tracker = Tracker::new(params.tracker);
         state.started = true;
     }
-    let gaps = state.attitude.gaps;
+    let (gaps, yaw) = (state.attitude.gaps, state.attitude.yaw_rad);
     for (t, g, a) in &imu.samples {
         state.attitude.update(*t, *g, *a);
     }
+    // The torso's turn since the last frame; none across a gap.
+    state.frame_yaw =
+        if state.attitude.gaps == gaps && params.yaw_compensation { state.attitude.yaw_rad - yaw } else { 0.0 };
     degraded.imu_gap = state.attitude.gaps > gaps || !state.attitude.is_level();
     // Level the vest frame: rotate the estimated up onto z, keeping the yaw.
     let level = frames
@@ -255,17 +294,22 @@ pub fn segment(
         state.ground = plane;
     }
     cloud.objects.clear();
+    cloud.holes.clear();
     cloud.object_labels.clear();
     // Without ground this frame, the last plane still classifies (or none:
     // then nothing is an object, rather than everything).
     let Some(plane) = state.ground else { return };
     let masks = *mode == Segmentation::Masks && state.labels.len() == cloud.points.len();
     for (i, p) in cloud.points.iter().enumerate() {
-        if classify(*p, &plane, &params.ground) == PointClass::Object {
-            cloud.objects.push(*p);
-            if masks {
-                cloud.object_labels.push(state.labels[i]);
+        match classify(*p, &plane, &params.ground) {
+            PointClass::Object => {
+                cloud.objects.push(*p);
+                if masks {
+                    cloud.object_labels.push(state.labels[i]);
+                }
             }
+            PointClass::Hole => cloud.holes.push(*p),
+            _ => {}
         }
     }
 }
@@ -285,47 +329,52 @@ pub fn detect(
         Segmentation::Masks => {
             state.groups.clear();
             for (p, l) in cloud.objects.iter().zip(&cloud.object_labels) {
-                if *l < FIRST_INSTANCE_LABEL {
-                    continue;
-                }
-                let g = state.groups.entry(*l).or_insert(Cluster {
-                    centroid: Vec3::ZERO,
-                    nearest_xy: p.truncate(),
-                    min: *p,
-                    max: *p,
-                    points: 0,
-                });
-                g.centroid += *p;
-                g.points += 1;
-                g.min = g.min.min(*p);
-                g.max = g.max.max(*p);
-                if p.truncate().length() < g.nearest_xy.length() {
-                    g.nearest_xy = p.truncate();
+                if *l >= FIRST_INSTANCE_LABEL {
+                    state.groups.entry(*l).or_default().add(*p);
                 }
             }
             let min = params.mask_min_points.max(1) as u32;
             state.clusters.clear();
-            state.clusters.extend(
-                state
-                    .groups
-                    .values()
-                    .filter(|g| g.points >= min)
-                    .map(|g| Cluster { centroid: g.centroid / g.points as f32, ..*g }),
-            );
+            state.clusters.extend(state.groups.values().filter(|g| g.points() >= min).map(ClusterAcc::finish));
         }
     }
+    // Hole regions: connected cells of points below the ground (in 2D, so
+    // that the floor of a pit and its walls join), at least `hole_min_m`
+    // across in both ground axes; at their nearest point, like every static
+    // obstacle. They become detections of the same tracker, so a hole must
+    // persist for `confirm_hits` frames before it is reported, and ends
+    // `max_misses` frames after it was last seen.
+    state.hole_points.clear();
+    state.hole_points.extend(cloud.holes.iter().map(|p| p.truncate().extend(0.0)));
+    let hole_params = ClusterParams { voxel_m: params.cluster.voxel_m, min_points: params.cluster.min_points };
+    cluster_points(&state.hole_points, &hole_params, &mut state.cluster, &mut state.holes);
+    let min = params.hole_min_m;
+    state.holes.retain(|h| (h.max - h.min).truncate().min_element() >= min);
     // Like the ground truth: a compact (person-sized) object at its centroid,
     // an extended one (a wall, a kerb) at its point nearest the wearer.
+    //
+    // The cameras see only the near side of a body, so the centroid of its
+    // points lies in front of its axis: for a cylinder of radius r sampled
+    // evenly across the image, by π/4·r along the line of sight (2/π·r when
+    // sampled evenly over the surface, as the voxel grid does). Compact
+    // clusters are moved back by `surface_offset` × half their width
+    // across the line of sight.
     let compact = params.compact_extent_m;
     detections.positions.clear();
     detections.positions.extend(state.clusters.iter().map(|c| {
-        let extent = (c.max - c.min).truncate().max_element();
-        if extent <= compact { c.centroid.truncate().as_dvec2() } else { c.nearest_xy.as_dvec2() }
+        if c.extent_m() > compact {
+            return c.nearest_xy.as_dvec2();
+        }
+        let xy = c.centroid.truncate();
+        let r = (c.across_m() / 2.0).min(compact / 2.0);
+        (xy + xy.normalize_or_zero() * r * params.surface_offset).as_dvec2()
     }));
+    detections.positions.extend(state.holes.iter().map(|h| h.nearest_xy.as_dvec2()));
 }
 
 pub fn track(
     mut commands: Commands,
+    params: Res<PerceptionParams>,
     clock: Res<FrameClock>,
     detections: Res<Detections>,
     mut state: ResMut<PerceptionState>,
@@ -335,11 +384,26 @@ pub fn track(
     let t = clock.t_s();
     let dt = state.last_t.map_or(clock.dt_s, |last| t - last);
     state.last_t = Some(t);
+    state.tracker.rotate_frame(state.frame_yaw);
     state.tracker.step(dt, &detections.positions);
     // Confirmed tracks are entities; the rest end.
     let mut confirmed = std::mem::take(&mut state.confirmed);
     confirmed.clear();
-    confirmed.extend(state.tracker.confirmed());
+    // The tracks' velocities are relative to a frame that does not turn;
+    // the assessment's ego frame turns with the wearer's walking direction,
+    // which adds −ω × p. ω is the yaw rate smoothed over about a stride, so
+    // that the torso's oscillation stays out and real turns go in.
+    if dt > 0.0 && params.turn_tau_s > 0.0 {
+        let a = (dt / params.turn_tau_s).min(1.0);
+        state.turn_rate += a * (state.frame_yaw / dt - state.turn_rate);
+    }
+    let w = if params.turn_tau_s > 0.0 { state.turn_rate } else { 0.0 };
+    confirmed.extend(
+        state
+            .tracker
+            .confirmed()
+            .map(|(id, s)| (id, ObjectState { v: s.v - w * glam::DVec2::new(-s.p.y, s.p.x), ..s })),
+    );
     confirmed.sort_unstable_by_key(|c| c.0);
     state.entities.retain(|id, e| {
         let keep = confirmed.binary_search_by_key(id, |c| c.0).is_ok();
