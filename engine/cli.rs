@@ -8,7 +8,7 @@ use pedrisk_scenes::{Episode, Scene, TrajectorySet, catalogue};
 
 use crate::config::Config;
 use crate::error::EngineError;
-use crate::experiment::{EpisodeSource, RunOptions, pool, run_batch};
+use crate::experiment::{EpisodeSource, RunOptions, pool, pool_tracking, run_batch};
 use crate::report::{self, TableRow};
 
 #[derive(Parser, Debug)]
@@ -490,14 +490,20 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
             } else {
                 format!("{e} {name}, scene files ({})", results.len())
             };
-            rows.push(TableRow { label, scores: pool_scores(&results), paper: Some(e as usize - 1) });
+            rows.push(TableRow {
+                label,
+                scores: pool(&results),
+                tracking: pool_tracking(&results),
+                paper: Some(e as usize - 1),
+            });
             all.extend(results);
         }
         for set in &sets {
             let results = run_batch(&config, set.users.len(), |k| Ok(EpisodeSource::Truth(set.episode(k))), &opts)?;
             rows.push(TableRow {
                 label: format!("1 {} ({} wearers)", set.name, results.len()),
-                scores: pool_scores(&results),
+                scores: pool(&results),
+                tracking: pool_tracking(&results),
                 paper: None,
             });
             all.extend(results);
@@ -508,7 +514,8 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         let real: Vec<_> = all.iter().filter(|r| r.name.contains('/')).cloned().collect();
         rows.push(TableRow {
             label: format!("1 real trajectories, pooled ({} wearers)", real.len()),
-            scores: pool_scores(&real),
+            scores: pool(&real),
+            tracking: pool_tracking(&real),
             paper: None,
         });
     }
@@ -519,6 +526,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         ));
     }
     text.push_str(&report::format_table(&rows));
+    text.push_str(&report::format_tracking(&rows));
     if args.per_scene {
         text.push('\n');
         text.push_str(&report::format_episodes(&all));
@@ -527,10 +535,6 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         report::write_table_json(&out.join("table.json"), &rows, &all, &config, &opts)?;
     }
     Ok(text)
-}
-
-fn pool_scores(results: &[crate::experiment::EpisodeResult]) -> pedrisk_components::WarningScores {
-    pool(results)
 }
 
 /// Where the shared real data lives: `PEDRISK_DATA`, else `../shared/data`

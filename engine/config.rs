@@ -93,6 +93,8 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ("metrics", "release_m", "ideal warning: on until the object is farther than this, m"),
     ("metrics", "lead_s", "ideal warning: starts this long before the bubble is entered, s"),
     ("metrics", "match_gate_m", "tracks farther than this from every ground-truth object match none, m"),
+    ("metrics", "track_fov_deg", "MOTA / IDF1 count truth objects within this angle of straight ahead, degrees"),
+    ("metrics", "track_range_m", "...and within this range, m"),
     ("sim.rig", "width", "image width in portrait (the short side), px"),
     ("sim.rig", "height", "image height in portrait, px"),
     ("sim.rig", "fov_long_deg", "field of view along the sensor's long side, degrees (D430: 87)"),
@@ -337,6 +339,18 @@ impl Config {
             "metrics",
             "match_gate_m",
             format!("metrics.match_gate_m must be in (0, 100] m, got {}", me.match_gate_m),
+        )?;
+        check(
+            in_range(me.track_fov_deg, 0.0, 360.0),
+            "metrics",
+            "track_fov_deg",
+            format!("metrics.track_fov_deg must be in (0, 360] degrees, got {}", me.track_fov_deg),
+        )?;
+        check(
+            in_range(me.track_range_m, 0.0, 1000.0),
+            "metrics",
+            "track_range_m",
+            format!("metrics.track_range_m must be in (0, 1000] m, got {}", me.track_range_m),
         )?;
         check(
             self.engine.compute_threads <= 1024,

@@ -12,6 +12,7 @@ use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSo
 use pedrisk_scenes::sim::Simulator;
 use pedrisk_scenes::sim::render::NoiseProfile;
 use pedrisk_scenes::{Episode, Scene};
+use pedrisk_systems::metrics::{MotAccumulator, MotScores};
 use pedrisk_systems::perception::stage::PerceptionPlugin;
 use pedrisk_systems::timing::StageTiming;
 use rayon::prelude::*;
@@ -41,6 +42,8 @@ pub struct EpisodeResult {
     pub objects: usize,
     #[serde(skip)]
     pub scores: WarningScores,
+    /// Tracking scores against the ground truth.
+    pub tracking: MotScores,
     /// Mean wall time per stage per frame, µs.
     pub stage_us: Vec<(&'static str, f64)>,
     pub wall_s: f64,
@@ -116,12 +119,21 @@ pub fn run_episode(
     let frames = run_headless(&mut app, n_frames + 1);
     let world = app.world_mut();
     let scores = *world.resource::<WarningScores>();
+    let tracking = world.resource::<MotAccumulator>().scores();
     let stage_us = world.resource::<StageTiming>().mean_us();
     if out_dir.is_some() {
         world.resource_mut::<RunFiles>().finish().map_err(EngineError::Output)?;
     }
-    let result =
-        EpisodeResult { name, intent, frames, objects, scores, stage_us, wall_s: started.elapsed().as_secs_f64() };
+    let result = EpisodeResult {
+        name,
+        intent,
+        frames,
+        objects,
+        scores,
+        tracking,
+        stage_us,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
     if let Some(dir) = out_dir {
         report::write_episode_report(dir, &result, config, opts)?;
     }
@@ -160,6 +172,15 @@ where
             run_episode(config, source, opts, dir.as_deref())
         })
         .collect()
+}
+
+/// Pooled tracking scores of several episodes.
+pub fn pool_tracking(results: &[EpisodeResult]) -> MotScores {
+    let mut total = MotScores::default();
+    for r in results {
+        total.merge(&r.tracking);
+    }
+    total
 }
 
 /// Sum of the scores of several episodes.

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use pedrisk_components::{Method, Variant, WarningScores};
+use pedrisk_systems::metrics::MotScores;
 use serde_json::{Value, json};
 
 use crate::config::Config;
@@ -57,6 +58,7 @@ pub fn write_episode_report(
         "objects": r.objects,
         "noise": opts.noise,
         "scores": scores_json(&r.scores),
+        "tracking": r.tracking,
         "timing_us_per_frame": timing,
         "wall_s": r.wall_s,
         "config": config,
@@ -68,6 +70,7 @@ pub fn write_episode_report(
 pub struct TableRow {
     pub label: String,
     pub scores: WarningScores,
+    pub tracking: MotScores,
     /// The paper's row to print beside it, if comparable.
     pub paper: Option<usize>,
 }
@@ -85,6 +88,7 @@ pub fn write_table_json(
             json!({
                 "label": r.label,
                 "scores": scores_json(&r.scores),
+                "tracking": r.tracking,
                 "paper_iou_percent": r.paper.map(|i| {
                     let p = PAPER_TABLE[i];
                     json!({
@@ -98,9 +102,31 @@ pub fn write_table_json(
         .collect();
     let episodes: Vec<Value> = per_episode
         .iter()
-        .map(|e| json!({"name": e.name, "frames": e.frames, "objects": e.objects, "scores": scores_json(&e.scores)}))
+        .map(|e| {
+            json!({
+                "name": e.name,
+                "frames": e.frames,
+                "objects": e.objects,
+                "scores": scores_json(&e.scores),
+                "tracking": e.tracking,
+            })
+        })
         .collect();
     write_json(path, &json!({"rows": rows_json, "episodes": episodes, "noise": opts.noise, "config": config}))
+}
+
+/// Tracking quality per table row (truth objects in the vest's view).
+pub fn format_tracking(rows: &[TableRow]) -> String {
+    let width = rows.iter().map(|r| r.label.len()).max().unwrap_or(10).max(28);
+    let mut out = format!("\n{:width$} |   MOTA   IDF1  ID sw.  misses  false pos.  truth dets\n", "tracking");
+    for r in rows {
+        let t = &r.tracking;
+        out.push_str(&format!(
+            "{:width$} | {:>6.3} {:>6.3} {:>7} {:>7} {:>11} {:>11}\n",
+            r.label, t.mota, t.idf1, t.id_switches, t.misses, t.false_positives, t.truth_detections
+        ));
+    }
+    out
 }
 
 fn cell(v: f64, best: bool) -> String {

@@ -33,11 +33,16 @@ pub struct MetricParams {
     pub lead_s: f64,
     /// Tracks farther than this from every ground-truth object match none, m.
     pub match_gate_m: f64,
+    /// Tracking scores (MOTA, IDF1) count truth objects within this angle
+    /// of straight ahead, degrees (the rig's 170°)...
+    pub track_fov_deg: f64,
+    /// ...and this range, m (perception's farthest depth).
+    pub track_range_m: f64,
 }
 
 impl Default for MetricParams {
     fn default() -> Self {
-        Self { bubble_m: 1.0, release_m: 2.0, lead_s: 3.0, match_gate_m: 1.0 }
+        Self { bubble_m: 1.0, release_m: 2.0, lead_s: 3.0, match_gate_m: 1.0, track_fov_deg: 170.0, track_range_m: 8.0 }
     }
 }
 

@@ -121,6 +121,7 @@ impl Plugin for CorePlugin {
             Update,
             (hysteresis::apply_hysteresis, warn::select_most_relevant).chain().in_set(PedriskSet::Warn),
         );
-        app.add_systems(Update, metrics::score_warnings.in_set(PedriskSet::Score));
+        app.init_resource::<metrics::MotAccumulator>();
+        app.add_systems(Update, (metrics::score_warnings, metrics::score_tracks).in_set(PedriskSet::Score));
     }
 }

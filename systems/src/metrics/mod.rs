@@ -1,10 +1,16 @@
 //! Metrics: the ideal warning, track attribution and IoU scoring.
 
 pub mod ideal;
+pub mod mot;
 pub mod score;
 
 use bevy_ecs::prelude::*;
-use pedrisk_components::{FilteredVariant, GroundTruthFrame, MetricParams, ObjectState, Warning, WarningScores};
+use glam::DVec2;
+use pedrisk_components::{
+    FilteredVariant, GroundTruthFrame, MetricParams, ObjectState, TrackId, Warning, WarningScores,
+};
+
+pub use mot::{MotAccumulator, MotScores};
 
 pub use ideal::ideal_warning;
 pub use score::{ScoreScratch, TrackSample, attribute, score_frame};
@@ -14,6 +20,8 @@ pub use score::{ScoreScratch, TrackSample, attribute, score_frame};
 pub struct MetricsScratch {
     pub samples: Vec<TrackSample>,
     pub score: ScoreScratch,
+    truth: Vec<(u32, DVec2)>,
+    tracks: Vec<(u32, DVec2)>,
 }
 
 /// Scores this frame's warnings against the ground truth, when the source
@@ -37,4 +45,38 @@ pub fn score_warnings(
         filtered: [w.hysteresis[0].on, w.hysteresis[1].on, w.hysteresis[2].on],
     }));
     score_frame(&truth.objects, &scratch.samples, params.match_gate_m, variant.0, &mut scratch.score, &mut scores);
+}
+
+/// Adds this frame's tracks to the tracking scores, when the source has
+/// ground truth.
+pub fn score_tracks(
+    truth: Res<GroundTruthFrame>,
+    params: Res<MetricParams>,
+    mut scratch: ResMut<MetricsScratch>,
+    mut acc: ResMut<MotAccumulator>,
+    tracks: Query<(&TrackId, &ObjectState)>,
+) {
+    if !truth.available {
+        return;
+    }
+    let s = &mut *scratch;
+    acc.gate_m = params.match_gate_m;
+    s.truth.clear();
+    s.truth.extend(
+        truth
+            .objects
+            .iter()
+            .filter(|o| mot::in_coverage(o.p, params.track_fov_deg, params.track_range_m))
+            .map(|o| (o.id, o.p)),
+    );
+    s.tracks.clear();
+    s.tracks.extend(
+        tracks
+            .iter()
+            .filter(|(_, st)| mot::in_coverage(st.p, params.track_fov_deg, params.track_range_m))
+            .map(|(id, st)| (id.0, st.p)),
+    );
+    // Query order is not an input to the scores, but sort for reproducible ties.
+    s.tracks.sort_unstable_by_key(|t| t.0);
+    acc.update(&s.truth, &s.tracks);
 }

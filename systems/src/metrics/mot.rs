@@ -1,0 +1,237 @@
+//! Tracking quality against the ground truth: CLEAR MOT (MOTA, ID switches)
+//! and the identity scores (IDF1), computed the way `py-motmetrics` does so
+//! that its numbers can be checked against ours (`scripts/check_mot.py`).
+//!
+//! Per frame: a truth object and a track match when they are at most
+//! `gate_m` apart. Pairs matched in the previous frame and still in the
+//! gate are kept; the rest are assigned by minimum total distance. A match
+//! whose truth object was last matched to another track is an ID switch.
+//! MOTA = 1 − (misses + false positives + switches) / truth detections.
+//! IDF1 = 2·IDTP / (truth detections + track detections), IDTP from the
+//! one-to-one mapping of truth ids to track ids that maximises the frames
+//! in which they are in the gate together.
+//!
+//! Only what lies where the vest can see counts, truth objects and tracks
+//! alike: within `fov_deg` of straight ahead and `range_m` of the wearer
+//! (`[metrics] track_fov_deg`, `track_range_m`). Objects behind the wearer
+//! would otherwise be misses that no tracker could avoid.
+
+use std::collections::BTreeMap;
+
+use glam::DVec2;
+use serde::Serialize;
+
+use crate::assign::{self, AssignScratch, FORBIDDEN};
+
+/// Totals of one run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct MotScores {
+    pub frames: u64,
+    pub truth_detections: u64,
+    pub track_detections: u64,
+    pub matches: u64,
+    pub misses: u64,
+    pub false_positives: u64,
+    pub id_switches: u64,
+    pub idtp: u64,
+    pub mota: f64,
+    pub idf1: f64,
+}
+
+impl MotScores {
+    /// Adds another run's counts (MOTA and IDF1 are then recomputed: the
+    /// pooled scores of several runs are those of their summed counts).
+    pub fn merge(&mut self, o: &MotScores) {
+        self.frames += o.frames;
+        self.truth_detections += o.truth_detections;
+        self.track_detections += o.track_detections;
+        self.matches += o.matches;
+        self.misses += o.misses;
+        self.false_positives += o.false_positives;
+        self.id_switches += o.id_switches;
+        self.idtp += o.idtp;
+        self.set_ratios();
+    }
+
+    fn set_ratios(&mut self) {
+        let n = self.truth_detections as f64;
+        self.mota =
+            if n > 0.0 { 1.0 - (self.misses + self.false_positives + self.id_switches) as f64 / n } else { f64::NAN };
+        let d = (self.truth_detections + self.track_detections) as f64;
+        self.idf1 = if d > 0.0 { 2.0 * self.idtp as f64 / d } else { f64::NAN };
+    }
+}
+
+/// Accumulates [`MotScores`] frame by frame.
+#[derive(bevy_ecs::resource::Resource, Clone, Debug, Default)]
+pub struct MotAccumulator {
+    pub gate_m: f64,
+    s: MotScores,
+    /// Last track each truth object was matched to.
+    last_match: BTreeMap<u32, u32>,
+    /// Matched pairs of the previous frame.
+    prev: Vec<(u32, u32)>,
+    /// Frames in which a truth id and a track id were in the gate together.
+    together: BTreeMap<(u32, u32), u64>,
+    truth_frames: BTreeMap<u32, u64>,
+    track_frames: BTreeMap<u32, u64>,
+    cost: Vec<f64>,
+    scratch: AssignScratch,
+    rows: Vec<Option<usize>>,
+    truth_used: Vec<bool>,
+    track_used: Vec<bool>,
+    now: Vec<(u32, u32)>,
+}
+
+impl MotAccumulator {
+    pub fn new(gate_m: f64) -> Self {
+        Self { gate_m, ..Self::default() }
+    }
+
+    /// Adds one frame: truth objects and tracks as (id, ground position).
+    pub fn update(&mut self, truth: &[(u32, DVec2)], tracks: &[(u32, DVec2)]) {
+        let gate = self.gate_m;
+        let (n, m) = (truth.len(), tracks.len());
+        self.s.frames += 1;
+        self.s.truth_detections += n as u64;
+        self.s.track_detections += m as u64;
+        for (o, po) in truth {
+            *self.truth_frames.entry(*o).or_default() += 1;
+            for (h, ph) in tracks {
+                if po.distance(*ph) <= gate {
+                    *self.together.entry((*o, *h)).or_default() += 1;
+                }
+            }
+        }
+        for (h, _) in tracks {
+            *self.track_frames.entry(*h).or_default() += 1;
+        }
+        self.truth_used.clear();
+        self.truth_used.resize(n, false);
+        self.track_used.clear();
+        self.track_used.resize(m, false);
+        self.now.clear();
+        // Continue last frame's pairs that are still in the gate.
+        for (i, (o, po)) in truth.iter().enumerate() {
+            let Some(&(_, h)) = self.prev.iter().find(|(po_id, _)| po_id == o) else { continue };
+            if let Some(j) = tracks.iter().position(|(hid, ph)| *hid == h && po.distance(*ph) <= gate)
+                && !self.track_used[j]
+            {
+                self.truth_used[i] = true;
+                self.track_used[j] = true;
+                self.now.push((*o, h));
+            }
+        }
+        // The rest by minimum total distance.
+        let free_o: Vec<usize> = (0..n).filter(|i| !self.truth_used[*i]).collect();
+        let free_h: Vec<usize> = (0..m).filter(|j| !self.track_used[*j]).collect();
+        self.cost.clear();
+        for &i in &free_o {
+            for &j in &free_h {
+                let d = truth[i].1.distance(tracks[j].1);
+                self.cost.push(if d <= gate { d } else { FORBIDDEN });
+            }
+        }
+        assign::solve(&self.cost, free_o.len(), free_h.len(), &mut self.scratch, &mut self.rows);
+        for (r, c) in self.rows.iter().enumerate() {
+            let Some(c) = *c else { continue };
+            if self.cost[r * free_h.len() + c] >= FORBIDDEN {
+                continue;
+            }
+            let (o, h) = (truth[free_o[r]].0, tracks[free_h[c]].0);
+            if self.last_match.get(&o).is_some_and(|last| *last != h) {
+                self.s.id_switches += 1;
+            }
+            self.truth_used[free_o[r]] = true;
+            self.track_used[free_h[c]] = true;
+            self.now.push((o, h));
+        }
+        for &(o, h) in &self.now {
+            self.last_match.insert(o, h);
+        }
+        self.s.matches += self.now.len() as u64;
+        self.s.misses += self.truth_used.iter().filter(|u| !**u).count() as u64;
+        self.s.false_positives += self.track_used.iter().filter(|u| !**u).count() as u64;
+        std::mem::swap(&mut self.prev, &mut self.now);
+    }
+
+    /// The totals so far, with MOTA and IDF1.
+    pub fn scores(&self) -> MotScores {
+        let mut s = self.s.clone();
+        let truth_ids: Vec<u32> = self.truth_frames.keys().copied().collect();
+        let track_ids: Vec<u32> = self.track_frames.keys().copied().collect();
+        let top = self.together.values().copied().max().unwrap_or(0) as f64;
+        let cost: Vec<f64> = truth_ids
+            .iter()
+            .flat_map(|o| track_ids.iter().map(move |h| (*o, *h)))
+            .map(|k| top - self.together.get(&k).copied().unwrap_or(0) as f64)
+            .collect();
+        let mut rows = Vec::new();
+        assign::solve(&cost, truth_ids.len(), track_ids.len(), &mut AssignScratch::default(), &mut rows);
+        s.idtp = rows
+            .iter()
+            .enumerate()
+            .filter_map(|(r, c)| c.map(|c| self.together.get(&(truth_ids[r], track_ids[c])).copied().unwrap_or(0)))
+            .sum();
+        s.set_ratios();
+        s
+    }
+}
+
+/// Whether a truth object at `p` is one the vest can see.
+pub fn in_coverage(p: DVec2, fov_deg: f64, range_m: f64) -> bool {
+    p.length() <= range_m && p.y.atan2(p.x).abs().to_degrees() <= fov_deg / 2.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(x: f64, y: f64) -> DVec2 {
+        DVec2::new(x, y)
+    }
+
+    #[test]
+    fn perfect_tracking_scores_one() {
+        let mut acc = MotAccumulator::new(1.0);
+        for f in 0..10 {
+            let x = f as f64 * 0.1;
+            acc.update(&[(1, p(x, 0.0)), (2, p(x, 3.0))], &[(7, p(x + 0.1, 0.0)), (8, p(x, 3.1))]);
+        }
+        let s = acc.scores();
+        assert_eq!((s.misses, s.false_positives, s.id_switches, s.matches), (0, 0, 0, 20));
+        assert_eq!(s.mota, 1.0);
+        assert_eq!(s.idf1, 1.0);
+    }
+
+    #[test]
+    fn counts_misses_false_positives_and_switches() {
+        let mut acc = MotAccumulator::new(1.0);
+        // Frame 1: object 1 tracked by 7; a false track 9 far away.
+        acc.update(&[(1, p(0.0, 0.0))], &[(7, p(0.0, 0.0)), (9, p(5.0, 5.0))]);
+        // Frame 2: the track is lost (a miss).
+        acc.update(&[(1, p(0.1, 0.0))], &[]);
+        // Frame 3: a new track 8 picks it up: a switch.
+        acc.update(&[(1, p(0.2, 0.0))], &[(8, p(0.2, 0.0))]);
+        // Frame 4: 8 and 7 both near; the previous pair (1, 8) is kept.
+        acc.update(&[(1, p(0.3, 0.0))], &[(7, p(0.3, 0.0)), (8, p(0.9, 0.0))]);
+        let s = acc.scores();
+        assert_eq!(s.truth_detections, 4);
+        assert_eq!(s.track_detections, 5);
+        assert_eq!(s.misses, 1);
+        assert_eq!(s.false_positives, 2);
+        assert_eq!(s.id_switches, 1);
+        assert!((s.mota - (1.0 - 4.0 / 4.0)).abs() < 1e-12);
+        // Best mapping 1 → 8 (frames 3 and 4 in the gate) vs 1 → 7 (1 and 4): tie at 2.
+        assert_eq!(s.idtp, 2);
+        assert!((s.idf1 - 4.0 / 9.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn coverage_is_the_front_sector() {
+        assert!(in_coverage(p(3.0, 0.0), 170.0, 8.0));
+        assert!(!in_coverage(p(-3.0, 0.0), 170.0, 8.0));
+        assert!(!in_coverage(p(9.0, 0.0), 170.0, 8.0));
+        assert!(in_coverage(p(0.1, 1.0), 170.0, 8.0));
+    }
+}
