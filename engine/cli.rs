@@ -32,6 +32,8 @@ pub enum Command {
     Scenes,
     /// Compare depth images (16-bit PNG, mm) with the simulator's `realsense` profile: valid pixels and plane residuals against range.
     DepthStats(DepthStatsArgs),
+    /// Run one simulated frame through fusion, ground and clustering; write the cloud and the results for cross-checks.
+    Perceive(crate::perceive::PerceiveArgs),
     /// Render a scene through the simulated vest (three depth cameras and an IMU) into a rosbag2 MCAP bag with ground truth.
     Simulate(SimulateArgs),
 }
@@ -198,6 +200,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         }
         Command::Simulate(args) => simulate(&args).map(|text| print!("{text}")),
         Command::DepthStats(args) => depth_stats(&args).map(|text| print!("{text}")),
+        Command::Perceive(args) => crate::perceive::perceive(&args).map(|text| print!("{text}")),
         Command::Scenes => {
             for (name, text) in catalogue::BUILTIN {
                 let scene = Scene::parse(name, text)?;
@@ -366,7 +369,7 @@ pub fn depth_stats(args: &DepthStatsArgs) -> Result<String, EngineError> {
 }
 
 /// The first frame with the most objects inside the rig's view and range.
-fn busiest_frame(sim: &pedrisk_scenes::sim::Simulator) -> usize {
+pub(crate) fn busiest_frame(sim: &pedrisk_scenes::sim::Simulator) -> usize {
     let half_fov = (85f64).to_radians();
     let range = sim.config.rig.max_depth_m as f64;
     let in_view = |f: &pedrisk_scenes::EgoFrame| {

@@ -14,6 +14,7 @@ pub mod cli;
 pub mod config;
 pub mod error;
 pub mod experiment;
+pub mod perceive;
 pub mod report;
 
 pub use app::{engine_app, run_headless};

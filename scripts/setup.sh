@@ -17,6 +17,14 @@ fi
 cargo --version
 cargo fmt --version
 cargo clippy --version
+# Debian packages: libusb for Open3D's wheel.
+apt_need=()
+ldconfig -p | grep -q 'libusb-1.0.so.0' || apt_need+=(libusb-1.0-0)
+if [ ${#apt_need[@]} -gt 0 ]; then
+    sudo=""; [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${apt_need[@]}"
+fi
 need python3 "install Python 3 (Debian: python3 python3-pip)"
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r "$here/requirements-ci.txt"
-python3 -c "import mcap, mcap_ros2, numpy; print('python tools:', 'mcap', mcap.__version__, 'numpy', numpy.__version__)"
+python3 -c "import mcap, mcap_ros2, numpy, motmetrics, open3d; print('python tools:', 'mcap', mcap.__version__, 'numpy', numpy.__version__, 'motmetrics', motmetrics.__version__, 'open3d', open3d.__version__)"

@@ -38,6 +38,8 @@ fn full_pipeline_and_mask_experiments_score_and_are_deterministic() {
         let report: Value =
             serde_json::from_str(&std::fs::read_to_string(a.path().join("side_left/report.json")).unwrap()).unwrap();
         assert_eq!(report["experiment"], e);
+        let mota = report["tracking"]["mota"].as_f64().unwrap();
+        assert!(mota > 0.5 && mota <= 1.0, "experiment {e}: MOTA {mota} on side_left");
         if e == 3 {
             let b = tempfile::tempdir().unwrap();
             run(e, 1, b.path());
@@ -101,4 +103,44 @@ fn degraded_inputs_keep_running_and_are_flagged() {
     assert!(d.no_ground && d.imu_gap && d.any());
     let mut q = app.world_mut().query::<(&TrackId, &ObjectState)>();
     assert_eq!(q.iter(app.world()).count(), 0);
+}
+
+#[test]
+fn holes_become_static_tracks_and_clusters_are_entities() {
+    use pedrisk_components::perception::DetectedCluster;
+    use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
+    use pedrisk_scenes::catalogue::builtin_scene;
+    use pedrisk_scenes::sim::Simulator;
+    use pedrisk_systems::perception::stage::PerceptionState;
+    let config = pedrisk::Config::default();
+    let mut app = pedrisk::engine_app(&config);
+    let sim = Simulator::new(builtin_scene("drop_off").unwrap().unwrap(), config.sim.clone(), 0).unwrap();
+    let episode = sim.episode.clone();
+    app.insert_resource(SimSource::new(sim, &config.metrics));
+    app.insert_resource(config.perception);
+    app.add_plugins((SimSourcePlugin, PerceptionPlugin));
+    // 2.5 s: the attitude has levelled and the missing slab (obstacle 80,
+    // 60 × 60 cm, its near edge 1.6 m ahead at first) is in view.
+    let frames = 38;
+    let mut near_slab = 0;
+    for f in 0..frames {
+        app.update();
+        let world = app.world_mut();
+        let state = world.resource::<PerceptionState>();
+        let expected = state.clusters.len() + state.holes.len();
+        let holes = state.holes.len();
+        let mut q = world.query::<&DetectedCluster>();
+        let entities: Vec<_> = q.iter(world).copied().collect();
+        assert_eq!(entities.len(), expected, "frame {f}: one entity per cluster and hole region");
+        assert_eq!(entities.iter().filter(|c| c.hole).count(), holes);
+        // A confirmed track at the slab's nearest point.
+        let slab = episode.frames[f].objects.iter().find(|o| o.id == 80).map(|o| o.p);
+        let mut tracks = world.query::<(&TrackId, &ObjectState)>();
+        if let Some(slab) = slab
+            && tracks.iter(world).any(|(_, s)| s.p.distance(slab) < 0.3 && s.v.length() < 1.6)
+        {
+            near_slab += 1;
+        }
+    }
+    assert!(near_slab >= 15, "the hole was tracked as a static object in {near_slab} of {frames} frames");
 }

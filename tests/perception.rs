@@ -2,6 +2,8 @@
 //! cameras and the ground plane under the `realsense` profile, and a step
 //! down reported as a hole.
 
+mod common;
+
 use glam::Vec3;
 use pedrisk_scenes::catalogue::builtin_scene;
 use pedrisk_scenes::sim::render::DepthNoise;
@@ -239,4 +241,36 @@ fn imu_attitude_is_a_tight_gravity_prior_while_walking() {
     f2.update(t_end - 5.0, glam::DVec3::ZERO, glam::DVec3::new(0.0, -9.8, 0.0));
     assert_eq!(f2.gaps, 2);
     assert!(f2.q.is_finite());
+}
+
+#[test]
+fn perceive_writes_the_clouds_and_results_for_cross_checks() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let o = common::pedrisk(&[
+        "perceive",
+        "crowd",
+        "--frame",
+        "45",
+        "--noise",
+        "realsense",
+        "--repeats",
+        "1",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("perception.json")).unwrap()).unwrap();
+    let n = r["points_voxels"].as_u64().unwrap();
+    assert_eq!(std::fs::metadata(dir.path().join("cloud_voxels.f32")).unwrap().len(), n * 12);
+    assert_eq!(
+        std::fs::metadata(dir.path().join("cloud_full.f32")).unwrap().len(),
+        r["points_full"].as_u64().unwrap() * 12
+    );
+    let normal: Vec<f64> = r["plane"]["normal"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(normal[2] > 0.99, "{normal:?}");
+    assert!(!r["clusters"].as_array().unwrap().is_empty());
+    let o = common::pedrisk(&["perceive", "crowd", "--frame", "100000", "--out", out]);
+    assert_eq!(o.status.code(), Some(2), "a frame past the end is a usage error");
 }

@@ -1,8 +1,9 @@
 //! Plain data of the perception stages: the depth images and IMU samples a
 //! source brings in, the cloud, and the detections handed to tracking.
 
+use bevy_ecs::component::Component;
 use bevy_ecs::resource::Resource;
-use glam::{Affine3A, DVec2, DVec3, Vec3};
+use glam::{Affine3A, DVec2, DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// A pinhole depth camera with its pose on the vest (`ego_from_camera`,
@@ -100,4 +101,22 @@ impl Degraded {
     pub fn any(&self) -> bool {
         self.cameras_missing > 0 || self.no_ground || self.imu_gap
     }
+}
+
+/// One cluster of this frame's cloud, as an entity (the Cluster stage
+/// keeps one entity per cluster, reused from frame to frame), in the
+/// levelled vest frame.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct DetectedCluster {
+    pub centroid: Vec3,
+    /// The point whose ground projection is nearest the wearer.
+    pub nearest_xy: Vec2,
+    /// Bounding box.
+    pub min: Vec3,
+    pub max: Vec3,
+    pub points: u32,
+    /// A region below the ground (hole, drop-off) rather than an object.
+    pub hole: bool,
+    /// Where it was handed to tracking.
+    pub detection: DVec2,
 }

@@ -239,6 +239,37 @@ mod tests {
     }
 
     #[test]
+    fn turning_the_frame_keeps_a_static_object_still() {
+        // The wearer's torso swings ±3° at 0.9 Hz; a pole 4 m ahead swings
+        // across the ego frame. Turned by the measured yaw, its track stays
+        // still; without, it picks up the swing as velocity.
+        let pole = DVec2::new(4.0, 0.0);
+        let yaw = |f: usize| 3f64.to_radians() * (std::f64::consts::TAU * 0.9 * f as f64 * DT).sin();
+        let mut worst = [0.0f64; 2];
+        for (k, compensate) in [false, true].into_iter().enumerate() {
+            let mut tr = Tracker::new(TrackerParams::default());
+            for f in 0..90 {
+                if compensate && f > 0 {
+                    tr.rotate_frame(yaw(f) - yaw(f - 1));
+                }
+                tr.step(DT, &[DVec2::from_angle(-yaw(f)).rotate(pole)]);
+                if f > 30 {
+                    worst[k] = worst[k].max(tr.tracks[0].v.length());
+                }
+            }
+        }
+        assert!(worst[1] < 0.05, "compensated: {} m/s", worst[1]);
+        assert!(worst[0] > 4.0 * worst[1], "uncompensated {} vs compensated {}", worst[0], worst[1]);
+        // Rotation keeps the covariance symmetric and positive.
+        let mut tr = Tracker::new(TrackerParams::default());
+        tr.step(DT, &[pole]);
+        tr.rotate_frame(0.7);
+        let t = &tr.tracks[0];
+        assert!((t.cov_pp - t.cov_pp.transpose()).abs_diff_eq(DMat2::ZERO, 1e-12) && t.cov_pp.determinant() > 0.0);
+        assert!((t.p.length() - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
     fn birth_confirmation_and_deletion() {
         let mut tr = Tracker::new(TrackerParams::default());
         let z = [DVec2::new(3.0, 0.0)];

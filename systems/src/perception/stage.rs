@@ -15,7 +15,9 @@ use std::collections::BTreeMap;
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use glam::{Quat, Vec3};
-use pedrisk_components::perception::{Degraded, DepthFrames, Detections, ImuSamples, SceneCloud, Segmentation};
+use pedrisk_components::perception::{
+    Degraded, DepthFrames, DetectedCluster, Detections, ImuSamples, SceneCloud, Segmentation,
+};
 use pedrisk_components::{FrameClock, ObjectState, TrackId};
 use serde::{Deserialize, Serialize};
 
@@ -174,6 +176,7 @@ pub struct PerceptionState {
     /// Hole regions of this frame (z = 0).
     pub holes: Vec<Cluster>,
     hole_points: Vec<Vec3>,
+    cluster_entities: Vec<Entity>,
     labels: Vec<u16>,
     voxel: VoxelGrid,
     cluster: ClusterScratch,
@@ -315,11 +318,13 @@ pub fn segment(
 }
 
 pub fn detect(
+    mut commands: Commands,
     params: Res<PerceptionParams>,
     mode: Res<Segmentation>,
     cloud: Res<SceneCloud>,
     mut state: ResMut<PerceptionState>,
     mut detections: ResMut<Detections>,
+    mut entities: Query<&mut DetectedCluster>,
 ) {
     let state = &mut *state;
     match *mode {
@@ -370,6 +375,35 @@ pub fn detect(
         (xy + xy.normalize_or_zero() * r * params.surface_offset).as_dvec2()
     }));
     detections.positions.extend(state.holes.iter().map(|h| h.nearest_xy.as_dvec2()));
+    // One entity per cluster; entities are reused, extra ones despawned.
+    let all = state.clusters.iter().map(|c| (c, false)).chain(state.holes.iter().map(|h| (h, true)));
+    let mut used = 0;
+    for ((c, hole), &detection) in all.zip(&detections.positions) {
+        let data = DetectedCluster {
+            centroid: c.centroid,
+            nearest_xy: c.nearest_xy,
+            min: c.min,
+            max: c.max,
+            points: c.points,
+            hole,
+            detection,
+        };
+        match state.cluster_entities.get(used) {
+            Some(&e) => {
+                if let Ok(mut d) = entities.get_mut(e) {
+                    *d = data;
+                }
+            }
+            None => {
+                let e = commands.spawn(data).id();
+                state.cluster_entities.push(e);
+            }
+        }
+        used += 1;
+    }
+    for e in state.cluster_entities.drain(used..) {
+        commands.entity(e).despawn();
+    }
 }
 
 pub fn track(

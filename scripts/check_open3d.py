@@ -1,0 +1,107 @@
+#!/usr/bin/env python3
+"""Cross-checks pedrisk's ground plane and clusters with Open3D.
+
+Reads what `pedrisk perceive SCENE --out DIR` writes: cloud_voxels.f32 (the
+voxel-grid cloud pedrisk fitted), cloud_full.f32 (every valid pixel of the
+three cameras) and perception.json. On the voxel cloud, Open3D's RANSAC
+plane (segment_plane) must agree with pedrisk's within 1° and 2 cm, and
+DBSCAN on the object points above Open3D's plane must find as many
+clusters of at least `cluster_min_points` points. Then it times Open3D's
+voxel grid + RANSAC + DBSCAN on the full cloud and prints it beside
+pedrisk's time (writes DIR/open3d.json).
+
+    python3 scripts/check_open3d.py DIR [--eps 0.2] [--repeats 3]
+"""
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import open3d as o3d
+
+
+def load(path):
+    return np.fromfile(path, dtype="<f4").reshape(-1, 3).astype(np.float64)
+
+
+def plane_of(pcd, inlier_m, iterations):
+    (a, b, c, d), inliers = pcd.segment_plane(distance_threshold=inlier_m, ransac_n=3, num_iterations=iterations)
+    n = np.array([a, b, c])
+    k = np.linalg.norm(n)
+    n, d = n / k, d / k
+    if n[2] < 0:
+        n, d = -n, -d
+    return n, d, inliers
+
+
+def clusters_above(points, n, d, band, top, eps, min_points):
+    h = points @ n + d
+    obj = points[(h > band) & (h <= top)]
+    if len(obj) == 0:
+        return 0, obj
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(obj))
+    labels = np.asarray(pcd.cluster_dbscan(eps=eps, min_points=1))
+    sizes = np.bincount(labels[labels >= 0])
+    return int((sizes >= min_points).sum()), obj
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("dir")
+    ap.add_argument("--eps", type=float, default=0.2, help="DBSCAN radius, m")
+    ap.add_argument("--iterations", type=int, default=1000, help="Open3D RANSAC iterations")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    o3d.utility.random.seed(0)
+    ours = json.load(open(os.path.join(args.dir, "perception.json")))
+    prm = ours["params"]
+    if ours["plane"] is None:
+        print("check_open3d: FAIL: pedrisk found no ground in this frame")
+        sys.exit(1)
+    voxels = load(os.path.join(args.dir, "cloud_voxels.f32"))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxels))
+    n, d, inliers = plane_of(pcd, prm["inlier_m"], args.iterations)
+    our_n, our_d = np.array(ours["plane"]["normal"]), ours["plane"]["d"]
+    angle = math.degrees(math.acos(min(1.0, abs(float(n @ our_n)))))
+    dd = abs(d - our_d)
+    count, _ = clusters_above(voxels, n, d, prm["ground_band_m"], prm["max_height_m"], args.eps,
+                              prm["cluster_min_points"])
+    ok = angle < 1.0 and dd < 0.02 and count == len(ours["clusters"])
+    print(f"check_open3d: Open3D {o3d.__version__}, {ours['scene']} frame {ours['frame']} ({ours['noise']}), "
+          f"{len(voxels)} voxel points")
+    print(f"  ground normal: Open3D {np.round(n, 4)}  pedrisk {np.round(our_n, 4)}  angle {angle:.3f}°")
+    print(f"  ground offset: Open3D {d:.4f} m  pedrisk {our_d:.4f} m  |Δ| {dd * 100:.2f} cm")
+    print(f"  clusters (≥ {prm['cluster_min_points']} points): Open3D DBSCAN (eps {args.eps} m) {count}  "
+          f"pedrisk {len(ours['clusters'])}")
+
+    # Open3D's whole pipeline on the full cloud, for the runtime comparison.
+    full = load(os.path.join(args.dir, "cloud_full.f32"))
+    times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(full))
+        down = cloud.voxel_down_sample(prm["voxel_m"])
+        n2, d2, _ = plane_of(down, prm["inlier_m"], args.iterations)
+        clusters_above(np.asarray(down.points), n2, d2, prm["ground_band_m"], prm["max_height_m"], args.eps,
+                       prm["cluster_min_points"])
+        times.append(time.perf_counter() - t0)
+    o3d_ms = sorted(times)[len(times) // 2] * 1e3
+    our_ms = ours["timing_ms"]["total"]
+    print(f"  runtime: Open3D voxel + RANSAC + DBSCAN on {len(full)} points {o3d_ms:.0f} ms (median of "
+          f"{args.repeats}); pedrisk {our_ms:.2f} ms (median of {ours['timing_ms']['repeats']}): "
+          f"{o3d_ms / our_ms:.0f}× faster")
+    json.dump({"open3d_version": o3d.__version__, "angle_deg": angle, "offset_diff_m": dd, "clusters_open3d": count,
+               "clusters_pedrisk": len(ours["clusters"]), "open3d_ms": o3d_ms, "pedrisk_ms": our_ms,
+               "points_full": len(full), "agree": bool(ok)},
+              open(os.path.join(args.dir, "open3d.json"), "w"), indent=2)
+    if not ok:
+        print("check_open3d: FAIL: the plane or the cluster count disagrees")
+        sys.exit(1)
+    print("check_open3d: ok")
+
+
+if __name__ == "__main__":
+    main()
