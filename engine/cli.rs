@@ -52,15 +52,8 @@ pub struct SimulateArgs {
     /// The bag folder to write (metadata.yaml and one .mcap file).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Depth noise profile; overrides `[sim.depth] profile`.
-    #[arg(long, value_enum)]
-    pub noise: Option<NoiseArg>,
-    /// Seed of the depth and IMU noise.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Config file (pedrisk.toml), for `[sim]`.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimOptions,
     /// Also write DIR/preview.png: the three depth images and a top view.
     #[arg(long)]
     pub preview: bool,
@@ -73,6 +66,38 @@ pub struct SimulateArgs {
     /// Chunk compression of the MCAP file.
     #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
     pub compression: CompressionArg,
+}
+
+/// What every command that runs the simulator takes.
+#[derive(Args, Debug, Default)]
+pub struct SimOptions {
+    /// Depth noise profile; overrides `[sim.depth] profile`.
+    #[arg(long, value_enum)]
+    pub noise: Option<NoiseArg>,
+    /// Seed of the depth and IMU noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Config file (pedrisk.toml), for `[sim]` and `[perception]`.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+impl SimOptions {
+    /// The config file (or the defaults) with `--noise` applied.
+    pub fn load_config(&self) -> Result<Config, EngineError> {
+        use pedrisk_scenes::sim::render::NoiseProfile;
+        let mut config = match &self.config {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        if let Some(n) = self.noise {
+            config.sim.depth.profile = match n {
+                NoiseArg::Clean => NoiseProfile::Clean,
+                NoiseArg::Realsense => NoiseProfile::Realsense,
+            };
+        }
+        Ok(config)
+    }
 }
 
 #[derive(Args, Debug)]
@@ -230,17 +255,8 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, EngineError> {
 /// Runs `simulate` and returns what it prints.
 pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
     use pedrisk_plugins::sim_record::{self, ChunkCompression, RecordOptions};
-    use pedrisk_scenes::sim::{Simulator, render::NoiseProfile};
-    let mut config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
-    if let Some(n) = args.noise {
-        config.sim.depth.profile = match n {
-            NoiseArg::Clean => NoiseProfile::Clean,
-            NoiseArg::Realsense => NoiseProfile::Realsense,
-        };
-    }
+    use pedrisk_scenes::sim::Simulator;
+    let config = args.sim.load_config()?;
     let scene = match (&args.scene, &args.trajectories) {
         (Some(s), _) => load_scene(s)?,
         (None, Some(file)) => {
@@ -260,7 +276,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
     };
     let name = scene.name.clone();
     let started = std::time::Instant::now();
-    let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.seed).map_err(EngineError::Usage)?;
+    let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.sim.seed).map_err(EngineError::Usage)?;
     let opts = RecordOptions {
         compression: match args.compression {
             CompressionArg::Zstd => ChunkCompression::Zstd,
@@ -285,7 +301,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
         size as f64 / 1e6
     );
     if args.preview {
-        let mut sim = Simulator::new(scene, config.sim, args.seed).map_err(EngineError::Usage)?;
+        let mut sim = Simulator::new(scene, config.sim, args.sim.seed).map_err(EngineError::Usage)?;
         let frame = args.preview_frame.unwrap_or_else(|| busiest_frame(&sim));
         let path = args.out.join("preview.png");
         pedrisk_plugins::preview::write_preview(&mut sim, frame, &path).map_err(EngineError::Output)?;

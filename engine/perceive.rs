@@ -8,15 +8,13 @@ use std::time::Instant;
 
 use clap::Args;
 use glam::Vec3;
-use pedrisk_scenes::sim::render::NoiseProfile;
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{ClusterScratch, cluster_points};
 use pedrisk_systems::perception::fusion::{VoxelGrid, deproject_each, deproject_into};
 use pedrisk_systems::perception::ground::{PointClass, classify, fit_ground};
 use serde_json::json;
 
-use crate::cli::{NoiseArg, busiest_frame, load_scene};
-use crate::config::Config;
+use crate::cli::{SimOptions, busiest_frame, load_scene};
 use crate::error::EngineError;
 
 #[derive(Args, Debug)]
@@ -29,14 +27,8 @@ pub struct PerceiveArgs {
     /// Folder for cloud_full.f32, cloud_voxels.f32 (little-endian f32 x, y, z per point) and perception.json.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Depth noise profile; overrides `[sim.depth] profile`.
-    #[arg(long, value_enum)]
-    pub noise: Option<NoiseArg>,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Config file (pedrisk.toml), for `[sim]` and `[perception]`.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimOptions,
     /// Timed repetitions; the medians are reported.
     #[arg(long, default_value_t = 31, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub repeats: u32,
@@ -53,18 +45,9 @@ fn median_ms(mut v: Vec<f64>) -> f64 {
 }
 
 pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
-    let mut config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
-    if let Some(n) = args.noise {
-        config.sim.depth.profile = match n {
-            NoiseArg::Clean => NoiseProfile::Clean,
-            NoiseArg::Realsense => NoiseProfile::Realsense,
-        };
-    }
+    let config = args.sim.load_config()?;
     let scene = load_scene(&args.scene)?;
-    let mut sim = Simulator::new(scene, config.sim.clone(), args.seed).map_err(EngineError::Usage)?;
+    let mut sim = Simulator::new(scene, config.sim.clone(), args.sim.seed).map_err(EngineError::Usage)?;
     let f = args.frame.unwrap_or_else(|| busiest_frame(&sim));
     if f >= sim.frames() {
         return Err(EngineError::Usage(format!("perceive: frame {f} is past the scene's {} frames", sim.frames())));

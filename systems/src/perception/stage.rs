@@ -1,8 +1,9 @@
 //! The perception stages as systems: Fuse (IMU attitude, deprojection of
 //! every camera into one cloud, levelled with the attitude, voxel grid),
 //! Segment (ground plane, point classes), Cluster (3D clusters, or the
-//! ground-truth masks) and Track (Kalman tracks as `TrackId` +
-//! `ObjectState` entities for the assessment).
+//! ground-truth masks, and hole regions, each a `DetectedCluster` entity)
+//! and Track (Kalman tracks as `TrackId` + `ObjectState` entities for the
+//! assessment).
 //!
 //! The 2D ego frame of the tracks is the levelled vest frame: origin under
 //! the vest, x along the torso's heading. Between frames the tracks are
