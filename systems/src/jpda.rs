@@ -1,0 +1,214 @@
+//! Joint probabilistic data association (BRIEF §6): the marginal
+//! probability β_ij that detection j belongs to track i, and β_i0 that
+//! track i was not detected, over the joint events "at most one detection
+//! per track, each detection one track's or clutter".
+//!
+//! P(θ) ∝ ∏_{(i,j)∈θ} P_D·L_ij/λ_c · ∏_{i missed} (1 − P_D·P_G). Tracks
+//! that share no gated detection are independent, so the tracks are split
+//! into clusters first; in each, Murty's m-best assignments on the
+//! T × (M + T) cost matrix (c_ij = −ln(P_D·L_ij/λ_c), one "missed" column
+//! per track with −ln(1 − P_D·P_G)) give the m most likely events. When a
+//! cluster has fewer than m events, that is every event and β is exact.
+
+use crate::assign::FORBIDDEN;
+use crate::murty::{MurtyScratch, m_best};
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct JpdaParams {
+    /// P_D: probability that a track's object is detected in a frame.
+    pub p_detect: f64,
+    /// λ_c: clutter (false detection) density, per m².
+    pub clutter_density: f64,
+    /// Mahalanobis² gate γ (9.21: P_G = 0.99 for 2 degrees of freedom).
+    pub gate_chi2: f64,
+    /// m of Murty's m-best events per cluster.
+    pub m_best: usize,
+}
+
+impl Default for JpdaParams {
+    fn default() -> Self {
+        Self { p_detect: 0.9, clutter_density: 0.05, gate_chi2: 9.21, m_best: 50 }
+    }
+}
+
+impl JpdaParams {
+    /// P_G of the gate for a 2D Gaussian: 1 − e^(−γ/2).
+    pub fn gate_probability(&self) -> f64 {
+        1.0 - (-self.gate_chi2 / 2.0).exp()
+    }
+}
+
+/// Buffers reused between frames.
+#[derive(Clone, Debug, Default)]
+pub struct JpdaScratch {
+    murty: MurtyScratch,
+    parent: Vec<usize>,
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    cost: Vec<f64>,
+    events: Vec<(f64, Vec<usize>)>,
+}
+
+fn find(p: &mut [usize], mut i: usize) -> usize {
+    while p[i] != i {
+        p[i] = p[p[i]];
+        i = p[i];
+    }
+    i
+}
+
+/// Computes β for `t` tracks and `m` detections. `lik[i*m + j]` is L_ij, the
+/// likelihood of detection j under track i, or `None`-like (≤ 0 or not
+/// finite) outside the gate. Writes `beta[i*(m+1)]` = β_i0 and
+/// `beta[i*(m+1) + 1 + j]` = β_ij; each track's row sums to 1.
+pub fn marginals(lik: &[f64], t: usize, m: usize, params: &JpdaParams, s: &mut JpdaScratch, beta: &mut Vec<f64>) {
+    beta.clear();
+    beta.resize(t * (m + 1), 0.0);
+    let gated = |i: usize, j: usize| {
+        let l = lik[i * m + j];
+        l.is_finite() && l > 0.0
+    };
+    // Clusters: tracks joined through shared gated detections (nodes 0..t
+    // are tracks, t..t+m detections).
+    s.parent.clear();
+    s.parent.extend(0..t + m);
+    for i in 0..t {
+        for j in 0..m {
+            if gated(i, j) {
+                let (a, b) = (find(&mut s.parent, i), find(&mut s.parent, t + j));
+                if a != b {
+                    s.parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+    }
+    let pd = params.p_detect.clamp(1e-9, 1.0 - 1e-9);
+    let miss_cost = -(1.0 - pd * params.gate_probability()).max(1e-300).ln();
+    let lambda = params.clutter_density.max(1e-300);
+    for root in 0..t {
+        if find(&mut s.parent, root) != root {
+            continue;
+        }
+        s.rows.clear();
+        s.rows.extend((0..t).filter(|&i| find(&mut s.parent, i) == root));
+        s.cols.clear();
+        for j in 0..m {
+            if find(&mut s.parent, t + j) == root {
+                s.cols.push(j);
+            }
+        }
+        let (nr, nc) = (s.rows.len(), s.cols.len());
+        let width = nc + nr;
+        s.cost.clear();
+        s.cost.resize(nr * width, FORBIDDEN);
+        for (a, &i) in s.rows.iter().enumerate() {
+            for (b, &j) in s.cols.iter().enumerate() {
+                if gated(i, j) {
+                    s.cost[a * width + b] = -(pd * lik[i * m + j] / lambda).ln();
+                }
+            }
+            s.cost[a * width + nc + a] = miss_cost;
+        }
+        m_best(&s.cost, nr, width, params.m_best.max(1), &mut s.murty, &mut s.events);
+        let Some(c0) = s.events.first().map(|e| e.0) else { continue };
+        let total: f64 = s.events.iter().map(|e| (c0 - e.0).exp()).sum();
+        for (c, sol) in &s.events {
+            let w = (c0 - c).exp() / total;
+            for (a, &col) in sol.iter().enumerate() {
+                let i = s.rows[a];
+                let k = if col < nc { 1 + s.cols[col] } else { 0 };
+                beta[i * (m + 1) + k] += w;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn one_track_one_detection_is_analytic() {
+        let p = JpdaParams::default();
+        let l = 0.8;
+        let mut beta = Vec::new();
+        marginals(&[l], 1, 1, &p, &mut JpdaScratch::default(), &mut beta);
+        let a = p.p_detect * l / p.clutter_density;
+        let b = 1.0 - p.p_detect * p.gate_probability();
+        assert!((beta[1] - a / (a + b)).abs() < 1e-12);
+        assert!((beta[0] - b / (a + b)).abs() < 1e-12);
+    }
+
+    /// Every joint event enumerated, for the exact marginals.
+    fn brute_force(lik: &[f64], t: usize, m: usize, p: &JpdaParams) -> Vec<f64> {
+        let miss = 1.0 - p.p_detect * p.gate_probability();
+        let mut beta = vec![0.0; t * (m + 1)];
+        let mut total = 0.0;
+        let mut choice = vec![0usize; t]; // 0 = missed, 1 + j = detection j
+        loop {
+            let mut used = vec![false; m];
+            let mut w = 1.0;
+            for (i, &c) in choice.iter().enumerate() {
+                if c == 0 {
+                    w *= miss;
+                } else if used[c - 1] || lik[i * m + c - 1] <= 0.0 {
+                    w = 0.0;
+                } else {
+                    used[c - 1] = true;
+                    w *= p.p_detect * lik[i * m + c - 1] / p.clutter_density;
+                }
+            }
+            total += w;
+            for (i, &c) in choice.iter().enumerate() {
+                beta[i * (m + 1) + c] += w;
+            }
+            // Next event.
+            let mut k = 0;
+            while k < t {
+                choice[k] += 1;
+                if choice[k] <= m {
+                    break;
+                }
+                choice[k] = 0;
+                k += 1;
+            }
+            if k == t {
+                break;
+            }
+        }
+        beta.iter().map(|b| b / total).collect()
+    }
+
+    #[test]
+    fn marginals_sum_to_one_and_match_enumeration() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let p = JpdaParams { m_best: 10_000, ..JpdaParams::default() };
+        let mut s = JpdaScratch::default();
+        let mut beta = Vec::new();
+        for trial in 0..200 {
+            let t = rng.random_range(1..=4);
+            let m = rng.random_range(0..=4);
+            let lik: Vec<f64> =
+                (0..t * m).map(|_| if rng.random_bool(0.3) { 0.0 } else { rng.random_range(0.01..3.0) }).collect();
+            marginals(&lik, t, m, &p, &mut s, &mut beta);
+            let exact = brute_force(&lik, t, m, &p);
+            for i in 0..t {
+                let row = &beta[i * (m + 1)..(i + 1) * (m + 1)];
+                assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-9, "trial {trial}: track {i} sums to 1");
+                for (k, (a, b)) in row.iter().zip(&exact[i * (m + 1)..(i + 1) * (m + 1)]).enumerate() {
+                    assert!((a - b).abs() < 1e-9, "trial {trial}: β[{i}][{k}] {a} vs exact {b}");
+                }
+            }
+            // With few events kept, rows still sum to 1.
+            let few = JpdaParams { m_best: 2, ..p };
+            marginals(&lik, t, m, &few, &mut s, &mut beta);
+            for i in 0..t {
+                let sum: f64 = beta[i * (m + 1)..(i + 1) * (m + 1)].iter().sum();
+                assert!((sum - 1.0).abs() < 1e-9);
+            }
+        }
+    }
+}

@@ -1,0 +1,538 @@
+//! Track stabilisation (BRIEF §6): a particle filter per track with
+//! joint probabilistic data association of each frame's detections, the
+//! sample-based JPDAF of Schulz et al. (2003).
+//!
+//! Each track holds `particles` samples of [p, v] with weights. Per frame:
+//! 1. predict every particle with constant velocity and a random
+//!    acceleration of spectral density q (the same motion model as the
+//!    Kalman tracker, sampled exactly: Var Δv = qΔt, Var Δp = qΔt³/3);
+//! 2. gate detections on the particles' mean and covariance plus R;
+//! 3. L_ij = Σ_n w_n·N(z_j; p_n, R_j), and JPDA marginals β (`jpda.rs`);
+//! 4. reweight w_n ∝ w_n·(β_i0 + Σ_j β_ij·N(z_j; p_n, R_j)/L_ij), which is
+//!    the mixture posterior over "missed" and "detection j"; resample
+//!    (systematic) when N_eff = 1/Σw² drops below N/2;
+//! 5. a track with 1 − β_i0 ≥ 0.5 was hit. Confirmed after `confirm_hits`
+//!    hits, deleted after `max_misses` consecutive misses (a tentative one
+//!    at its first). A detection that no track explains (Σ_i β_ij < 0.2)
+//!    starts a track. Two confirmed tracks that have become one (means
+//!    within `merge_m` and velocities within `merge_mps`) keep the older id.
+//!
+//! Deterministic for a seed: one ChaCha8 stream, tracks visited in order.
+
+use glam::DVec2;
+use pedrisk_components::ObjectState;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::jpda::{JpdaParams, JpdaScratch, marginals};
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ParticleParams {
+    /// Particles per track.
+    pub particles: usize,
+    /// q: spectral density of the random acceleration, m²/s³.
+    pub process_accel: f64,
+    /// σ0 of a detection's position, m.
+    pub meas_sigma0_m: f64,
+    /// k of σ(r) = σ0 + k·r², 1/m.
+    pub meas_sigma_per_m2: f64,
+    /// σ of a new track's velocity, m/s.
+    pub init_speed_sigma: f64,
+    pub confirm_hits: u32,
+    pub max_misses: u32,
+    /// Confirmed tracks closer than this (and `merge_mps` in velocity) are one, m.
+    pub merge_m: f64,
+    pub merge_mps: f64,
+    pub jpda: JpdaParams,
+    pub seed: u64,
+}
+
+impl Default for ParticleParams {
+    fn default() -> Self {
+        Self {
+            particles: 500,
+            process_accel: 0.3,
+            meas_sigma0_m: 0.05,
+            meas_sigma_per_m2: 0.01,
+            init_speed_sigma: 1.5,
+            confirm_hits: 3,
+            max_misses: 5,
+            merge_m: 0.3,
+            merge_mps: 0.5,
+            jpda: JpdaParams::default(),
+            seed: 0,
+        }
+    }
+}
+
+impl ParticleParams {
+    /// Rejects values the filter cannot work with; messages start with `prefix`'s keys.
+    pub fn validate(&self, prefix: &str) -> Result<(), String> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let j = &self.jpda;
+        let checks = [
+            ((1..=100_000).contains(&self.particles), "particles must be in 1..=100000"),
+            (
+                pos(self.process_accel) && pos(self.meas_sigma0_m) && pos(self.init_speed_sigma),
+                "process_accel, meas_sigma0_m and init_speed_sigma must be positive",
+            ),
+            (self.meas_sigma_per_m2.is_finite() && self.meas_sigma_per_m2 >= 0.0, "meas_sigma_per_m2 must be ≥ 0"),
+            (
+                (1..=1000).contains(&self.confirm_hits) && self.max_misses <= 1000,
+                "confirm_hits must be in 1..=1000, max_misses at most 1000",
+            ),
+            (
+                self.merge_m.is_finite() && self.merge_m >= 0.0 && self.merge_mps.is_finite() && self.merge_mps >= 0.0,
+                "merge_m and merge_mps must be ≥ 0",
+            ),
+            (j.p_detect.is_finite() && j.p_detect > 0.0 && j.p_detect < 1.0, "jpda.p_detect must be in (0, 1)"),
+            (pos(j.clutter_density) && pos(j.gate_chi2), "jpda.clutter_density and jpda.gate_chi2 must be positive"),
+            ((1..=100_000).contains(&j.m_best), "jpda.m_best must be in 1..=100000"),
+        ];
+        for (ok, msg) in checks {
+            if !ok {
+                return Err(format!("{prefix}.{msg}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One track's particles, as arrays (the inner loops run over them).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ParticleSet {
+    pub px: Vec<f64>,
+    pub py: Vec<f64>,
+    pub vx: Vec<f64>,
+    pub vy: Vec<f64>,
+    pub w: Vec<f64>,
+}
+
+impl ParticleSet {
+    /// Weighted mean of position and velocity.
+    pub fn mean(&self) -> (DVec2, DVec2) {
+        let (mut p, mut v) = (DVec2::ZERO, DVec2::ZERO);
+        for n in 0..self.w.len() {
+            p += DVec2::new(self.px[n], self.py[n]) * self.w[n];
+            v += DVec2::new(self.vx[n], self.vy[n]) * self.w[n];
+        }
+        (p, v)
+    }
+
+    /// Weighted covariance of position: (xx, xy, yy).
+    fn position_cov(&self, mean: DVec2) -> (f64, f64, f64) {
+        let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+        for n in 0..self.w.len() {
+            let (dx, dy) = (self.px[n] - mean.x, self.py[n] - mean.y);
+            xx += self.w[n] * dx * dx;
+            xy += self.w[n] * dx * dy;
+            yy += self.w[n] * dy * dy;
+        }
+        (xx, xy, yy)
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ParticleTrack {
+    pub id: u32,
+    pub set: ParticleSet,
+    pub hits: u32,
+    pub misses: u32,
+    pub confirmed: bool,
+}
+
+/// All tracks of the particle filter and its buffers.
+#[derive(Clone, Debug)]
+pub struct ParticleTracker {
+    pub params: ParticleParams,
+    pub tracks: Vec<ParticleTrack>,
+    next_id: u32,
+    rng: ChaCha8Rng,
+    lik: Vec<f64>,
+    beta: Vec<f64>,
+    jpda: JpdaScratch,
+    /// Per track: predicted mean position and the gate's inverse covariance parts.
+    gate: Vec<(DVec2, f64, f64, f64)>,
+    resample: ParticleSet,
+    cdf: Vec<f64>,
+    valid: Vec<DVec2>,
+}
+
+impl Default for ParticleTracker {
+    fn default() -> Self {
+        Self::new(ParticleParams::default())
+    }
+}
+
+/// Density of N(d; 0, σ²I) in 2D.
+#[inline]
+fn gauss2(dx: f64, dy: f64, inv_var: f64) -> f64 {
+    inv_var * std::f64::consts::FRAC_1_PI * 0.5 * (-(dx * dx + dy * dy) * 0.5 * inv_var).exp()
+}
+
+impl ParticleTracker {
+    pub fn new(params: ParticleParams) -> Self {
+        Self {
+            params,
+            tracks: Vec::new(),
+            next_id: 1,
+            rng: ChaCha8Rng::seed_from_u64(params.seed),
+            lik: Vec::new(),
+            beta: Vec::new(),
+            jpda: JpdaScratch::default(),
+            gate: Vec::new(),
+            resample: ParticleSet::default(),
+            cdf: Vec::new(),
+            valid: Vec::new(),
+        }
+    }
+
+    fn sigma(&self, z: DVec2) -> f64 {
+        self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z.length_squared()
+    }
+
+    /// Re-expresses every track after the ego frame turned by `yaw` (rad,
+    /// counter-clockwise): particles rotate by −yaw.
+    pub fn rotate_frame(&mut self, yaw: f64) {
+        if !yaw.is_finite() || yaw == 0.0 {
+            return;
+        }
+        let (s, c) = (-yaw).sin_cos();
+        for t in &mut self.tracks {
+            let set = &mut t.set;
+            for n in 0..set.w.len() {
+                let (x, y) = (set.px[n], set.py[n]);
+                set.px[n] = c * x - s * y;
+                set.py[n] = s * x + c * y;
+                let (x, y) = (set.vx[n], set.vy[n]);
+                set.vx[n] = c * x - s * y;
+                set.vy[n] = s * x + c * y;
+            }
+        }
+    }
+
+    /// One frame: predict by `dt`, associate `detections` by JPDA, update
+    /// and manage tracks. Non-finite detections are ignored; a non-finite
+    /// or negative `dt` only ages the tracks.
+    pub fn step(&mut self, dt: f64, detections: &[DVec2]) {
+        let dt = if dt.is_finite() && dt >= 0.0 { dt.min(5.0) } else { 0.0 };
+        let mut valid = std::mem::take(&mut self.valid);
+        valid.clear();
+        valid.extend(detections.iter().copied().filter(|z| z.is_finite()));
+        self.predict(dt);
+        let (t, m) = (self.tracks.len(), valid.len());
+        // Gates from the predicted particle clouds.
+        self.gate.clear();
+        for tr in &self.tracks {
+            let (mean, _) = tr.set.mean();
+            let (xx, xy, yy) = tr.set.position_cov(mean);
+            self.gate.push((mean, xx, xy, yy));
+        }
+        self.lik.clear();
+        self.lik.resize(t * m, 0.0);
+        for (i, tr) in self.tracks.iter().enumerate() {
+            let (mean, xx, xy, yy) = self.gate[i];
+            for (j, z) in valid.iter().enumerate() {
+                let r = self.sigma(*z);
+                let (a, b, d) = (xx + r * r, xy, yy + r * r);
+                let det = a * d - b * b;
+                let y = *z - mean;
+                let d2 = (d * y.x * y.x - 2.0 * b * y.x * y.y + a * y.y * y.y) / det;
+                if !(det > 0.0 && d2 <= self.params.jpda.gate_chi2) {
+                    continue;
+                }
+                let inv = 1.0 / (r * r);
+                let s = &tr.set;
+                let mut l = 0.0;
+                for n in 0..s.w.len() {
+                    l += s.w[n] * gauss2(z.x - s.px[n], z.y - s.py[n], inv);
+                }
+                self.lik[i * m + j] = l;
+            }
+        }
+        marginals(&self.lik, t, m, &self.params.jpda, &mut self.jpda, &mut self.beta);
+        for i in 0..t {
+            self.reweight(i, &valid);
+            let hit = 1.0 - self.beta[i * (m + 1)] >= 0.5;
+            let tr = &mut self.tracks[i];
+            if hit {
+                tr.hits += 1;
+                tr.misses = 0;
+                tr.confirmed |= tr.hits >= self.params.confirm_hits;
+            } else {
+                tr.misses += 1;
+            }
+        }
+        // Births from what no track explains (before tracks are deleted, so
+        // that β's indices still hold).
+        let births: Vec<DVec2> = (0..m)
+            .filter(|&j| (0..t).map(|i| self.beta[i * (m + 1) + 1 + j]).sum::<f64>() < 0.2)
+            .map(|j| valid[j])
+            .collect();
+        let max_misses = self.params.max_misses;
+        self.tracks.retain(|t| if t.confirmed { t.misses <= max_misses } else { t.misses == 0 });
+        self.merge();
+        for z in births {
+            self.spawn(z);
+        }
+        self.valid = valid;
+    }
+
+    fn predict(&mut self, dt: f64) {
+        let q = self.params.process_accel;
+        let (sv, sp) = ((q * dt).sqrt(), (q * dt.powi(3) / 12.0).sqrt());
+        for tr in &mut self.tracks {
+            let s = &mut tr.set;
+            for n in 0..s.w.len() {
+                let (a, b, c, d): (f64, f64, f64, f64) = (
+                    StandardNormal.sample(&mut self.rng),
+                    StandardNormal.sample(&mut self.rng),
+                    StandardNormal.sample(&mut self.rng),
+                    StandardNormal.sample(&mut self.rng),
+                );
+                let (dvx, dvy) = (sv * a, sv * b);
+                s.px[n] += (s.vx[n] + dvx * 0.5) * dt + sp * c;
+                s.py[n] += (s.vy[n] + dvy * 0.5) * dt + sp * d;
+                s.vx[n] += dvx;
+                s.vy[n] += dvy;
+            }
+        }
+    }
+
+    fn reweight(&mut self, i: usize, z: &[DVec2]) {
+        let m = z.len();
+        let beta = &self.beta[i * (m + 1)..(i + 1) * (m + 1)];
+        let s = &mut self.tracks[i].set;
+        let assoc: Vec<(usize, f64, f64)> = (0..m)
+            .filter(|&j| beta[1 + j] > 1e-12 && self.lik[i * m + j] > 0.0)
+            .map(|j| {
+                let r = self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z[j].length_squared();
+                (j, beta[1 + j] / self.lik[i * m + j], 1.0 / (r * r))
+            })
+            .collect();
+        if assoc.is_empty() {
+            return; // missed for sure: the prior stands
+        }
+        let mut total = 0.0;
+        for n in 0..s.w.len() {
+            let mut f = beta[0];
+            for &(j, k, inv) in &assoc {
+                f += k * gauss2(z[j].x - s.px[n], z[j].y - s.py[n], inv);
+            }
+            s.w[n] *= f;
+            total += s.w[n];
+        }
+        if !(total > 0.0 && total.is_finite()) {
+            let u = 1.0 / s.w.len() as f64;
+            s.w.iter_mut().for_each(|w| *w = u);
+            return;
+        }
+        s.w.iter_mut().for_each(|w| *w /= total);
+        let n_eff = 1.0 / s.w.iter().map(|w| w * w).sum::<f64>();
+        if n_eff < s.w.len() as f64 / 2.0 {
+            systematic_resample(s, &mut self.resample, &mut self.cdf, &mut self.rng);
+        }
+    }
+
+    fn merge(&mut self) {
+        let (dm, dv) = (self.params.merge_m, self.params.merge_mps);
+        let means: Vec<(DVec2, DVec2)> = self.tracks.iter().map(|t| t.set.mean()).collect();
+        let mut gone = vec![false; self.tracks.len()];
+        for a in 0..self.tracks.len() {
+            for b in a + 1..self.tracks.len() {
+                let (ta, tb) = (&self.tracks[a], &self.tracks[b]);
+                if gone[a] || gone[b] || !(ta.confirmed && tb.confirmed) {
+                    continue;
+                }
+                if means[a].0.distance(means[b].0) < dm && means[a].1.distance(means[b].1) < dv {
+                    // Tracks are in creation order: b is the younger.
+                    gone[b] = true;
+                }
+            }
+        }
+        let mut k = 0;
+        self.tracks.retain(|_| {
+            k += 1;
+            !gone[k - 1]
+        });
+    }
+
+    fn spawn(&mut self, z: DVec2) {
+        let n = self.params.particles.max(1);
+        let r = self.sigma(z);
+        let sv = self.params.init_speed_sigma;
+        let mut set = ParticleSet {
+            px: Vec::with_capacity(n),
+            py: Vec::with_capacity(n),
+            vx: Vec::with_capacity(n),
+            vy: Vec::with_capacity(n),
+            w: vec![1.0 / n as f64; n],
+        };
+        for _ in 0..n {
+            let (a, b, c, d): (f64, f64, f64, f64) = (
+                StandardNormal.sample(&mut self.rng),
+                StandardNormal.sample(&mut self.rng),
+                StandardNormal.sample(&mut self.rng),
+                StandardNormal.sample(&mut self.rng),
+            );
+            set.px.push(z.x + r * a);
+            set.py.push(z.y + r * b);
+            set.vx.push(sv * c);
+            set.vy.push(sv * d);
+        }
+        self.tracks.push(ParticleTrack {
+            id: self.next_id,
+            set,
+            hits: 1,
+            misses: 0,
+            confirmed: self.params.confirm_hits <= 1,
+        });
+        self.next_id = self.next_id.wrapping_add(1).max(1);
+    }
+
+    /// The confirmed tracks' states s = [id, p, v] (particle means).
+    pub fn confirmed(&self) -> impl Iterator<Item = (u32, ObjectState)> + '_ {
+        self.tracks.iter().filter(|t| t.confirmed).map(|t| {
+            let (p, v) = t.set.mean();
+            (t.id, ObjectState { p, v })
+        })
+    }
+}
+
+/// Systematic resampling: one uniform draw, N evenly spaced pointers.
+fn systematic_resample(s: &mut ParticleSet, tmp: &mut ParticleSet, cdf: &mut Vec<f64>, rng: &mut ChaCha8Rng) {
+    use rand::Rng;
+    let n = s.w.len();
+    cdf.clear();
+    let mut acc = 0.0;
+    for w in &s.w {
+        acc += w;
+        cdf.push(acc);
+    }
+    let u0: f64 = rng.random::<f64>() / n as f64;
+    for v in [&mut tmp.px, &mut tmp.py, &mut tmp.vx, &mut tmp.vy] {
+        v.clear();
+    }
+    let mut k = 0;
+    for i in 0..n {
+        let u = u0 + i as f64 / n as f64;
+        while k + 1 < n && cdf[k] < u * acc {
+            k += 1;
+        }
+        tmp.px.push(s.px[k]);
+        tmp.py.push(s.py[k]);
+        tmp.vx.push(s.vx[k]);
+        tmp.vy.push(s.vy[k]);
+    }
+    std::mem::swap(&mut s.px, &mut tmp.px);
+    std::mem::swap(&mut s.py, &mut tmp.py);
+    std::mem::swap(&mut s.vx, &mut tmp.vx);
+    std::mem::swap(&mut s.vy, &mut tmp.vy);
+    s.w.iter_mut().for_each(|w| *w = 1.0 / n as f64);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::{Tracker, TrackerParams};
+    use rand_distr::Normal;
+
+    const DT: f64 = 1.0 / 15.0;
+
+    #[test]
+    fn one_target_without_clutter_matches_a_kalman_filter() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let noise = Normal::new(0.0, 0.1).unwrap();
+        // Both filters told the noise they get: 10 cm at every range.
+        let (mut kf, mut pf) = (
+            Tracker::new(TrackerParams { meas_sigma0_m: 0.1, meas_sigma_per_m2: 0.0, ..TrackerParams::default() }),
+            ParticleTracker::new(ParticleParams {
+                particles: 2000,
+                meas_sigma0_m: 0.1,
+                meas_sigma_per_m2: 0.0,
+                ..ParticleParams::default()
+            }),
+        );
+        let v = DVec2::new(-1.0, 0.4);
+        let (mut dp, mut dv) = (0.0f64, 0.0f64);
+        for f in 0..90 {
+            let p = DVec2::new(5.0, -1.5) + v * (f as f64 * DT);
+            let z = [p + DVec2::new(noise.sample(&mut rng), noise.sample(&mut rng))];
+            kf.step(DT, &z);
+            pf.step(DT, &z);
+            if f >= 30 {
+                let (a, b) = (kf.confirmed().next().unwrap().1, pf.confirmed().next().unwrap().1);
+                dp = dp.max(a.p.distance(b.p));
+                dv = dv.max(a.v.distance(b.v));
+            }
+        }
+        assert_eq!(pf.confirmed().count(), 1);
+        assert_eq!(pf.confirmed().next().unwrap().0, 1, "one id all along");
+        assert!(dp < 0.05, "positions within 5 cm of the Kalman filter's: {dp}");
+        assert!(dv < 0.15, "velocities within 0.15 m/s: {dv}");
+    }
+
+    /// Two walkers crossing at a shallow angle, noisy detections; whether
+    /// the track that followed walker A at the start follows it at the end.
+    fn swapped(seed: u64, particles: bool) -> bool {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.12).unwrap();
+        let mut kf = Tracker::new(TrackerParams::default());
+        let mut pf = ParticleTracker::new(ParticleParams { seed, ..ParticleParams::default() });
+        let (a0, va) = (DVec2::new(2.0, -0.6), DVec2::new(1.0, 0.2));
+        let (b0, vb) = (DVec2::new(2.0, 0.6), DVec2::new(1.0, -0.2));
+        let mut first = None;
+        let mut last = None;
+        for f in 0..90 {
+            let t = f as f64 * DT;
+            let mut z = vec![
+                a0 + va * t + DVec2::new(noise.sample(&mut rng), noise.sample(&mut rng)),
+                b0 + vb * t + DVec2::new(noise.sample(&mut rng), noise.sample(&mut rng)),
+            ];
+            if f % 2 == 1 {
+                z.swap(0, 1); // detection order carries no identity
+            }
+            let states: Vec<(u32, ObjectState)> = if particles {
+                pf.step(DT, &z);
+                pf.confirmed().collect()
+            } else {
+                kf.step(DT, &z);
+                kf.confirmed().collect()
+            };
+            let a = a0 + va * t;
+            let nearest = states.iter().min_by(|x, y| x.1.p.distance(a).total_cmp(&y.1.p.distance(a))).map(|s| s.0);
+            if f == 20 {
+                first = nearest;
+            }
+            last = nearest;
+        }
+        first != last
+    }
+
+    #[test]
+    fn crossing_walkers_keep_their_ids_where_the_kalman_tracker_swaps() {
+        let seeds = 0..30u64;
+        let kf: Vec<u64> = seeds.clone().filter(|s| swapped(*s, false)).collect();
+        let pf: Vec<u64> = seeds.clone().filter(|s| swapped(*s, true)).collect();
+        eprintln!("swaps in 30 runs: Kalman {kf:?}, particle filter + JPDA {pf:?}");
+        assert!(kf.len() >= 5, "the scenario makes the Kalman tracker swap: {kf:?}");
+        assert!(pf.len() * 3 <= kf.len(), "particle filter swaps {pf:?}, Kalman {kf:?}");
+    }
+
+    #[test]
+    fn deterministic_for_a_seed_and_ignores_bad_input() {
+        let run = |seed| {
+            let mut pf = ParticleTracker::new(ParticleParams { seed, ..ParticleParams::default() });
+            for f in 0..20 {
+                pf.step(DT, &[DVec2::new(3.0 - f as f64 * 0.1, 0.5), DVec2::NAN]);
+            }
+            pf.step(f64::NAN, &[]);
+            pf.confirmed().collect::<Vec<_>>()
+        };
+        assert_eq!(run(4), run(4));
+        assert_ne!(run(4), run(5));
+        assert_eq!(run(4).len(), 1);
+    }
+}
