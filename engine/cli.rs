@@ -8,7 +8,7 @@ use pedrisk_scenes::{Episode, Scene, TrajectorySet, catalogue};
 
 use crate::config::Config;
 use crate::error::EngineError;
-use crate::experiment::{EpisodeSource, RunOptions, pool, pool_tracking, run_batch};
+use crate::experiment::{EpisodeSource, RunOptions, pool, pool_tracking, pool_tracking_stabilised, run_batch};
 use crate::report::{self, TableRow};
 
 #[derive(Parser, Debug)]
@@ -513,6 +513,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
                 label,
                 scores: pool(&results),
                 tracking: pool_tracking(&results),
+                tracking_stabilised: pool_tracking_stabilised(&results),
                 paper: Some(e as usize - 1),
             });
             all.extend(results);
@@ -523,6 +524,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
                 label: format!("1 {} ({} wearers)", set.name, results.len()),
                 scores: pool(&results),
                 tracking: pool_tracking(&results),
+                tracking_stabilised: pool_tracking_stabilised(&results),
                 paper: None,
             });
             all.extend(results);
@@ -535,6 +537,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
             label: format!("1 real trajectories, pooled ({} wearers)", real.len()),
             scores: pool(&real),
             tracking: pool_tracking(&real),
+            tracking_stabilised: pool_tracking_stabilised(&real),
             paper: None,
         });
     }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use pedrisk_components::perception::Segmentation;
-use pedrisk_components::{Method, Variant, WarningScores};
+use pedrisk_components::{FilteredVariant, Method, Variant, WarningScores};
 use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
 use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSourcePlugin};
 use pedrisk_scenes::sim::Simulator;
@@ -44,6 +44,8 @@ pub struct EpisodeResult {
     pub scores: WarningScores,
     /// Tracking scores against the ground truth.
     pub tracking: MotScores,
+    /// The same with the particle filter + JPDA re-tracking (experiments 2–5).
+    pub tracking_stabilised: Option<MotScores>,
     /// Mean wall time per stage per frame, µs.
     pub stage_us: Vec<(&'static str, f64)>,
     pub wall_s: f64,
@@ -107,6 +109,10 @@ pub fn run_episode(
                 (sim.scene.name.clone(), sim.scene.intent.clone(), sim.episode.object_ids().len(), sim.frames() as u64);
             app.insert_resource(SimSource::new(sim, &config.metrics));
             app.insert_resource(seg).insert_resource(config.perception);
+            if config.perception.stabilise {
+                // Hysteresis on stabilised tracks is the table's third block.
+                app.insert_resource(FilteredVariant(Variant::Jpdaf));
+            }
             app.add_plugins((SimSourcePlugin, PerceptionPlugin));
             meta
         }
@@ -131,6 +137,7 @@ pub fn run_episode(
         objects,
         scores,
         tracking,
+        tracking_stabilised: None,
         stage_us,
         wall_s: started.elapsed().as_secs_f64(),
     };
@@ -169,7 +176,33 @@ where
         .map(|i| {
             let source = make(i)?;
             let dir = opts.out.as_ref().map(|o| episode_dir(o, &source.name()));
-            run_episode(config, source, opts, dir.as_deref())
+            // Experiments 2–5 run again with the tracks stabilised, for the
+            // Hyst+JPDAF block (files in <episode>/jpdaf/).
+            let again = match &source {
+                EpisodeSource::Simulated { scene, experiment } if !config.perception.stabilise => {
+                    Some(EpisodeSource::Simulated { scene: scene.clone(), experiment: *experiment })
+                }
+                _ => None,
+            };
+            let mut result = run_episode(config, source, opts, dir.as_deref())?;
+            if let Some(source) = again {
+                let mut stabilised = config.clone();
+                stabilised.perception.stabilise = true;
+                let sub = dir.as_ref().map(|d| d.join("jpdaf"));
+                if let Some(d) = &sub {
+                    std::fs::create_dir_all(d).map_err(|e| EngineError::Output(format!("{}: {e}", d.display())))?;
+                }
+                let r = run_episode(&stabilised, source, opts, sub.as_deref())?;
+                for m in Method::ALL {
+                    *result.scores.get_mut(m, Variant::Jpdaf) = r.scores.get(m, Variant::Jpdaf);
+                }
+                result.tracking_stabilised = Some(r.tracking);
+                result.wall_s += r.wall_s;
+                if let Some(d) = &dir {
+                    report::write_episode_report(d, &result, config, opts)?;
+                }
+            }
+            Ok(result)
         })
         .collect()
 }
@@ -179,6 +212,15 @@ pub fn pool_tracking(results: &[EpisodeResult]) -> MotScores {
     let mut total = MotScores::default();
     for r in results {
         total.merge(&r.tracking);
+    }
+    total
+}
+
+/// Pooled stabilised tracking scores, where the episodes have them.
+pub fn pool_tracking_stabilised(results: &[EpisodeResult]) -> Option<MotScores> {
+    let mut total: Option<MotScores> = None;
+    for t in results.iter().filter_map(|r| r.tracking_stabilised.as_ref()) {
+        total.get_or_insert_with(MotScores::default).merge(t);
     }
     total
 }

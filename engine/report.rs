@@ -59,6 +59,7 @@ pub fn write_episode_report(
         "noise": opts.noise,
         "scores": scores_json(&r.scores),
         "tracking": r.tracking,
+        "tracking_stabilised": r.tracking_stabilised,
         "timing_us_per_frame": timing,
         "wall_s": r.wall_s,
         "config": config,
@@ -71,6 +72,7 @@ pub struct TableRow {
     pub label: String,
     pub scores: WarningScores,
     pub tracking: MotScores,
+    pub tracking_stabilised: Option<MotScores>,
     /// The paper's row to print beside it, if comparable.
     pub paper: Option<usize>,
 }
@@ -89,6 +91,7 @@ pub fn write_table_json(
                 "label": r.label,
                 "scores": scores_json(&r.scores),
                 "tracking": r.tracking,
+                "tracking_stabilised": r.tracking_stabilised,
                 "paper_iou_percent": r.paper.map(|i| {
                     let p = PAPER_TABLE[i];
                     json!({
@@ -109,6 +112,7 @@ pub fn write_table_json(
                 "objects": e.objects,
                 "scores": scores_json(&e.scores),
                 "tracking": e.tracking,
+                "tracking_stabilised": e.tracking_stabilised,
             })
         })
         .collect();
@@ -119,12 +123,17 @@ pub fn write_table_json(
 pub fn format_tracking(rows: &[TableRow]) -> String {
     let width = rows.iter().map(|r| r.label.len()).max().unwrap_or(10).max(28);
     let mut out = format!("\n{:width$} |   MOTA   IDF1  ID sw.  misses  false pos.  truth dets\n", "tracking");
-    for r in rows {
-        let t = &r.tracking;
-        out.push_str(&format!(
+    let line = |label: &str, t: &MotScores| {
+        format!(
             "{:width$} | {:>6.3} {:>6.3} {:>7} {:>7} {:>11} {:>11}\n",
-            r.label, t.mota, t.idf1, t.id_switches, t.misses, t.false_positives, t.truth_detections
-        ));
+            label, t.mota, t.idf1, t.id_switches, t.misses, t.false_positives, t.truth_detections
+        )
+    };
+    for r in rows {
+        out.push_str(&line(&r.label, &r.tracking));
+        if let Some(t) = &r.tracking_stabilised {
+            out.push_str(&line("  + particle filter & JPDA", t));
+        }
     }
     out
 }

@@ -38,12 +38,16 @@ fn full_pipeline_and_mask_experiments_score_and_are_deterministic() {
         let report: Value =
             serde_json::from_str(&std::fs::read_to_string(a.path().join("side_left/report.json")).unwrap()).unwrap();
         assert_eq!(report["experiment"], e);
+        let stabilised = report["tracking_stabilised"]["mota"].as_f64().unwrap();
+        assert!(stabilised > 0.5, "experiment {e}: stabilised MOTA {stabilised} on side_left");
+        let jpdaf = common::table_iou(a.path(), "risk", "jpdaf");
+        assert!(jpdaf > 0.45, "experiment {e}: Risk + Hysteresis + JPDAF {jpdaf}");
         let mota = report["tracking"]["mota"].as_f64().unwrap();
         assert!(mota > 0.5 && mota <= 1.0, "experiment {e}: MOTA {mota} on side_left");
         if e == 3 {
             let b = tempfile::tempdir().unwrap();
             run(e, 1, b.path());
-            for f in ["states.csv", "warnings.csv"] {
+            for f in ["states.csv", "warnings.csv", "jpdaf/states.csv", "jpdaf/warnings.csv"] {
                 assert!(
                     std::fs::read(a.path().join("converging").join(f)).unwrap()
                         == std::fs::read(b.path().join("converging").join(f)).unwrap(),

@@ -24,11 +24,14 @@ pub struct JpdaParams {
     pub gate_chi2: f64,
     /// m of Murty's m-best events per cluster.
     pub m_best: usize,
+    /// Clusters with at most this many joint events are enumerated (exact
+    /// marginals, cheaper than Murty there); larger ones use the m best.
+    pub exact_events: usize,
 }
 
 impl Default for JpdaParams {
     fn default() -> Self {
-        Self { p_detect: 0.9, clutter_density: 0.05, gate_chi2: 9.21, m_best: 50 }
+        Self { p_detect: 0.9, clutter_density: 0.05, gate_chi2: 9.21, m_best: 50, exact_events: 1000 }
     }
 }
 
@@ -110,8 +113,15 @@ pub fn marginals(lik: &[f64], t: usize, m: usize, params: &JpdaParams, s: &mut J
             }
             s.cost[a * width + nc + a] = miss_cost;
         }
-        m_best(&s.cost, nr, width, params.m_best.max(1), &mut s.murty, &mut s.events);
-        let Some(c0) = s.events.first().map(|e| e.0) else { continue };
+        // At most ∏(gated detections + 1) events: enumerate when that is small.
+        let bound = (0..nr).try_fold(1usize, |acc, a| {
+            let deg = (0..nc).filter(|&b| s.cost[a * width + b] < FORBIDDEN).count();
+            acc.checked_mul(deg + 1).filter(|&n| n <= params.exact_events)
+        });
+        if bound.is_none() || !enumerate(&s.cost, nr, width, params.exact_events, &mut s.events) {
+            m_best(&s.cost, nr, width, params.m_best.max(1), &mut s.murty, &mut s.events);
+        }
+        let Some(c0) = s.events.iter().map(|e| e.0).min_by(f64::total_cmp) else { continue };
         let total: f64 = s.events.iter().map(|e| (c0 - e.0).exp()).sum();
         for (c, sol) in &s.events {
             let w = (c0 - c).exp() / total;
@@ -122,6 +132,48 @@ pub fn marginals(lik: &[f64], t: usize, m: usize, params: &JpdaParams, s: &mut J
             }
         }
     }
+}
+
+/// Every joint event of a cluster (depth-first over its rows), if there
+/// are at most `cap`; false (and `out` unspecified) when there are more.
+fn enumerate(cost: &[f64], rows: usize, cols: usize, cap: usize, out: &mut Vec<(f64, Vec<usize>)>) -> bool {
+    fn rec(
+        r: usize,
+        acc: f64,
+        sol: &mut Vec<usize>,
+        used: &mut Vec<bool>,
+        ctx: (&[f64], usize, usize, usize),
+        out: &mut Vec<(f64, Vec<usize>)>,
+    ) -> bool {
+        let (cost, rows, cols, cap) = ctx;
+        if r == rows {
+            if out.len() == cap {
+                return false;
+            }
+            out.push((acc, sol.clone()));
+            return true;
+        }
+        for c in 0..cols {
+            let x = cost[r * cols + c];
+            if used[c] || x >= FORBIDDEN {
+                continue;
+            }
+            used[c] = true;
+            sol.push(c);
+            let ok = rec(r + 1, acc + x, sol, used, ctx, out);
+            sol.pop();
+            used[c] = false;
+            if !ok {
+                return false;
+            }
+        }
+        true
+    }
+    out.clear();
+    if cap == 0 {
+        return false;
+    }
+    rec(0, 0.0, &mut Vec::with_capacity(rows), &mut vec![false; cols], (cost, rows, cols, cap), out)
 }
 
 #[cfg(test)]
@@ -186,6 +238,8 @@ mod tests {
     fn marginals_sum_to_one_and_match_enumeration() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let p = JpdaParams { m_best: 10_000, ..JpdaParams::default() };
+        // The same through Murty's m-best (no enumeration).
+        let murty = JpdaParams { exact_events: 0, ..p };
         let mut s = JpdaScratch::default();
         let mut beta = Vec::new();
         for trial in 0..200 {
@@ -193,17 +247,19 @@ mod tests {
             let m = rng.random_range(0..=4);
             let lik: Vec<f64> =
                 (0..t * m).map(|_| if rng.random_bool(0.3) { 0.0 } else { rng.random_range(0.01..3.0) }).collect();
-            marginals(&lik, t, m, &p, &mut s, &mut beta);
             let exact = brute_force(&lik, t, m, &p);
-            for i in 0..t {
-                let row = &beta[i * (m + 1)..(i + 1) * (m + 1)];
-                assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-9, "trial {trial}: track {i} sums to 1");
-                for (k, (a, b)) in row.iter().zip(&exact[i * (m + 1)..(i + 1) * (m + 1)]).enumerate() {
-                    assert!((a - b).abs() < 1e-9, "trial {trial}: β[{i}][{k}] {a} vs exact {b}");
+            for params in [p, murty] {
+                marginals(&lik, t, m, &params, &mut s, &mut beta);
+                for i in 0..t {
+                    let row = &beta[i * (m + 1)..(i + 1) * (m + 1)];
+                    assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-9, "trial {trial}: track {i} sums to 1");
+                    for (k, (a, b)) in row.iter().zip(&exact[i * (m + 1)..(i + 1) * (m + 1)]).enumerate() {
+                        assert!((a - b).abs() < 1e-9, "trial {trial}: β[{i}][{k}] {a} vs exact {b}");
+                    }
                 }
             }
             // With few events kept, rows still sum to 1.
-            let few = JpdaParams { m_best: 2, ..p };
+            let few = JpdaParams { m_best: 2, exact_events: 0, ..p };
             marginals(&lik, t, m, &few, &mut s, &mut beta);
             for i in 0..t {
                 let sum: f64 = beta[i * (m + 1)..(i + 1) * (m + 1)].iter().sum();

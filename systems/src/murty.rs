@@ -13,29 +13,73 @@
 
 use crate::assign::{self, AssignScratch, FORBIDDEN};
 
+/// A part of the solution space: pairs fixed and cells forbidden, with
+/// its best solution (column per row) and that solution's cost.
+#[derive(Clone, Debug, Default)]
+struct Part {
+    cost: f64,
+    order: u64,
+    fixed: Vec<(usize, usize)>,
+    forbidden: Vec<(usize, usize)>,
+    solution: Vec<usize>,
+}
+
 /// Buffers reused between calls.
 #[derive(Clone, Debug, Default)]
 pub struct MurtyScratch {
     assign: AssignScratch,
     rows_to_col: Vec<Option<usize>>,
-    /// Pending parts: (cost, creation order, its cost matrix, its solution).
-    queue: Vec<(f64, u64, Vec<f64>, Vec<usize>)>,
-    pool: Vec<Vec<f64>>,
+    queue: Vec<Part>,
+    reduced: Vec<f64>,
+    free_rows: Vec<usize>,
+    free_cols: Vec<usize>,
 }
 
-/// Solves one part; None when no complete assignment exists.
-fn solve_part(cost: &[f64], rows: usize, cols: usize, s: &mut MurtyScratch) -> Option<(f64, Vec<usize>)> {
-    assign::solve(cost, rows, cols, &mut s.assign, &mut s.rows_to_col);
+/// Best solution of a part, on the matrix reduced to its free rows and
+/// columns (fixed pairs removed: a part deep in the search solves a small
+/// problem). None when no complete assignment exists.
+fn solve_part(
+    cost: &[f64],
+    rows: usize,
+    cols: usize,
+    fixed: &[(usize, usize)],
+    forbidden: &[(usize, usize)],
+    s: &mut MurtyScratch,
+) -> Option<(f64, Vec<usize>)> {
+    let mut sol = vec![usize::MAX; rows];
     let mut total = 0.0;
-    let mut sol = Vec::with_capacity(rows);
-    for (r, c) in s.rows_to_col.iter().enumerate() {
-        let c = (*c)?;
-        let x = cost[r * cols + c];
+    let mut col_used = vec![false; cols];
+    for &(r, c) in fixed {
+        sol[r] = c;
+        col_used[c] = true;
+        total += cost[r * cols + c];
+    }
+    s.free_rows.clear();
+    s.free_rows.extend((0..rows).filter(|&r| sol[r] == usize::MAX));
+    s.free_cols.clear();
+    s.free_cols.extend((0..cols).filter(|&c| !col_used[c]));
+    let (nr, nc) = (s.free_rows.len(), s.free_cols.len());
+    s.reduced.clear();
+    for &r in &s.free_rows {
+        for &c in &s.free_cols {
+            s.reduced.push(cost[r * cols + c]);
+        }
+    }
+    for &(r, c) in forbidden {
+        if let (Some(a), Some(b)) = (s.free_rows.iter().position(|&x| x == r), s.free_cols.iter().position(|&x| x == c))
+        {
+            s.reduced[a * nc + b] = FORBIDDEN;
+        }
+    }
+    assign::solve(&s.reduced, nr, nc, &mut s.assign, &mut s.rows_to_col);
+    for (a, c) in s.rows_to_col.iter().enumerate() {
+        let b = (*c)?;
+        let x = s.reduced[a * nc + b];
         if x.is_nan() || x >= FORBIDDEN {
             return None;
         }
         total += x;
-        sol.push(c);
+        sol[s.free_rows[a]] = s.free_cols[b];
     }
     Some((total, sol))
 }
@@ -53,7 +97,7 @@ pub fn m_best(
     out: &mut Vec<(f64, Vec<usize>)>,
 ) {
     out.clear();
-    s.pool.extend(s.queue.drain(..).map(|q| q.2));
+    s.queue.clear();
     if m == 0 || rows > cols || cost.len() != rows * cols {
         return;
     }
@@ -62,49 +106,38 @@ pub fn m_best(
         return;
     }
     let clean: Vec<f64> = cost.iter().map(|&c| if c.is_finite() && c < FORBIDDEN { c } else { FORBIDDEN }).collect();
-    let Some((c0, sol0)) = solve_part(&clean, rows, cols, s) else { return };
+    let Some((c0, sol0)) = solve_part(&clean, rows, cols, &[], &[], s) else { return };
     let mut order = 0u64;
-    s.queue.push((c0, order, clean, sol0));
+    s.queue.push(Part { cost: c0, order, solution: sol0, ..Part::default() });
     while out.len() < m {
         // The cheapest pending part (earliest created among equals).
         let Some(best) = (0..s.queue.len()).min_by(|&a, &b| {
             let (qa, qb) = (&s.queue[a], &s.queue[b]);
-            qa.0.total_cmp(&qb.0).then(qa.1.cmp(&qb.1))
+            qa.cost.total_cmp(&qb.cost).then(qa.order.cmp(&qb.order))
         }) else {
             break;
         };
-        let (c, _, matrix, sol) = s.queue.swap_remove(best);
-        out.push((c, sol.clone()));
+        let part = s.queue.swap_remove(best);
+        out.push((part.cost, part.solution.clone()));
         if out.len() == m {
-            s.pool.push(matrix);
             break;
         }
-        // Partition the rest of this part around its solution.
-        let mut fixed = matrix;
-        for (r, &col) in sol.iter().enumerate() {
-            let mut part = s.pool.pop().unwrap_or_default();
-            part.clear();
-            part.extend_from_slice(&fixed);
-            part[r * cols + col] = FORBIDDEN;
-            if let Some((pc, psol)) = solve_part(&part, rows, cols, s) {
+        // Partition the rest of this part around its solution: the k-th
+        // child fixes the part's first k−1 free pairs and forbids the k-th.
+        let mut fixed = part.fixed.clone();
+        for r in 0..rows {
+            if part.fixed.iter().any(|&(fr, _)| fr == r) {
+                continue;
+            }
+            let pair = (r, part.solution[r]);
+            let mut forbidden = part.forbidden.clone();
+            forbidden.push(pair);
+            if let Some((pc, psol)) = solve_part(&clean, rows, cols, &fixed, &forbidden, s) {
                 order += 1;
-                s.queue.push((pc, order, part, psol));
-            } else {
-                s.pool.push(part);
+                s.queue.push(Part { cost: pc, order, fixed: fixed.clone(), forbidden, solution: psol });
             }
-            // Fix (r, col) for the next parts: the rest of row r and column col are forbidden.
-            for c2 in 0..cols {
-                if c2 != col {
-                    fixed[r * cols + c2] = FORBIDDEN;
-                }
-            }
-            for r2 in 0..rows {
-                if r2 != r {
-                    fixed[r2 * cols + col] = FORBIDDEN;
-                }
-            }
+            fixed.push(pair);
         }
-        s.pool.push(fixed);
     }
 }
 

@@ -90,6 +90,7 @@ impl ParticleParams {
             (j.p_detect.is_finite() && j.p_detect > 0.0 && j.p_detect < 1.0, "jpda.p_detect must be in (0, 1)"),
             (pos(j.clutter_density) && pos(j.gate_chi2), "jpda.clutter_density and jpda.gate_chi2 must be positive"),
             ((1..=100_000).contains(&j.m_best), "jpda.m_best must be in 1..=100000"),
+            (j.exact_events <= 1_000_000, "jpda.exact_events must be at most 1000000"),
         ];
         for (ok, msg) in checks {
             if !ok {
@@ -166,10 +167,12 @@ impl Default for ParticleTracker {
     }
 }
 
-/// Density of N(d; 0, σ²I) in 2D.
+/// Density of N(d; 0, σ²I) in 2D. Beyond 6.3σ (below e⁻²⁰ ≈ 2·10⁻⁹ of
+/// the peak) it is taken as 0, which skips most `exp` calls.
 #[inline]
 fn gauss2(dx: f64, dy: f64, inv_var: f64) -> f64 {
-    inv_var * std::f64::consts::FRAC_1_PI * 0.5 * (-(dx * dx + dy * dy) * 0.5 * inv_var).exp()
+    let e = (dx * dx + dy * dy) * 0.5 * inv_var;
+    if e > 20.0 { 0.0 } else { inv_var * std::f64::consts::FRAC_1_PI * 0.5 * (-e).exp() }
 }
 
 impl ParticleTracker {

@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
-use glam::{Quat, Vec3};
+use glam::{DVec2, Quat, Vec3};
 use pedrisk_components::perception::{
     Degraded, DepthFrames, DetectedCluster, Detections, ImuSamples, SceneCloud, Segmentation,
 };
@@ -27,6 +27,7 @@ use super::fusion::{VoxelGrid, deproject_each};
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
 use crate::PedriskSet;
 use crate::imu::{AttitudeFilter, AttitudeParams};
+use crate::pf::{ParticleParams, ParticleTracker};
 use crate::track::{Tracker, TrackerParams};
 
 /// Mask labels from this value up are object or obstacle instances (0 is
@@ -65,6 +66,24 @@ pub struct PerceptionParams {
     pub cluster: ClusterParams,
     pub tracker: TrackerParams,
     pub attitude: AttitudeParams,
+    /// The Track stage's tracker.
+    pub tracking: TrackerKind,
+    /// Re-track the Track stage's output with the particle filter + JPDA
+    /// (the "Hyst+JPDAF" block; `evaluate` runs it for experiments 2–5).
+    pub stabilise: bool,
+    /// The particle filter + JPDA, as tracker or stabiliser.
+    pub particle: ParticleParams,
+}
+
+/// Which tracker the Track stage runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrackerKind {
+    /// Constant-velocity Kalman filter, Hungarian assignment.
+    #[default]
+    Kalman,
+    /// Particle filter with JPDA.
+    Particle,
 }
 
 impl Default for PerceptionParams {
@@ -84,6 +103,9 @@ impl Default for PerceptionParams {
             cluster: ClusterParams::default(),
             tracker: TrackerParams::default(),
             attitude: AttitudeParams::default(),
+            tracking: TrackerKind::Kalman,
+            stabilise: false,
+            particle: ParticleParams::default(),
         }
     }
 }
@@ -158,6 +180,7 @@ impl PerceptionParams {
             (1..=1000).contains(&t.confirm_hits) && t.max_misses <= 1000,
             "perception.tracker.confirm_hits must be in 1..=1000, max_misses at most 1000",
         )?;
+        self.particle.validate("perception.particle")?;
         let a = &self.attitude;
         ok(
             [a.kp, a.ki, a.init_s].iter().all(|v| v.is_finite() && *v >= 0.0) && pos(a.max_gap_s),
@@ -173,6 +196,12 @@ pub struct PerceptionState {
     pub attitude: AttitudeFilter,
     pub ground: Option<GroundPlane>,
     pub tracker: Tracker,
+    /// The particle filter when it is the tracker (`perception.tracking`).
+    pub particles: ParticleTracker,
+    /// The particle filter re-tracking the tracker's output (`perception.stabilise`).
+    pub stabiliser: ParticleTracker,
+    positions: Vec<DVec2>,
+    dt: f64,
     pub clusters: Vec<Cluster>,
     /// Hole regions of this frame (z = 0).
     pub holes: Vec<Cluster>,
@@ -207,7 +236,8 @@ impl Plugin for PerceptionPlugin {
         app.add_systems(Update, fuse.in_set(PedriskSet::Fuse))
             .add_systems(Update, segment.in_set(PedriskSet::Segment))
             .add_systems(Update, detect.in_set(PedriskSet::Cluster))
-            .add_systems(Update, track.in_set(PedriskSet::Track));
+            .add_systems(Update, track.in_set(PedriskSet::Track))
+            .add_systems(Update, (stabilise, publish_tracks).chain().in_set(PedriskSet::Stabilise));
     }
 }
 
@@ -224,6 +254,8 @@ pub fn fuse(
     if !state.started {
         state.attitude = AttitudeFilter::new(params.attitude);
         state.tracker = Tracker::new(params.tracker);
+        state.particles = ParticleTracker::new(params.particle);
+        state.stabiliser = ParticleTracker::new(params.particle);
         state.started = true;
     }
     let (gaps, yaw) = (state.attitude.gaps, state.attitude.yaw_rad);
@@ -408,22 +440,30 @@ pub fn detect(
 }
 
 pub fn track(
-    mut commands: Commands,
     params: Res<PerceptionParams>,
     clock: Res<FrameClock>,
     detections: Res<Detections>,
     mut state: ResMut<PerceptionState>,
-    mut tracks: Query<&mut ObjectState, With<TrackId>>,
 ) {
     let state = &mut *state;
     let t = clock.t_s();
     let dt = state.last_t.map_or(clock.dt_s, |last| t - last);
     state.last_t = Some(t);
-    state.tracker.rotate_frame(state.frame_yaw);
-    state.tracker.step(dt, &detections.positions);
-    // Confirmed tracks are entities; the rest end.
+    state.dt = dt;
     let mut confirmed = std::mem::take(&mut state.confirmed);
     confirmed.clear();
+    match params.tracking {
+        TrackerKind::Kalman => {
+            state.tracker.rotate_frame(state.frame_yaw);
+            state.tracker.step(dt, &detections.positions);
+            confirmed.extend(state.tracker.confirmed());
+        }
+        TrackerKind::Particle => {
+            state.particles.rotate_frame(state.frame_yaw);
+            state.particles.step(dt, &detections.positions);
+            confirmed.extend(state.particles.confirmed());
+        }
+    }
     // The tracks' velocities are relative to a frame that does not turn;
     // the assessment's ego frame turns with the wearer's walking direction,
     // which adds −ω × p. ω is the yaw rate smoothed over about a stride, so
@@ -433,12 +473,37 @@ pub fn track(
         state.turn_rate += a * (state.frame_yaw / dt - state.turn_rate);
     }
     let w = if params.turn_tau_s > 0.0 { state.turn_rate } else { 0.0 };
-    confirmed.extend(
-        state
-            .tracker
-            .confirmed()
-            .map(|(id, s)| (id, ObjectState { v: s.v - w * glam::DVec2::new(-s.p.y, s.p.x), ..s })),
-    );
+    for (_, s) in &mut confirmed {
+        s.v -= w * glam::DVec2::new(-s.p.y, s.p.x);
+    }
+    state.confirmed = confirmed;
+}
+
+/// The Stabilise stage (`perception.stabilise`): the Track stage's output
+/// positions re-tracked by the particle filter with JPDA, as post-processing
+/// (BRIEF §6); its tracks replace the Track stage's.
+pub fn stabilise(params: Res<PerceptionParams>, mut state: ResMut<PerceptionState>) {
+    if !params.stabilise {
+        return;
+    }
+    let state = &mut *state;
+    state.stabiliser.rotate_frame(state.frame_yaw);
+    state.positions.clear();
+    state.positions.extend(state.confirmed.iter().map(|(_, s)| s.p));
+    state.stabiliser.step(state.dt, &state.positions);
+    state.confirmed.clear();
+    state.confirmed.extend(state.stabiliser.confirmed());
+}
+
+/// Makes the confirmed tracks the `TrackId` + `ObjectState` entities the
+/// assessment reads; tracks that ended are despawned.
+pub fn publish_tracks(
+    mut commands: Commands,
+    mut state: ResMut<PerceptionState>,
+    mut tracks: Query<&mut ObjectState, With<TrackId>>,
+) {
+    let state = &mut *state;
+    let confirmed = &mut state.confirmed;
     confirmed.sort_unstable_by_key(|c| c.0);
     state.entities.retain(|id, e| {
         let keep = confirmed.binary_search_by_key(id, |c| c.0).is_ok();
@@ -447,7 +512,7 @@ pub fn track(
         }
         keep
     });
-    for &(id, st) in &confirmed {
+    for &(id, st) in confirmed.iter() {
         match state.entities.get(&id) {
             Some(&e) => {
                 if let Ok(mut s) = tracks.get_mut(e) {
@@ -459,5 +524,4 @@ pub fn track(
             }
         }
     }
-    state.confirmed = confirmed;
 }
