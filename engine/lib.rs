@@ -16,6 +16,7 @@ pub mod error;
 pub mod experiment;
 pub mod perceive;
 pub mod report;
+pub mod track_file;
 
 pub use app::{engine_app, run_headless};
 pub use config::Config;

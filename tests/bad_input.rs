@@ -68,3 +68,32 @@ fn unwritable_output_is_a_runtime_error() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("writing output"));
 }
+
+#[test]
+fn track_reads_detections_and_rejects_bad_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("det.csv");
+    let out = dir.path().join("tracks.csv");
+    let (fs, os) = (f.to_str().unwrap(), out.to_str().unwrap());
+    // One walker at 1 m/s, 15 Hz.
+    let rows: String = (0..30).map(|i| format!("{},{},0.5\n", i as f64 / 15.0, 3.0 + i as f64 / 15.0)).collect();
+    std::fs::write(&f, format!("t_s,x_m,y_m\n{rows}")).unwrap();
+    for tracker in ["particle", "kalman"] {
+        let o = pedrisk(&["track", fs, "--out", os, "--tracker", tracker]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (h, r) = common::read_csv(&out);
+        assert_eq!(h, ["t_s", "id", "px_m", "py_m", "vx_mps", "vy_mps"]);
+        let last = r.last().unwrap();
+        assert_eq!(&last[1], "1", "{tracker}: one id all along");
+        let vx: f64 = last[4].parse().unwrap();
+        assert!((vx - 1.0).abs() < 0.2, "{tracker}: vx {vx}");
+    }
+    std::fs::write(&f, "t,x,y\n0,1,2\n").unwrap();
+    expect_input_error(&["track", fs, "--out", os], "det.csv:1:");
+    std::fs::write(&f, "t_s,x_m,y_m\n0.1,1,2\n0.0,1,2\n").unwrap();
+    expect_input_error(&["track", fs, "--out", os], "det.csv:3: time goes backwards");
+    std::fs::write(&f, "t_s,x_m,y_m\n0.1,1,NaN\n").unwrap();
+    expect_input_error(&["track", fs, "--out", os], "det.csv:2:");
+    std::fs::write(&f, "t_s,x_m,y_m\n0.1,1\n").unwrap();
+    expect_input_error(&["track", fs, "--out", os], "det.csv:2:");
+}

@@ -1,0 +1,114 @@
+//! `pedrisk track DETECTIONS.csv`: the Track stage's trackers run on a
+//! file of 2D detections, for cross-checks against other trackers (Stone
+//! Soup, `scripts/check_stonesoup.py`) on the same data.
+//!
+//! Input columns `t_s,x_m,y_m` (one row per detection, rows in time order;
+//! a frame is the detections sharing a `t_s`). Output: the confirmed
+//! tracks per frame as `t_s,id,px_m,py_m,vx_mps,vy_mps`, the columns of
+//! states.csv.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use clap::Args;
+use glam::DVec2;
+use pedrisk_systems::pf::ParticleTracker;
+use pedrisk_systems::track::Tracker;
+
+use crate::config::Config;
+use crate::error::EngineError;
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrackerArg {
+    Kalman,
+    Particle,
+}
+
+#[derive(Args, Debug)]
+pub struct TrackArgs {
+    /// Detections CSV with columns t_s,x_m,y_m.
+    pub detections: PathBuf,
+    /// The tracks CSV to write.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = TrackerArg::Particle)]
+    pub tracker: TrackerArg,
+    /// Config file (pedrisk.toml), for `[perception.tracker]` and `[perception.particle]`.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+/// Reads the detections, grouped into frames.
+fn read_frames(path: &PathBuf) -> Result<Vec<(f64, Vec<DVec2>)>, EngineError> {
+    let text = std::fs::read_to_string(path).map_err(|e| EngineError::Usage(format!("{}: {e}", path.display())))?;
+    let mut lines = text.lines().enumerate();
+    let bad = |n: usize, what: &str| EngineError::Usage(format!("{}:{}: {what}", path.display(), n + 1));
+    match lines.next() {
+        Some((_, h)) if h.trim() == "t_s,x_m,y_m" => {}
+        _ => return Err(bad(0, "expected the header t_s,x_m,y_m")),
+    }
+    let mut frames: Vec<(f64, Vec<DVec2>)> = Vec::new();
+    for (n, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad(n, "not three numbers"))?;
+        let [t, x, y] = v[..] else { return Err(bad(n, "not three numbers")) };
+        if !(t.is_finite() && x.is_finite() && y.is_finite()) {
+            return Err(bad(n, "a value is not finite"));
+        }
+        match frames.last_mut() {
+            Some((ft, z)) if *ft == t => z.push(DVec2::new(x, y)),
+            Some((ft, _)) if t < *ft => return Err(bad(n, "time goes backwards")),
+            _ => frames.push((t, vec![DVec2::new(x, y)])),
+        }
+    }
+    Ok(frames)
+}
+
+pub fn track(args: &TrackArgs) -> Result<String, EngineError> {
+    let config = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let frames = read_frames(&args.detections)?;
+    let mut kalman = Tracker::new(config.perception.tracker);
+    let mut particle = ParticleTracker::new(config.perception.particle);
+    let file =
+        std::fs::File::create(&args.out).map_err(|e| EngineError::Output(format!("{}: {e}", args.out.display())))?;
+    let mut w = std::io::BufWriter::new(file);
+    let io = |e: std::io::Error| EngineError::Output(format!("{}: {e}", args.out.display()));
+    writeln!(w, "t_s,id,px_m,py_m,vx_mps,vy_mps").map_err(io)?;
+    let (mut last, mut rows) = (None, 0usize);
+    let started = std::time::Instant::now();
+    for (t, z) in &frames {
+        let dt = last.map_or(0.0, |l: f64| t - l);
+        last = Some(*t);
+        let states: Vec<_> = match args.tracker {
+            TrackerArg::Kalman => {
+                kalman.step(dt, z);
+                kalman.confirmed().collect()
+            }
+            TrackerArg::Particle => {
+                particle.step(dt, z);
+                particle.confirmed().collect()
+            }
+        };
+        for (id, s) in states {
+            writeln!(w, "{t},{id},{},{},{},{}", s.p.x, s.p.y, s.v.x, s.v.y).map_err(io)?;
+            rows += 1;
+        }
+    }
+    w.flush().map_err(io)?;
+    let ms = started.elapsed().as_secs_f64() * 1e3 / frames.len().max(1) as f64;
+    Ok(format!(
+        "{} frames, {rows} track rows ({:?}): {ms:.3} ms per frame\n{}\n",
+        frames.len(),
+        args.tracker,
+        args.out.display()
+    ))
+}
