@@ -1,4 +1,5 @@
 //! ROS 2 messages in CDR, as rosbag2 MCAP files carry them.
 
 pub mod cdr;
+pub mod decode;
 pub mod msgs;

@@ -1,0 +1,245 @@
+//! Decoding of the ROS 2 messages a recording carries (realsense-ros's
+//! depth images, camera infos, IMU; tf_static; pedrisk's ground truth),
+//! the inverse of `msgs.rs`. Every length is checked against the buffer
+//! (`CdrReader`), so a truncated or hostile message is an error.
+
+use super::cdr::{CdrError, CdrReader};
+use super::msgs::{GtObject, Transform};
+
+/// Why a message could not be used.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DecodeError {
+    Cdr(CdrError),
+    /// Decoded, but not something pedrisk can use (wrong encoding, sizes).
+    Unsupported(String),
+}
+
+impl From<CdrError> for DecodeError {
+    fn from(e: CdrError) -> Self {
+        DecodeError::Cdr(e)
+    }
+}
+
+impl std::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DecodeError::Cdr(e) => write!(f, "{e}"),
+            DecodeError::Unsupported(s) => f.write_str(s),
+        }
+    }
+}
+
+fn header(r: &mut CdrReader<'_>) -> Result<(u64, String), DecodeError> {
+    let sec = r.i32()?;
+    let nsec = r.u32()?;
+    let frame = r.string()?.to_string();
+    // Negative stamps clamp to 0 rather than wrap.
+    let t = (sec.max(0) as u64) * 1_000_000_000 + nsec.min(999_999_999) as u64;
+    Ok((t, frame))
+}
+
+/// A 16-bit single-channel image (`16UC1` depth in mm, or `mono16`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImageU16 {
+    pub t_ns: u64,
+    pub frame_id: String,
+    pub width: u32,
+    pub height: u32,
+    pub encoding: String,
+    pub data: Vec<u16>,
+}
+
+/// Decodes a sensor_msgs/Image into `out` (its buffer reused). Only 16-bit
+/// single-channel encodings are accepted; rows may be padded (`step`).
+pub fn image_u16(buf: &[u8], out: &mut ImageU16) -> Result<(), DecodeError> {
+    let mut r = CdrReader::new(buf)?;
+    let (t, frame) = header(&mut r)?;
+    let height = r.u32()?;
+    let width = r.u32()?;
+    let encoding = r.string()?;
+    if !matches!(encoding, "16UC1" | "mono16" | "16SC1") {
+        return Err(DecodeError::Unsupported(format!("image encoding {encoding:?}, expected 16UC1 or mono16")));
+    }
+    let big_endian = r.u8()? != 0;
+    let step = r.u32()? as usize;
+    let data = r.bytes()?;
+    let (w, h) = (width as usize, height as usize);
+    if step < w * 2 || data.len() < step.saturating_mul(h) || w.checked_mul(h).is_none() {
+        return Err(DecodeError::Unsupported(format!(
+            "image {width}×{height} with step {step} does not fit its {} bytes",
+            data.len()
+        )));
+    }
+    out.t_ns = t;
+    out.frame_id = frame;
+    out.width = width;
+    out.height = height;
+    out.encoding = encoding.to_string();
+    out.data.clear();
+    out.data.reserve(w * h);
+    for row in 0..h {
+        let bytes = &data[row * step..row * step + w * 2];
+        out.data.extend(
+            bytes
+                .chunks_exact(2)
+                .map(|b| if big_endian { u16::from_be_bytes([b[0], b[1]]) } else { u16::from_le_bytes([b[0], b[1]]) }),
+        );
+    }
+    Ok(())
+}
+
+/// sensor_msgs/CameraInfo: size, distortion model and coefficients, K.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CameraInfo {
+    pub t_ns: u64,
+    pub frame_id: String,
+    pub width: u32,
+    pub height: u32,
+    pub distortion_model: String,
+    pub d: Vec<f64>,
+    pub k: [f64; 9],
+}
+
+impl CameraInfo {
+    /// Whether deprojection without undistortion is exact: no coefficients,
+    /// or all zero (D4xx depth streams report zero plumb_bob or
+    /// Brown-Conrady coefficients).
+    pub fn is_undistorted(&self) -> bool {
+        self.d.iter().all(|c| *c == 0.0)
+    }
+}
+
+pub fn camera_info(buf: &[u8]) -> Result<CameraInfo, DecodeError> {
+    let mut r = CdrReader::new(buf)?;
+    let (t, frame) = header(&mut r)?;
+    let height = r.u32()?;
+    let width = r.u32()?;
+    let distortion_model = r.string()?.to_string();
+    let d = r.f64_seq()?;
+    let k = r.f64_array::<9>()?;
+    // R, P, binning and ROI follow; pedrisk does not use them.
+    Ok(CameraInfo { t_ns: t, frame_id: frame, width, height, distortion_model, d, k })
+}
+
+/// sensor_msgs/Imu: angular velocity (rad/s) and linear acceleration (m/s²).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Imu {
+    pub t_ns: u64,
+    pub gyro: [f64; 3],
+    pub accel: [f64; 3],
+}
+
+pub fn imu(buf: &[u8]) -> Result<Imu, DecodeError> {
+    let mut r = CdrReader::new(buf)?;
+    let (t, _) = header(&mut r)?;
+    let _orientation = r.f64_array::<4>()?;
+    let _cov = r.f64_array::<9>()?;
+    let gyro = r.f64_array::<3>()?;
+    let _cov = r.f64_array::<9>()?;
+    let accel = r.f64_array::<3>()?;
+    Ok(Imu { t_ns: t, gyro, accel })
+}
+
+/// tf2_msgs/TFMessage as (parent, child, transform).
+pub fn tf_message(buf: &[u8]) -> Result<Vec<(String, String, Transform)>, DecodeError> {
+    let mut r = CdrReader::new(buf)?;
+    let n = r.u32()? as usize;
+    // Each transform takes at least 64 bytes: a count beyond the buffer is hostile.
+    if n > buf.len() / 64 + 1 {
+        return Err(DecodeError::Unsupported(format!("{n} transforms in {} bytes", buf.len())));
+    }
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n {
+        let (_, parent) = header(&mut r)?;
+        let child = r.string()?.to_string();
+        let translation = r.f64_array::<3>()?;
+        let rotation = r.f64_array::<4>()?;
+        out.push((parent, child, Transform { translation, rotation }));
+    }
+    Ok(out)
+}
+
+/// pedrisk_msgs/GroundTruth: the wearer's pose, ego_from_vest and objects.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GroundTruth {
+    pub t_ns: u64,
+    pub user: [f64; 3],
+    pub ego_from_vest: Option<Transform>,
+    pub objects: Vec<GtObject>,
+}
+
+pub fn ground_truth(buf: &[u8]) -> Result<GroundTruth, DecodeError> {
+    let mut r = CdrReader::new(buf)?;
+    let (t, _) = header(&mut r)?;
+    let user = [r.f64()?, r.f64()?, r.f64()?];
+    let translation = r.f64_array::<3>()?;
+    let rotation = r.f64_array::<4>()?;
+    let n = r.u32()? as usize;
+    if n > buf.len() / 40 + 1 {
+        return Err(DecodeError::Unsupported(format!("{n} objects in {} bytes", buf.len())));
+    }
+    let mut objects = Vec::with_capacity(n);
+    for _ in 0..n {
+        let id = r.u32()?;
+        let label = r.u16()?;
+        let kind = r.u8()?;
+        let p = r.f64_array::<2>()?;
+        let v = r.f64_array::<2>()?;
+        objects.push(GtObject { id, label, kind, p, v });
+    }
+    Ok(GroundTruth { t_ns: t, user, ego_from_vest: Some(Transform { translation, rotation }), objects })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::cdr::CdrWriter;
+    use super::super::msgs;
+    use super::*;
+
+    #[test]
+    fn every_message_round_trips_through_the_encoders() {
+        let mut w = CdrWriter::default();
+        let depth: Vec<u16> = (0..12).map(|i| i * 1000).collect();
+        msgs::image_u16(&mut w, 1_500_000_123, "cam", 4, 3, "16UC1", &depth);
+        let mut img = ImageU16::default();
+        image_u16(&w.buf[..], &mut img).unwrap();
+        assert_eq!((img.t_ns, img.width, img.height, &img.frame_id[..]), (1_500_000_123, 4, 3, "cam"));
+        assert_eq!(img.data, depth);
+        msgs::camera_info(&mut w, 7, "cam", 4, 3, 400.0, 401.0, 2.0, 1.5);
+        let ci = camera_info(&w.buf[..]).unwrap();
+        assert_eq!(ci.k, [400.0, 0.0, 2.0, 0.0, 401.0, 1.5, 0.0, 0.0, 1.0]);
+        assert!(ci.is_undistorted() && ci.distortion_model == "plumb_bob");
+        msgs::imu(&mut w, 9, "imu", [0.1, 0.2, 0.3], [0.0, 0.0, 9.8]);
+        assert_eq!(imu(&w.buf[..]).unwrap(), Imu { t_ns: 9, gyro: [0.1, 0.2, 0.3], accel: [0.0, 0.0, 9.8] });
+        let t = Transform { translation: [1.0, 2.0, 3.0], rotation: [0.0, 0.0, 0.0, 1.0] };
+        msgs::tf_message(&mut w, 0, &[("base_link".into(), "cam".into(), t)]);
+        assert_eq!(tf_message(&w.buf[..]).unwrap(), vec![("base_link".into(), "cam".into(), t)]);
+        let o = GtObject { id: 3, label: 5, kind: 1, p: [1.0, -2.0], v: [0.5, 0.0] };
+        msgs::ground_truth(&mut w, 11, [1.0, 2.0, 0.3], &t, &[o]);
+        let gt = ground_truth(&w.buf[..]).unwrap();
+        assert_eq!((gt.t_ns, gt.user, gt.objects), (11, [1.0, 2.0, 0.3], vec![o]));
+    }
+
+    #[test]
+    fn truncated_wrong_and_hostile_messages_are_errors() {
+        let mut w = CdrWriter::default();
+        msgs::image_u16(&mut w, 0, "cam", 4, 3, "16UC1", &[7; 12]);
+        let bytes = w.buf.clone();
+        let mut img = ImageU16::default();
+        for cut in 0..bytes.len() {
+            assert!(image_u16(&bytes[..cut], &mut img).is_err(), "cut at {cut}");
+        }
+        msgs::image_u16(&mut w, 0, "cam", 4, 3, "rgb8", &[7; 12]);
+        assert!(matches!(image_u16(&w.buf[..], &mut img), Err(DecodeError::Unsupported(_))));
+        // A width × height larger than the data.
+        msgs::image_u16(&mut w, 0, "cam", 400, 300, "16UC1", &[7; 12]);
+        assert!(image_u16(&w.buf[..], &mut img).is_err());
+        // A transform count far beyond the buffer.
+        let mut hostile = crate::ros2::cdr::CDR_LE.to_vec();
+        hostile.extend_from_slice(&u32::MAX.to_le_bytes());
+        assert!(tf_message(&hostile).is_err());
+        assert!(ground_truth(&hostile).is_err());
+        assert!(imu(&hostile).is_err());
+        assert!(camera_info(&[]).is_err());
+    }
+}
