@@ -149,3 +149,58 @@ fn bad_simulation_input_is_a_clear_error() {
     );
     check(&["simulate", "no_such_scene", "--out", bag.to_str().unwrap()], "no built-in scene");
 }
+
+#[test]
+fn the_bag_reader_decodes_every_message_of_a_simulated_bag() {
+    use pedrisk_plugins::bag_reader::read_messages;
+    use pedrisk_plugins::ros2::decode;
+    use std::collections::BTreeMap;
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("bag");
+    let o = common::pedrisk(&["simulate", "side_left", "--out", bag.to_str().unwrap(), "--noise", "realsense"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let mut img = decode::ImageU16::default();
+    let mut last_imu = 0;
+    let n = read_messages(&bag, |m| {
+        assert_eq!(m.encoding, "cdr");
+        *counts.entry(m.topic.to_string()).or_default() += 1;
+        match m.schema {
+            "sensor_msgs/msg/Image" => {
+                decode::image_u16(m.data, &mut img).unwrap();
+                assert_eq!((img.width, img.height), (480, 848), "{}", m.topic);
+            }
+            "sensor_msgs/msg/CameraInfo" => {
+                let ci = decode::camera_info(m.data).unwrap();
+                assert!(ci.k[0] > 100.0 && ci.is_undistorted());
+            }
+            "sensor_msgs/msg/Imu" => {
+                let imu = decode::imu(m.data).unwrap();
+                assert!(imu.t_ns >= last_imu, "IMU in time order");
+                last_imu = imu.t_ns;
+            }
+            "tf2_msgs/msg/TFMessage" => assert!(!decode::tf_message(m.data).unwrap().is_empty()),
+            "pedrisk_msgs/msg/GroundTruth" => {
+                decode::ground_truth(m.data).unwrap();
+            }
+            other => panic!("unexpected schema {other} on {}", m.topic),
+        }
+    })
+    .unwrap();
+    assert_eq!(n, counts.values().sum::<u64>());
+    let depth: Vec<_> = counts.iter().filter(|(t, _)| t.ends_with("/depth/image_rect_raw")).collect();
+    assert_eq!(depth.len(), 3, "{counts:?}");
+    assert!(depth.iter().all(|(_, c)| **c == 166), "{counts:?}");
+    // A truncated file: an error naming it, no panic.
+    let file = pedrisk_plugins::bag_reader::mcap_file(&bag).unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let err = read_messages(&cut, |_| {}).unwrap_err();
+    assert!(err.contains("cut.mcap"), "{err}");
+    std::fs::write(&cut, b"").unwrap();
+    assert!(read_messages(&cut, |_| {}).is_err());
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    assert!(read_messages(&empty, |_| {}).unwrap_err().contains("no .mcap"));
+}

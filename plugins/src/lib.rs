@@ -13,6 +13,8 @@
 //! Hardware and heavy formats (RealSense, audio, MCAP) will come as cargo
 //! features so that a firmware build takes none of them.
 
+#[cfg(feature = "mcap")]
+pub mod bag_reader;
 pub mod depth_stats;
 pub mod preview;
 pub mod ros2;
