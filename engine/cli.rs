@@ -34,6 +34,8 @@ pub enum Command {
     DepthStats(DepthStatsArgs),
     /// Run one simulated frame through fusion, ground and clustering; write the cloud and the results for cross-checks.
     Perceive(crate::perceive::PerceiveArgs),
+    /// Replay recordings (rosbag2 MCAP) through the pipeline, several in parallel; scored where they carry ground truth.
+    Replay(crate::replay::ReplayArgs),
     /// Run a tracker (particle filter + JPDA, or Kalman) on a CSV of 2D detections; write its tracks.
     Track(crate::track_file::TrackArgs),
     /// Render a scene through the simulated vest (three depth cameras and an IMU) into a rosbag2 MCAP bag with ground truth.
@@ -229,6 +231,10 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::DepthStats(args) => depth_stats(&args).map(|text| print!("{text}")),
         Command::Perceive(args) => crate::perceive::perceive(&args).map(|text| print!("{text}")),
         Command::Track(args) => crate::track_file::track(&args).map(|text| print!("{text}")),
+        Command::Replay(args) => crate::replay::replay(&args).and_then(|(text, all_ok)| {
+            print!("{text}");
+            if all_ok { Ok(()) } else { Err(EngineError::Usage("some recordings failed (listed above)".into())) }
+        }),
         Command::Scenes => {
             for (name, text) in catalogue::BUILTIN {
                 let scene = Scene::parse(name, text)?;

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use pedrisk_components::perception::Segmentation;
 use pedrisk_components::{FilteredVariant, Method, Variant, WarningScores};
+use pedrisk_plugins::replay_source::{ReplaySource, ReplaySourcePlugin, ReplayTopics};
 use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
 use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSourcePlugin};
 use pedrisk_scenes::sim::Simulator;
@@ -64,6 +65,9 @@ pub enum EpisodeSource {
     /// Experiments 2–5: the scene rendered by the sensor simulator through
     /// the perception pipeline.
     Simulated { scene: Scene, experiment: u32 },
+    /// A rosbag2 MCAP recording (bag folder or .mcap file) through the
+    /// perception pipeline; scored where it carries ground truth.
+    Recorded { path: PathBuf, segmentation: Segmentation },
 }
 
 impl EpisodeSource {
@@ -71,6 +75,9 @@ impl EpisodeSource {
         match self {
             EpisodeSource::Truth(e) => e.name.clone(),
             EpisodeSource::Simulated { scene, .. } => scene.name.clone(),
+            EpisodeSource::Recorded { path, .. } => {
+                path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned())
+            }
         }
     }
 }
@@ -116,6 +123,24 @@ pub fn run_episode(
             app.add_plugins((SimSourcePlugin, PerceptionPlugin));
             meta
         }
+        EpisodeSource::Recorded { ref path, segmentation } => {
+            let rig = &config.sim.rig;
+            let topics = ReplayTopics {
+                cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
+                imu_camera: rig.cameras.iter().find(|c| c.imu).map_or_else(String::new, |c| c.name.clone()),
+            };
+            let replay =
+                ReplaySource::open(path, topics, rig.fps as f64, &config.metrics).map_err(EngineError::Usage)?;
+            let name = source.name();
+            let objects = replay.objects();
+            app.insert_resource(replay);
+            app.insert_resource(segmentation).insert_resource(config.perception);
+            if config.perception.stabilise {
+                app.insert_resource(FilteredVariant(Variant::Jpdaf));
+            }
+            app.add_plugins((ReplaySourcePlugin, PerceptionPlugin));
+            (name, format!("replay of {}", path.display()), objects, u64::MAX - 1)
+        }
     };
     app.insert_resource(StageTiming::enabled());
     if let Some(dir) = out_dir {
@@ -124,6 +149,11 @@ pub fn run_episode(
     }
     let frames = run_headless(&mut app, n_frames + 1);
     let world = app.world_mut();
+    if let Some(replay) = world.get_resource::<ReplaySource>()
+        && let Some(e) = &replay.error
+    {
+        return Err(EngineError::Usage(format!("{e} (after {} frames)", replay.frames)));
+    }
     let scores = *world.resource::<WarningScores>();
     let tracking = world.resource::<MotAccumulator>().scores();
     let stage_us = world.resource::<StageTiming>().mean_us();
@@ -179,10 +209,14 @@ where
             // Experiments 2–5 run again with the tracks stabilised, for the
             // Hyst+JPDAF block (files in <episode>/jpdaf/).
             let again = match &source {
-                EpisodeSource::Simulated { scene, experiment } if !config.perception.stabilise => {
+                _ if config.perception.stabilise => None,
+                EpisodeSource::Simulated { scene, experiment } => {
                     Some(EpisodeSource::Simulated { scene: scene.clone(), experiment: *experiment })
                 }
-                _ => None,
+                EpisodeSource::Recorded { path, segmentation } => {
+                    Some(EpisodeSource::Recorded { path: path.clone(), segmentation: *segmentation })
+                }
+                EpisodeSource::Truth(_) => None,
             };
             let mut result = run_episode(config, source, opts, dir.as_deref())?;
             if let Some(source) = again {

@@ -15,6 +15,7 @@ pub mod config;
 pub mod error;
 pub mod experiment;
 pub mod perceive;
+pub mod replay;
 pub mod report;
 pub mod track_file;
 

@@ -17,6 +17,8 @@
 pub mod bag_reader;
 pub mod depth_stats;
 pub mod preview;
+#[cfg(feature = "mcap")]
+pub mod replay_source;
 pub mod ros2;
 pub mod run_files;
 #[cfg(feature = "mcap")]

@@ -77,12 +77,10 @@ pub struct Recording {
     pub duration_ns: u64,
 }
 
-fn t_ns(t_s: f64) -> u64 {
-    (t_s * 1e9).round().max(0.0) as u64
-}
+use crate::ros2::decode::stamp_ns as t_ns;
 
 fn tf(p: &pedrisk_scenes::sim::body::Pose) -> Transform {
-    Transform { translation: p.trans.to_array(), rotation: [p.rot.x, p.rot.y, p.rot.z, p.rot.w] }
+    Transform::from_pose(p)
 }
 
 struct Channels {

@@ -5,11 +5,13 @@
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
-use pedrisk_components::perception::{DepthFrames, ImuSamples};
+use pedrisk_components::perception::{DepthCameraModel, DepthFrames, ImuSamples};
 use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, StreamEnd};
-use pedrisk_scenes::sim::{SimFrame, Simulator};
+use pedrisk_scenes::sim::{SimFrame, Simulator, affine_pose};
 use pedrisk_systems::PedriskSet;
 
+use crate::ros2::decode::{CameraInfo, camera_model, stamp_ns, stamp_s};
+use crate::ros2::msgs::Transform;
 use crate::truth::{ideal_warnings, publish_frame};
 
 #[derive(Resource)]
@@ -18,12 +20,28 @@ pub struct SimSource {
     ideal: Vec<Vec<bool>>,
     frame: SimFrame,
     next: usize,
+    models: Vec<DepthCameraModel>,
+}
+
+/// The camera models as a recording of the rig states them (CameraInfo and
+/// tf_static, decoded by the same function as a replay), so that a direct
+/// run and its replay see the same numbers.
+pub fn camera_models(sim: &Simulator) -> Vec<DepthCameraModel> {
+    let k = sim.config.rig.intrinsics();
+    let info = CameraInfo {
+        width: k.width,
+        height: k.height,
+        k: [k.fx as f64, 0.0, k.cx as f64, 0.0, k.fy as f64, k.cy as f64, 0.0, 0.0, 1.0],
+        ..CameraInfo::default()
+    };
+    sim.ego_from_camera().iter().map(|e| camera_model(&info, &Transform::from_pose(&affine_pose(e)))).collect()
 }
 
 impl SimSource {
     pub fn new(sim: Simulator, metric: &MetricParams) -> Self {
         let ideal = ideal_warnings(&sim.episode, metric);
-        Self { sim, ideal, frame: SimFrame::default(), next: 0 }
+        let models = camera_models(&sim);
+        Self { sim, ideal, frame: SimFrame::default(), next: 0, models }
     }
 
     pub fn frames(&self) -> usize {
@@ -58,19 +76,19 @@ pub fn ingest_simulated_frame(
     end.0 = src.next >= src.sim.frames();
     src.sim.render_frame(f, &mut src.frame);
     let rig = &src.sim.config.rig;
-    let k = rig.intrinsics();
     let n_cam = src.frame.depth.len();
     frames.cameras.resize_with(n_cam, Default::default);
     frames.imu_camera = rig.cameras.iter().position(|c| c.imu);
     for c in 0..n_cam {
         let cam = &mut frames.cameras[c];
-        cam.model = Some(k.depth_camera(src.sim.ego_from_camera()[c]));
+        cam.model = Some(src.models[c]);
         // Swap rather than copy: the simulator refills its buffers next frame.
         std::mem::swap(&mut cam.depth, &mut src.frame.depth[c]);
         std::mem::swap(&mut cam.labels, &mut src.frame.labels[c]);
         cam.present = true;
     }
     imu.samples.clear();
-    imu.samples.extend(src.frame.imu.iter().map(|s| (s.t_s, s.gyro, s.accel)));
+    // Times through ns stamps, as a recording of this run carries them.
+    imu.samples.extend(src.frame.imu.iter().map(|s| (stamp_s(stamp_ns(s.t_s)), s.gyro, s.accel)));
     publish_frame(&src.sim.episode, &src.ideal, f, &mut clock, &mut truth);
 }

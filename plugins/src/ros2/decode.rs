@@ -3,8 +3,18 @@
 //! the inverse of `msgs.rs`. Every length is checked against the buffer
 //! (`CdrReader`), so a truncated or hostile message is an error.
 
+use glam::{DQuat, DVec3};
+use pedrisk_components::perception::DepthCameraModel;
+use pedrisk_scenes::sim::body::Pose;
+use pedrisk_scenes::sim::pose_affine;
+
 use super::cdr::{CdrError, CdrReader};
 use super::msgs::{GtObject, Transform};
+
+/// A time in s as a stamp in ns, as recordings carry it.
+pub fn stamp_ns(t_s: f64) -> u64 {
+    (t_s * 1e9).round().max(0.0) as u64
+}
 
 /// Why a message could not be used.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,6 +46,29 @@ fn header(r: &mut CdrReader<'_>) -> Result<(u64, String), DecodeError> {
     // Negative stamps clamp to 0 rather than wrap.
     let t = (sec.max(0) as u64) * 1_000_000_000 + nsec.min(999_999_999) as u64;
     Ok((t, frame))
+}
+
+/// Seconds of a stamp in ns, the one conversion every source uses.
+pub fn stamp_s(t_ns: u64) -> f64 {
+    t_ns as f64 * 1e-9
+}
+
+/// The perception camera model of a CameraInfo at a tf pose (16-bit depth
+/// in mm). The simulator's source builds its models through this too, so a
+/// replay and a direct run see the same numbers.
+pub fn camera_model(info: &CameraInfo, pose: &Transform) -> DepthCameraModel {
+    let [x, y, z, w] = pose.rotation;
+    let p = Pose { rot: DQuat::from_xyzw(x, y, z, w), trans: DVec3::from_array(pose.translation) };
+    DepthCameraModel {
+        width: info.width,
+        height: info.height,
+        fx: info.k[0] as f32,
+        fy: info.k[4] as f32,
+        cx: info.k[2] as f32,
+        cy: info.k[5] as f32,
+        depth_scale: 0.001,
+        ego_from_camera: pose_affine(&p),
+    }
 }
 
 /// A 16-bit single-channel image (`16UC1` depth in mm, or `mono16`).

@@ -159,6 +159,12 @@ pub struct Transform {
     pub rotation: [f64; 4],
 }
 
+impl Transform {
+    pub fn from_pose(p: &pedrisk_scenes::sim::body::Pose) -> Self {
+        Self { translation: p.trans.to_array(), rotation: [p.rot.x, p.rot.y, p.rot.z, p.rot.w] }
+    }
+}
+
 pub fn transform(w: &mut CdrWriter, t: &Transform) {
     w.f64_array(&t.translation);
     w.f64_array(&t.rotation);

@@ -1,0 +1,118 @@
+//! `pedrisk replay FILE_OR_DIR...`: recordings (rosbag2 MCAP, as
+//! realsense-ros or `pedrisk simulate` writes them) through the perception
+//! pipeline, as fast as the machine allows, several files in parallel. Each
+//! file is scored like experiment 3 (or 2 with `--masks`) when it carries
+//! ground truth, and run again with the tracks stabilised for the
+//! Hyst+JPDAF block. A file that fails is reported and the others still
+//! run; the exit code is then 2.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use pedrisk_components::perception::Segmentation;
+use pedrisk_components::{Method, Variant};
+use rayon::prelude::*;
+
+use crate::config::Config;
+use crate::error::EngineError;
+use crate::experiment::{EpisodeSource, RunOptions, pool, pool_tracking, pool_tracking_stabilised, run_batch};
+use crate::report::{self, TableRow};
+
+#[derive(Args, Debug, Default)]
+pub struct ReplayArgs {
+    /// Bag folders (metadata.yaml + .mcap) or .mcap files.
+    #[arg(required = true)]
+    pub recordings: Vec<PathBuf>,
+    /// Group points by the recording's instance masks (`/camera/<name>/instances`) instead of clustering.
+    #[arg(long)]
+    pub masks: bool,
+    /// Write truth/states/warnings CSV and report.json per recording into DIR/<name>/.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Config file (pedrisk.toml): `[sim.rig]` names the cameras and their topics, `[perception]` the pipeline.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Recordings replayed at once (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
+    let config = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let segmentation = if args.masks { Segmentation::Masks } else { Segmentation::Clusters };
+    let opts = RunOptions { out: args.out.clone(), experiment: if args.masks { 2 } else { 3 }, ..Default::default() };
+    let threads = args.threads.unwrap_or(0);
+    if threads > 256 {
+        return Err(EngineError::Usage(format!("--threads must be at most 256, got {threads}")));
+    }
+    let workers = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| EngineError::Usage(format!("cannot start {threads} threads: {e}")))?;
+    let fps = config.sim.rig.fps as f64;
+    let results: Vec<_> = workers.install(|| {
+        args.recordings
+            .par_iter()
+            .map(|path| {
+                let make = |_| Ok(EpisodeSource::Recorded { path: path.clone(), segmentation });
+                run_batch(&config, 1, make, &opts).map(|mut r| r.remove(0))
+            })
+            .collect()
+    });
+    let mut text = format!(
+        "{:<28} {:>7} {:>8} {:>8} {:>9} | IoU % risk: {:>6} {:>6} {:>6}\n",
+        "recording", "frames", "data s", "wall s", "× real", "plain", "hyst", "jpdaf"
+    );
+    let mut ok = Vec::new();
+    let mut failed = 0;
+    for (path, r) in args.recordings.iter().zip(results) {
+        match r {
+            Ok(r) => {
+                let data_s = r.frames as f64 / fps;
+                let iou = |v| {
+                    let c = r.scores.get(Method::Risk, v);
+                    if c.tp + c.fp + c.fn_ == 0 { "-".to_string() } else { format!("{:.2}", c.iou() * 100.0) }
+                };
+                text.push_str(&format!(
+                    "{:<28} {:>7} {:>8.1} {:>8.2} {:>9.1} |              {:>6} {:>6} {:>6}\n",
+                    r.name,
+                    r.frames,
+                    data_s,
+                    r.wall_s,
+                    data_s / r.wall_s.max(1e-9),
+                    iou(Variant::Plain),
+                    iou(Variant::Hysteresis),
+                    iou(Variant::Jpdaf)
+                ));
+                ok.push(r);
+            }
+            Err(e) => {
+                failed += 1;
+                text.push_str(&format!("{:<28} FAILED: {e}\n", path.display()));
+            }
+        }
+    }
+    let scored: Vec<_> = ok.iter().filter(|r| r.tracking.truth_detections > 0).cloned().collect();
+    if !scored.is_empty() {
+        let rows = vec![TableRow {
+            label: format!("replay ({} recordings with ground truth)", scored.len()),
+            scores: pool(&scored),
+            tracking: pool_tracking(&scored),
+            tracking_stabilised: pool_tracking_stabilised(&scored),
+            paper: None,
+        }];
+        text.push('\n');
+        text.push_str(&report::format_table(&rows));
+        text.push_str(&report::format_tracking(&rows));
+        if let Some(out) = &args.out {
+            report::write_table_json(&out.join("table.json"), &rows, &ok, &config, &opts)?;
+        }
+    }
+    if failed > 0 {
+        text.push_str(&format!("\n{failed} of {} recordings failed\n", args.recordings.len()));
+    }
+    Ok((text, failed == 0))
+}
