@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use pedrisk_components::perception::Segmentation;
 use pedrisk_components::{FilteredVariant, Method, Variant, WarningScores};
-use pedrisk_plugins::replay_source::{ReplaySource, ReplaySourcePlugin, ReplayTopics};
+use pedrisk_plugins::replay_source::{ReplayIssues, ReplaySource, ReplaySourcePlugin, ReplayTopics};
 use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
 use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSourcePlugin};
 use pedrisk_scenes::sim::Simulator;
@@ -47,6 +47,8 @@ pub struct EpisodeResult {
     pub tracking: MotScores,
     /// The same with the particle filter + JPDA re-tracking (experiments 2–5).
     pub tracking_stabilised: Option<MotScores>,
+    /// What a replayed recording had wrong (messages dropped, cameras absent).
+    pub replay: Option<ReplayIssues>,
     /// Mean wall time per stage per frame, µs.
     pub stage_us: Vec<(&'static str, f64)>,
     pub wall_s: f64,
@@ -168,6 +170,7 @@ pub fn run_episode(
         scores,
         tracking,
         tracking_stabilised: None,
+        replay: world.get_resource::<ReplaySource>().map(|r| r.issues.clone()),
         stage_us,
         wall_s: started.elapsed().as_secs_f64(),
     };

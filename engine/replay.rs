@@ -63,7 +63,7 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
             .collect()
     });
     let mut text = format!(
-        "{:<28} {:>7} {:>8} {:>8} {:>9} | IoU % risk: {:>6} {:>6} {:>6}\n",
+        "{:<28} {:>7} {:>8} {:>8} {:>9} | IoU % risk: {:>6} {:>6} {:>6} | dropped msgs, frames missing a camera\n",
         "recording", "frames", "data s", "wall s", "× real", "plain", "hyst", "jpdaf"
     );
     let mut ok = Vec::new();
@@ -76,8 +76,9 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
                     let c = r.scores.get(Method::Risk, v);
                     if c.tp + c.fp + c.fn_ == 0 { "-".to_string() } else { format!("{:.2}", c.iou() * 100.0) }
                 };
+                let issues = r.replay.clone().unwrap_or_default();
                 text.push_str(&format!(
-                    "{:<28} {:>7} {:>8.1} {:>8.2} {:>9.1} |              {:>6} {:>6} {:>6}\n",
+                    "{:<28} {:>7} {:>8.1} {:>8.2} {:>9.1} |              {:>6} {:>6} {:>6} | {} {}\n",
                     r.name,
                     r.frames,
                     data_s,
@@ -85,7 +86,9 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
                     data_s / r.wall_s.max(1e-9),
                     iou(Variant::Plain),
                     iou(Variant::Hysteresis),
-                    iou(Variant::Jpdaf)
+                    iou(Variant::Jpdaf),
+                    issues.undecodable + issues.out_of_order,
+                    issues.frames_missing_a_camera
                 ));
                 ok.push(r);
             }

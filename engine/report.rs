@@ -60,6 +60,7 @@ pub fn write_episode_report(
         "scores": scores_json(&r.scores),
         "tracking": r.tracking,
         "tracking_stabilised": r.tracking_stabilised,
+        "replay": r.replay,
         "timing_us_per_frame": timing,
         "wall_s": r.wall_s,
         "config": config,

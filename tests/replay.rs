@@ -58,3 +58,40 @@ fn damaged_recordings_fail_alone_and_clearly() {
     }
     assert!(out.lines().any(|l| l.starts_with("bag ") || l.starts_with("pole_in_path")), "the good one ran: {out}");
 }
+
+/// A recording written by an independent writer (the Python `rosbags`
+/// package, rosbag2 version 9 MCAP): every message decodes and the box in
+/// it is tracked. Skips with a notice when `rosbags` is not installed,
+/// except under CI, where scripts/setup.sh installs it.
+#[test]
+fn a_recording_written_by_rosbags_replays() {
+    let has = std::process::Command::new("python3").args(["-c", "import rosbags"]).output();
+    if !has.is_ok_and(|o| o.status.success()) {
+        assert!(std::env::var("CI").is_err(), "CI must have the Python package rosbags (scripts/setup.sh)");
+        eprintln!("skipped: the Python package rosbags is not installed");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/make_rosbags_recording.py");
+    let o =
+        std::process::Command::new("python3").args([script, rec.to_str().unwrap(), "--frames", "45"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.path().join("out");
+    let o = pedrisk(&["replay", rec.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("rec/report.json")).unwrap()).unwrap();
+    assert_eq!(report["frames"], 45, "{report}");
+    assert_eq!(report["replay"]["undecodable"], 0, "every message decoded");
+    assert_eq!(report["replay"]["out_of_order"], 0);
+    assert_eq!(report["replay"]["frames_missing_a_camera"], 0);
+    // The box ahead (its front face 2 m → 0.5 m away, 0.6 m wide) is a track.
+    let (_, states) = common::read_csv(&out.join("rec/states.csv"));
+    let near_box = states.iter().filter(|r| {
+        let (x, y): (f64, f64) = (r[2].parse().unwrap(), r[3].parse().unwrap());
+        (0.4..2.3).contains(&x) && y.abs() < 0.4
+    });
+    assert!(near_box.count() >= 20, "the box was tracked: {} state rows", states.len());
+}
