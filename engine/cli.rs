@@ -462,6 +462,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         },
         out: args.out.clone(),
         experiment: args.experiment,
+        single_pass: false,
     };
 
     let use_builtin = args.trajectories.is_empty() || args.builtin;

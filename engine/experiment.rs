@@ -32,6 +32,9 @@ pub struct RunOptions {
     pub out: Option<PathBuf>,
     /// The experiment (1–5) these episodes belong to.
     pub experiment: u32,
+    /// Skip the second, stabilised run of experiments 2–5 and replays (no
+    /// Hyst+JPDAF block).
+    pub single_pass: bool,
 }
 
 /// What one episode produced.
@@ -212,7 +215,7 @@ where
             // Experiments 2–5 run again with the tracks stabilised, for the
             // Hyst+JPDAF block (files in <episode>/jpdaf/).
             let again = match &source {
-                _ if config.perception.stabilise => None,
+                _ if config.perception.stabilise || opts.single_pass => None,
                 EpisodeSource::Simulated { scene, experiment } => {
                     Some(EpisodeSource::Simulated { scene: scene.clone(), experiment: *experiment })
                 }

@@ -35,6 +35,9 @@ pub struct ReplayArgs {
     /// Recordings replayed at once (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// One pass per file: skip the stabilised second run (no Hyst+JPDAF block), for speed.
+    #[arg(long)]
+    pub single_pass: bool,
 }
 
 pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
@@ -43,7 +46,12 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
         None => Config::default(),
     };
     let segmentation = if args.masks { Segmentation::Masks } else { Segmentation::Clusters };
-    let opts = RunOptions { out: args.out.clone(), experiment: if args.masks { 2 } else { 3 }, ..Default::default() };
+    let opts = RunOptions {
+        out: args.out.clone(),
+        experiment: if args.masks { 2 } else { 3 },
+        single_pass: args.single_pass,
+        ..Default::default()
+    };
     let threads = args.threads.unwrap_or(0);
     if threads > 256 {
         return Err(EngineError::Usage(format!("--threads must be at most 256, got {threads}")));

@@ -57,6 +57,11 @@ fn damaged_recordings_fail_alone_and_clearly() {
         assert!(out.lines().any(|l| l.contains(name) && l.contains("FAILED")), "{name}: {out}");
     }
     assert!(out.lines().any(|l| l.starts_with("bag ") || l.starts_with("pole_in_path")), "the good one ran: {out}");
+    // One pass: no stabilised run, no jpdaf files.
+    let runs = dir.path().join("runs");
+    let o = pedrisk(&["replay", bag.to_str().unwrap(), "--single-pass", "--out", runs.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(runs.join("bag/warnings.csv").is_file() && !runs.join("bag/jpdaf").exists());
 }
 
 /// A recording written by an independent writer (the Python `rosbags`
