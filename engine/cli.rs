@@ -490,14 +490,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     let sets: Vec<TrajectorySet> =
         trajectory_files(&args.trajectories)?.iter().map(|f| TrajectorySet::load(f)).collect::<Result<_, _>>()?;
 
-    let threads = args.threads.unwrap_or(0);
-    if threads > 256 {
-        return Err(EngineError::Usage(format!("--threads must be at most 256, got {threads}")));
-    }
-    let workers = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| EngineError::Usage(format!("cannot start {threads} threads: {e}")))?;
+    let workers = worker_pool(args.threads)?;
 
     let mut rows = Vec::new();
     let mut all = Vec::new();
@@ -567,6 +560,19 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         report::write_table_json(&out.join("table.json"), &rows, &all, &config, &opts)?;
     }
     Ok(text)
+}
+
+/// The pool that runs episodes or recordings in parallel: `--threads N`,
+/// or one worker per core.
+pub fn worker_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, EngineError> {
+    let threads = threads.unwrap_or(0);
+    if threads > 256 {
+        return Err(EngineError::Usage(format!("--threads must be at most 256, got {threads}")));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| EngineError::Usage(format!("cannot start {threads} threads: {e}")))
 }
 
 /// Where the shared real data lives: `PEDRISK_DATA`, else `../shared/data`

@@ -52,14 +52,7 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
         single_pass: args.single_pass,
         ..Default::default()
     };
-    let threads = args.threads.unwrap_or(0);
-    if threads > 256 {
-        return Err(EngineError::Usage(format!("--threads must be at most 256, got {threads}")));
-    }
-    let workers = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| EngineError::Usage(format!("cannot start {threads} threads: {e}")))?;
+    let workers = crate::cli::worker_pool(args.threads)?;
     let fps = config.sim.rig.fps as f64;
     let results: Vec<_> = workers.install(|| {
         args.recordings
