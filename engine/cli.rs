@@ -171,6 +171,9 @@ pub struct EvaluateArgs {
     /// Also print IoU per episode.
     #[arg(long)]
     pub per_scene: bool,
+    /// Also write <out>/<episode>/foxglove.mcap (needs --out): cloud, ground, clusters, tracks, warnings in Foxglove schemas.
+    #[arg(long, requires = "out")]
+    pub foxglove: bool,
 }
 
 impl Default for EvaluateArgs {
@@ -190,6 +193,7 @@ impl Default for EvaluateArgs {
             out: None,
             threads: None,
             per_scene: false,
+            foxglove: false,
         }
     }
 }
@@ -462,7 +466,8 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         },
         out: args.out.clone(),
         experiment: args.experiment,
-        single_pass: false,
+        foxglove: args.foxglove,
+        ..Default::default()
     };
 
     let use_builtin = args.trajectories.is_empty() || args.builtin;

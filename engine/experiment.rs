@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use pedrisk_components::perception::Segmentation;
 use pedrisk_components::{FilteredVariant, Method, Variant, WarningScores};
+use pedrisk_plugins::foxglove_sink::{FoxglovePlugin, FoxgloveRecorder, RecorderOptions};
 use pedrisk_plugins::replay_source::{ReplayIssues, ReplaySource, ReplaySourcePlugin, ReplayTopics};
 use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
 use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSourcePlugin};
@@ -35,6 +36,12 @@ pub struct RunOptions {
     /// Skip the second, stabilised run of experiments 2–5 and replays (no
     /// Hyst+JPDAF block).
     pub single_pass: bool,
+    /// Also write `foxglove.mcap` (Foxglove schemas) beside each episode's files.
+    pub foxglove: bool,
+    /// Serve the first pass live on ws://127.0.0.1:PORT (Foxglove app).
+    pub live_port: Option<u16>,
+    /// Pace frames at the recording's own rate instead of as fast as possible.
+    pub realtime: bool,
 }
 
 /// What one episode produced.
@@ -152,8 +159,30 @@ pub fn run_episode(
         app.insert_resource(RunFiles::create(dir).map_err(EngineError::Output)?);
         app.add_plugins(RunFilesPlugin);
     }
-    let frames = run_headless(&mut app, n_frames + 1);
+    // The stabilised second pass (perception.stabilise) is not served live.
+    let live = opts.live_port.filter(|_| !config.perception.stabilise);
+    if opts.foxglove || live.is_some() {
+        let path = match out_dir {
+            Some(dir) => dir.join("foxglove.mcap"),
+            None => return Err(EngineError::Usage("--foxglove needs --out DIR".into())),
+        };
+        let options = RecorderOptions {
+            camera_frames: config.sim.rig.cameras.iter().map(|c| format!("{}_depth_optical_frame", c.name)).collect(),
+            live_port: live,
+            ..Default::default()
+        };
+        let rec = FoxgloveRecorder::create(&path, options).map_err(EngineError::Output)?;
+        if let Some(port) = rec.live_port() {
+            eprintln!("{name}: Foxglove live on ws://127.0.0.1:{port}");
+        }
+        app.insert_resource(rec);
+        app.add_plugins(FoxglovePlugin);
+    }
+    let frames = run_headless(&mut app, n_frames + 1, opts.realtime);
     let world = app.world_mut();
+    if let Some(mut rec) = world.get_resource_mut::<FoxgloveRecorder>() {
+        rec.finish().map_err(EngineError::Output)?;
+    }
     if let Some(replay) = world.get_resource::<ReplaySource>()
         && let Some(e) = &replay.error
     {

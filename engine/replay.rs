@@ -38,6 +38,15 @@ pub struct ReplayArgs {
     /// One pass per file: skip the stabilised second run (no Hyst+JPDAF block), for speed.
     #[arg(long)]
     pub single_pass: bool,
+    /// Also write DIR/<name>/foxglove.mcap (needs --out): cloud, ground, clusters, tracks, warnings, /tf in Foxglove schemas.
+    #[arg(long, requires = "out")]
+    pub foxglove: bool,
+    /// Serve the outputs live to the Foxglove app on ws://127.0.0.1:PORT (one recording; needs --out; implies --foxglove).
+    #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765", requires = "out")]
+    pub live: Option<u16>,
+    /// Replay at the recording's own rate (default: as fast as the machine allows).
+    #[arg(long)]
+    pub realtime: bool,
 }
 
 pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
@@ -45,11 +54,17 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
+    if args.live.is_some() && args.recordings.len() != 1 {
+        return Err(EngineError::Usage("--live serves one recording at a time".into()));
+    }
     let segmentation = if args.masks { Segmentation::Masks } else { Segmentation::Clusters };
     let opts = RunOptions {
         out: args.out.clone(),
         experiment: if args.masks { 2 } else { 3 },
         single_pass: args.single_pass,
+        foxglove: args.foxglove || args.live.is_some(),
+        live_port: args.live,
+        realtime: args.realtime,
         ..Default::default()
     };
     let workers = crate::cli::worker_pool(args.threads)?;

@@ -35,25 +35,84 @@ pub struct BagMessage<'a> {
     pub data: &'a [u8],
 }
 
+/// Records longer than this are refused as corrupt rather than allocated
+/// (a depth chunk of three 848×480 images is about 2.5 MB).
+pub const RECORD_LIMIT: usize = 256 << 20;
+
 /// Calls `visit` for every message of the recording at `path`; returns how
 /// many there were. A truncated or corrupt file is an error naming it, after
 /// the messages before the damage were visited.
+///
+/// The file is streamed: memory holds one chunk (decompressed) and a read
+/// buffer, whatever the file's size. Chunk CRCs are checked where the writer
+/// set them (rosbags leaves them 0).
 pub fn read_messages(path: &Path, mut visit: impl FnMut(&BagMessage<'_>)) -> Result<u64, String> {
+    use std::collections::HashMap;
+    use std::io::Read;
+
+    use mcap::records::Record;
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+
     let file = mcap_file(path)?;
-    let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| format!("{}: not an MCAP file: {e}", file.display()))?;
-    let mut n = 0;
-    for m in stream {
-        let m = m.map_err(|e| format!("{}: after {n} messages: {e}", file.display()))?;
-        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-        visit(&BagMessage {
-            topic: &m.channel.topic,
-            schema,
-            encoding: &m.channel.message_encoding,
-            log_time_ns: m.log_time,
-            data: &m.data,
-        });
-        n += 1;
+    let name = file.display();
+    let mut f = std::fs::File::open(&file).map_err(|e| format!("{name}: {e}"))?;
+    let options = LinearReaderOptions::default().with_validate_chunk_crcs(true).with_record_length_limit(RECORD_LIMIT);
+    let mut reader = LinearReader::new_with_options(options);
+    let mut schemas: HashMap<u16, String> = HashMap::new();
+    // Channel id → topic, message encoding, schema id.
+    let mut channels: HashMap<u16, (String, String, u16)> = HashMap::new();
+    let mut n = 0u64;
+    let mut bytes_read = 0u64;
+    while let Some(event) = reader.next_event() {
+        let event = event.map_err(|e| {
+            if bytes_read == 0 || (n == 0 && channels.is_empty()) {
+                format!("{name}: not an MCAP file: {e}")
+            } else {
+                format!("{name}: after {n} messages: {e}")
+            }
+        })?;
+        match event {
+            LinearReadEvent::ReadRequest(want) => {
+                let buf = reader.insert(want);
+                let got = loop {
+                    match f.read(buf) {
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                        r => break r.map_err(|e| format!("{name}: {e}"))?,
+                    }
+                };
+                bytes_read += got as u64;
+                reader.notify_read(got);
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                let record =
+                    mcap::parse_record(opcode, data).map_err(|e| format!("{name}: after {n} messages: {e}"))?;
+                match record {
+                    Record::Schema { header, .. } => {
+                        schemas.insert(header.id, header.name);
+                    }
+                    Record::Channel(c) => {
+                        channels.insert(c.id, (c.topic, c.message_encoding, c.schema_id));
+                    }
+                    Record::Message { header, data } => {
+                        let Some((topic, encoding, schema_id)) = channels.get(&header.channel_id) else {
+                            return Err(format!(
+                                "{name}: message {n} is on channel {} that was never announced",
+                                header.channel_id
+                            ));
+                        };
+                        visit(&BagMessage {
+                            topic,
+                            schema: schemas.get(schema_id).map_or("", |s| s.as_str()),
+                            encoding,
+                            log_time_ns: header.log_time,
+                            data: &data,
+                        });
+                        n += 1;
+                    }
+                    _ => {}
+                }
+            }
+        }
     }
     Ok(n)
 }

@@ -6,6 +6,8 @@
 //! * [`run_files`]: the CSV files every run writes with `--out`.
 //! * [`ros2`]: CDR and the ROS 2 messages of rosbag2 recordings.
 //! * `sim_record` (feature `mcap`): a simulated run as a rosbag2 MCAP bag.
+//! * `foxglove_sink` (feature `foxglove`, live server with `live`): the
+//!   engine's outputs as a Foxglove-viewable MCAP.
 //! * [`preview`]: a PNG of a simulated frame and the scene from above.
 //! * [`depth_stats`]: valid-pixel ratio and plane residuals of depth images,
 //!   real and simulated, to ground the noise profile.
@@ -16,6 +18,8 @@
 #[cfg(feature = "mcap")]
 pub mod bag_reader;
 pub mod depth_stats;
+#[cfg(feature = "foxglove")]
+pub mod foxglove_sink;
 pub mod preview;
 #[cfg(feature = "mcap")]
 pub mod replay_source;
