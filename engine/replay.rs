@@ -106,6 +106,19 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
                     issues.undecodable + issues.out_of_order,
                     issues.frames_missing_a_camera
                 ));
+                if !issues.missing_cameras.is_empty() {
+                    text.push_str(&format!(
+                        "{:<28} degraded: no depth topic for camera(s) {}; ran on the others\n",
+                        "",
+                        issues.missing_cameras.join(", ")
+                    ));
+                }
+                if issues.out_of_order > 0 {
+                    text.push_str(&format!(
+                        "{:<28} {} depth image(s) older than the frame being read were dropped (out of order)\n",
+                        "", issues.out_of_order
+                    ));
+                }
                 ok.push(r);
             }
             Err(e) => {

@@ -7,6 +7,12 @@ center camera, and tf_static. The depth shows a flat floor 1.3 m below the
 cameras (each camera pitched 15° down) and a box 2 m ahead.
 
     python3 scripts/make_rosbags_recording.py OUT_DIR [--frames 30]
+        [--drop-camera NAME] [--wrong-schema NAME] [--swap-frames]
+
+For the bad-input tests: --drop-camera leaves that camera's topics out,
+--wrong-schema writes that camera's depth topic as
+sensor_msgs/msg/CompressedImage, --swap-frames writes every 10th frame's
+images after the next frame's (out-of-order stamps).
 
 Prints the numbers of messages written per topic.
 """
@@ -67,6 +73,9 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("out")
     ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--drop-camera")
+    ap.add_argument("--wrong-schema")
+    ap.add_argument("--swap-frames", action="store_true")
     args = ap.parse_args()
     ts = get_typestore(Stores.ROS2_HUMBLE)
     T = ts.types
@@ -75,6 +84,7 @@ def main():
     TFMessage, TransformStamped = T["tf2_msgs/msg/TFMessage"], T["geometry_msgs/msg/TransformStamped"]
     Transform, Vector3, Quaternion = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
     ROI = T["sensor_msgs/msg/RegionOfInterest"]
+    Compressed = T["sensor_msgs/msg/CompressedImage"]
 
     def header(t_ns, frame):
         return Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=frame)
@@ -101,14 +111,25 @@ def main():
         put("/tf_static", TFMessage(transforms=tfs), 0)
         r_imu = poses["center"]
         g_opt = r_imu.T @ np.array([0.0, 0.0, 9.80665])  # specific force at rest, in the IMU (optical) frame
+        held = []
         for f in range(args.frames):
             t = f / 15.0
             t_ns = int(round(t * 1e9))
             for name, _ in CAMERAS:
+                if name == args.drop_camera:
+                    continue
                 frame = f"{name}_depth_optical_frame"
                 d = depth_image(poses[name], t)
-                put(f"/camera/{name}/depth/image_rect_raw", Image(header=header(t_ns, frame), height=H, width=W,
-                    encoding="16UC1", is_bigendian=0, step=W * 2, data=d.view(np.uint8).reshape(-1)), t_ns)
+                topic = f"/camera/{name}/depth/image_rect_raw"
+                if name == args.wrong_schema:
+                    put(topic, Compressed(header=header(t_ns, frame), format="png", data=d.view(np.uint8).reshape(-1)), t_ns)
+                else:
+                    img = Image(header=header(t_ns, frame), height=H, width=W,
+                        encoding="16UC1", is_bigendian=0, step=W * 2, data=d.view(np.uint8).reshape(-1))
+                    if args.swap_frames and f % 10 == 5:
+                        held.append((topic, img, t_ns))
+                    else:
+                        put(topic, img, t_ns)
                 put(f"/camera/{name}/depth/camera_info", Info(header=header(t_ns, frame), height=H, width=W,
                     distortion_model="plumb_bob", d=np.zeros(5), k=np.array([FX, 0, CX, 0, FY, CY, 0, 0, 1.0]),
                     r=np.eye(3).reshape(-1), p=np.array([FX, 0, CX, 0, 0, FY, CY, 0, 0, 0, 1.0, 0]), binning_x=0,
@@ -120,6 +141,10 @@ def main():
                     angular_velocity=Vector3(x=0.0, y=0.0, z=0.0), angular_velocity_covariance=np.zeros(9),
                     linear_acceleration=Vector3(x=g_opt[0], y=g_opt[1], z=g_opt[2]),
                     linear_acceleration_covariance=np.zeros(9)), ti)
+            if f % 10 == 6:
+                for topic, img, stamp in held:
+                    put(topic, img, stamp)
+                held.clear()
     for topic, n in sorted(counts.items()):
         print(f"{topic} {n}")
 

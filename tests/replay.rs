@@ -68,20 +68,36 @@ fn damaged_recordings_fail_alone_and_clearly() {
 /// package, rosbag2 version 9 MCAP): every message decodes and the box in
 /// it is tracked. Skips with a notice when `rosbags` is not installed,
 /// except under CI, where scripts/setup.sh installs it.
-#[test]
-fn a_recording_written_by_rosbags_replays() {
+/// Whether the Python package rosbags is there (always under CI).
+fn have_rosbags() -> bool {
     let has = std::process::Command::new("python3").args(["-c", "import rosbags"]).output();
     if !has.is_ok_and(|o| o.status.success()) {
         assert!(std::env::var("CI").is_err(), "CI must have the Python package rosbags (scripts/setup.sh)");
         eprintln!("skipped: the Python package rosbags is not installed");
+        return false;
+    }
+    true
+}
+
+/// Writes a rosbags recording of `frames` frames into `out` with the script's `extra` options.
+fn rosbags_recording(out: &std::path::Path, frames: u32, extra: &[&str]) {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/make_rosbags_recording.py");
+    let o = std::process::Command::new("python3")
+        .args([script, out.to_str().unwrap(), "--frames", &frames.to_string()])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn a_recording_written_by_rosbags_replays() {
+    if !have_rosbags() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("rec");
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/make_rosbags_recording.py");
-    let o =
-        std::process::Command::new("python3").args([script, rec.to_str().unwrap(), "--frames", "45"]).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    rosbags_recording(&rec, 45, &[]);
     let out = dir.path().join("out");
     let o = pedrisk(&["replay", rec.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&o.stdout);
@@ -99,4 +115,52 @@ fn a_recording_written_by_rosbags_replays() {
         (0.4..2.3).contains(&x) && y.abs() < 0.4
     });
     assert!(near_box.count() >= 20, "the box was tracked: {} state rows", states.len());
+}
+
+/// A camera's topic missing runs degraded on the others and says so; a
+/// depth topic with the wrong schema fails that file alone, naming the
+/// topic and both schemas; out-of-order images are dropped and counted.
+#[test]
+fn missing_camera_wrong_schema_and_out_of_order_stamps() {
+    if !have_rosbags() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n);
+    rosbags_recording(&p("no_right"), 30, &["--drop-camera", "right"]);
+    rosbags_recording(&p("compressed"), 30, &["--wrong-schema", "center"]);
+    rosbags_recording(&p("swapped"), 30, &["--swap-frames"]);
+    let out = p("out");
+    let args = ["replay", "--single-pass", "--out", out.to_str().unwrap()];
+    let bags = [p("no_right"), p("compressed"), p("swapped")];
+    let bags: Vec<&str> = bags.iter().map(|b| b.to_str().unwrap()).collect();
+    let o = pedrisk(&[&args[..], &bags[..]].concat());
+    let (text, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(2), "{text}\n{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(text.contains("1 of 3 recordings failed"), "{text}");
+    assert!(
+        text.lines().any(|l| l.contains("compressed")
+            && l.contains("FAILED")
+            && l.contains("/camera/center/depth/image_rect_raw")
+            && l.contains("sensor_msgs/msg/CompressedImage")
+            && l.contains("expected sensor_msgs/msg/Image")),
+        "{text}"
+    );
+    assert!(text.contains("no depth topic for camera(s) right"), "{text}");
+    let report = |n: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(n).join("report.json")).unwrap()).unwrap()
+    };
+    let r = report("no_right");
+    assert_eq!(r["frames"], 30);
+    assert_eq!(r["replay"]["missing_cameras"], serde_json::json!(["right"]));
+    assert_eq!(r["replay"]["frames_missing_a_camera"], 30);
+    // The box ahead is in the centre camera's view: still tracked.
+    let (_, states) = common::read_csv(&out.join("no_right/states.csv"));
+    assert!(states.len() >= 10, "{} state rows", states.len());
+    let r = report("swapped");
+    // Frames 5, 15 and 25 came after their successors: their 3 images each are dropped.
+    assert_eq!(r["replay"]["out_of_order"], 9, "{r}");
+    assert_eq!(r["frames"], 27);
+    assert!(text.contains("9 depth image(s) older than the frame being read were dropped"), "{text}");
 }

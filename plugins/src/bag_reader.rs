@@ -116,3 +116,109 @@ pub fn read_messages(path: &Path, mut visit: impl FnMut(&BagMessage<'_>)) -> Res
     }
     Ok(n)
 }
+
+/// What the summary section says about a recording's topics.
+#[derive(Clone, Debug, Default)]
+pub struct TopicSummary {
+    pub schema: String,
+    pub encoding: String,
+    /// Messages on the topic, when the file has statistics.
+    pub messages: Option<u64>,
+}
+
+/// The summary section of an MCAP file (read from its end: footer, then
+/// summary), or `None` when the file has none (a truncated recording, or a
+/// writer that wrote no summary).
+pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, String> {
+    use std::io::{Read, Seek};
+
+    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+
+    let file = mcap_file(path)?;
+    let name = file.display();
+    let mut f = std::fs::File::open(&file).map_err(|e| format!("{name}: {e}"))?;
+    let size = f.metadata().map_err(|e| format!("{name}: {e}"))?.len();
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default().with_file_size(size).with_record_length_limit(RECORD_LIMIT),
+    );
+    while let Some(event) = reader.next_event() {
+        // A file too damaged for its summary to be found is read linearly instead.
+        let Ok(event) = event else { return Ok(None) };
+        match event {
+            SummaryReadEvent::ReadRequest(n) => {
+                let got = f.read(reader.insert(n)).map_err(|e| format!("{name}: {e}"))?;
+                reader.notify_read(got);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = f.seek(to).map_err(|e| format!("{name}: {e}"))?;
+                reader.notify_seeked(pos);
+            }
+        }
+    }
+    Ok(reader.finish())
+}
+
+/// Topics of a summary with their schema names and message counts.
+pub fn topics(summary: &mcap::Summary) -> std::collections::BTreeMap<String, TopicSummary> {
+    summary
+        .channels
+        .values()
+        .map(|c| {
+            let messages = summary.stats.as_ref().map(|s| s.channel_message_counts.get(&c.id).copied().unwrap_or(0));
+            let schema = c.schema.as_ref().map_or_else(String::new, |s| s.name.clone());
+            (c.topic.clone(), TopicSummary { schema, encoding: c.message_encoding.clone(), messages })
+        })
+        .collect()
+}
+
+/// Calls `visit` with every message on `topic`, in file order, reading
+/// only the chunks that the summary's chunk index lists for that topic.
+/// `None` when the file has no usable index (read it linearly instead).
+pub fn read_topic_indexed(
+    path: &Path,
+    summary: &mcap::Summary,
+    topic: &str,
+    mut visit: impl FnMut(&BagMessage<'_>),
+) -> Result<Option<u64>, String> {
+    use std::io::{Read, Seek, SeekFrom};
+
+    use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions, ReadOrder};
+
+    if summary.chunk_indexes.is_empty() {
+        return Ok(None);
+    }
+    let file = mcap_file(path)?;
+    let name = file.display();
+    let mut f = std::fs::File::open(&file).map_err(|e| format!("{name}: {e}"))?;
+    let options = IndexedReaderOptions::new()
+        .include_topics([topic])
+        .with_order(ReadOrder::File)
+        .with_record_length_limit(RECORD_LIMIT);
+    let Ok(mut reader) = IndexedReader::new_with_options(summary, options) else { return Ok(None) };
+    let mut buf = Vec::new();
+    let mut n = 0;
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| format!("{name}: {topic}: {e}"))? {
+            IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                buf.resize(length, 0);
+                f.seek(SeekFrom::Start(offset))
+                    .and_then(|_| f.read_exact(&mut buf))
+                    .map_err(|e| format!("{name}: {e}"))?;
+                reader.insert_chunk_record_data(offset, &buf).map_err(|e| format!("{name}: {topic}: {e}"))?;
+            }
+            IndexedReadEvent::Message { header, data } => {
+                let Some(channel) = summary.channels.get(&header.channel_id) else { continue };
+                let schema = channel.schema.as_ref().map_or("", |s| s.name.as_str());
+                visit(&BagMessage {
+                    topic: &channel.topic,
+                    schema,
+                    encoding: &channel.message_encoding,
+                    log_time_ns: header.log_time,
+                    data,
+                });
+                n += 1;
+            }
+        }
+    }
+    Ok(Some(n))
+}

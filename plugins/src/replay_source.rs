@@ -26,7 +26,7 @@ use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, StreamEnd, 
 use pedrisk_systems::PedriskSet;
 use pedrisk_systems::metrics::ideal_warning;
 
-use crate::bag_reader::{mcap_file, read_messages};
+use crate::bag_reader::{BagMessage, mcap_file, read_messages, read_summary, read_topic_indexed, topics as bag_topics};
 use crate::ros2::decode::{self, CameraInfo, ImageU16, camera_model, stamp_s};
 use crate::ros2::msgs::Transform;
 use crate::sim_record::{GROUND_TRUTH_TOPIC, TF_STATIC_TOPIC, camera_info_topic, depth_topic, imu_topic, mask_topic};
@@ -39,6 +39,17 @@ pub struct ReplayTopics {
 }
 
 impl ReplayTopics {
+    /// The schema a topic of the rig must have, or `None` for topics the replay ignores.
+    pub fn expected_schema(&self, topic: &str) -> Option<&'static str> {
+        if topic == imu_topic(&self.imu_camera) {
+            return Some("sensor_msgs/msg/Imu");
+        }
+        match self.camera_of(topic)? {
+            (_, 1) => Some("sensor_msgs/msg/CameraInfo"),
+            _ => Some("sensor_msgs/msg/Image"),
+        }
+    }
+
     fn camera_of(&self, topic: &str) -> Option<(usize, u8)> {
         self.cameras.iter().enumerate().find_map(|(i, c)| {
             if topic == depth_topic(c) {
@@ -69,6 +80,8 @@ pub struct ReplayIssues {
     pub undecodable: u64,
     pub out_of_order: u64,
     pub frames_missing_a_camera: u64,
+    /// Cameras of the rig with no depth topic in the file: the run is degraded to the others.
+    pub missing_cameras: Vec<String>,
 }
 
 struct Reader {
@@ -103,18 +116,17 @@ impl Reader {
 
 /// Reads `file` on a thread; frames arrive on the returned channel, then an
 /// `Err` if the file was damaged, then the channel closes.
-fn spawn_reader(file: PathBuf, topics: ReplayTopics) -> Receiver<Result<(ReplayFrame, ReplayIssues), String>> {
+fn spawn_reader(
+    file: PathBuf,
+    topics: ReplayTopics,
+    issues: ReplayIssues,
+) -> Receiver<Result<(ReplayFrame, ReplayIssues), String>> {
     let (tx, rx): (SyncSender<Result<(ReplayFrame, ReplayIssues), String>>, _) = sync_channel(2);
     std::thread::spawn(move || {
         let n = topics.cameras.len();
-        let mut r = Reader {
-            topics,
-            infos: vec![None; n],
-            tf: BTreeMap::new(),
-            cur: None,
-            img: ImageU16::default(),
-            issues: ReplayIssues::default(),
-        };
+        let mut r =
+            Reader { topics, infos: vec![None; n], tf: BTreeMap::new(), cur: None, img: ImageU16::default(), issues };
+        let mut wrong_schema: Option<String> = None;
         let mut frame_ids: Vec<Option<String>> = vec![None; n];
         let imu_topic = imu_topic(&r.topics.imu_camera);
         let mut closed = false;
@@ -129,6 +141,22 @@ fn spawn_reader(file: PathBuf, topics: ReplayTopics) -> Receiver<Result<(ReplayF
             }
         };
         let result = read_messages(&file, |m| {
+            if wrong_schema.is_some() {
+                return;
+            }
+            // Files without a summary were not checked when opened.
+            if let Some(want) = r.topics.expected_schema(m.topic)
+                && (m.schema != want || m.encoding != "cdr")
+            {
+                wrong_schema = Some(format!(
+                    "{}: topic {} has schema {:?} ({}), expected {want} (cdr)",
+                    file.display(),
+                    m.topic,
+                    m.schema,
+                    m.encoding
+                ));
+                return;
+            }
             if m.topic == TF_STATIC_TOPIC {
                 match decode::tf_message(m.data) {
                     Ok(ts) => r.tf.extend(ts.into_iter().map(|(_, child, t)| (child, t))),
@@ -185,9 +213,13 @@ fn spawn_reader(file: PathBuf, topics: ReplayTopics) -> Receiver<Result<(ReplayF
                 }
             }
         });
-        if let Some(done) = r.cur.take() {
+        if let Some(done) = r.cur.take().filter(|_| wrong_schema.is_none()) {
             emit(&mut r, done, &frame_ids);
         }
+        let result = match wrong_schema {
+            Some(e) => Err(e),
+            None => result,
+        };
         if let Err(e) = result
             && !closed
         {
@@ -219,20 +251,61 @@ impl ReplaySource {
     /// first (one pass over the file), then starts the frame reader.
     pub fn open(path: &Path, topics: ReplayTopics, fps: f64, metric: &MetricParams) -> Result<Self, String> {
         let file = mcap_file(path)?;
+        let name = file.display();
         let mut gt: Vec<decode::GroundTruth> = Vec::new();
-        let mut depth_frames = 0u64;
-        let first_depth = depth_topic(topics.cameras.first().map_or("", |s| s.as_str()));
-        read_messages(&file, |m| {
-            if m.topic == GROUND_TRUTH_TOPIC
-                && let Ok(g) = decode::ground_truth(m.data)
-            {
+        let mut depth_frames = vec![0u64; topics.cameras.len()];
+        let mut issues = ReplayIssues::default();
+        let mut keep_gt = |m: &BagMessage<'_>| {
+            if let Ok(g) = decode::ground_truth(m.data) {
                 gt.push(g);
-            } else if m.topic == first_depth {
-                depth_frames += 1;
             }
-        })?;
-        if depth_frames == 0 {
-            return Err(format!("{}: no depth images on {first_depth}", file.display()));
+        };
+        match read_summary(&file)? {
+            // The index: schemas and counts without reading the data, and
+            // the ground truth from its own chunks.
+            Some(summary) => {
+                let listed = bag_topics(&summary);
+                for (topic, t) in &listed {
+                    if let Some(want) = topics.expected_schema(topic)
+                        && (t.schema != want || t.encoding != "cdr")
+                    {
+                        return Err(format!(
+                            "{name}: topic {topic} has schema {:?} ({}), expected {want} (cdr)",
+                            t.schema, t.encoding
+                        ));
+                    }
+                }
+                for (c, cam) in topics.cameras.iter().enumerate() {
+                    depth_frames[c] = match listed.get(&depth_topic(cam)) {
+                        Some(t) => t.messages.unwrap_or(1),
+                        None => 0,
+                    };
+                }
+                let has_gt = listed.get(GROUND_TRUTH_TOPIC).is_some_and(|t| t.messages != Some(0));
+                if has_gt && read_topic_indexed(&file, &summary, GROUND_TRUTH_TOPIC, &mut keep_gt)?.is_none() {
+                    read_messages(&file, |m| {
+                        if m.topic == GROUND_TRUTH_TOPIC {
+                            keep_gt(m)
+                        }
+                    })?;
+                }
+            }
+            // No summary (a truncated file): one linear pass.
+            None => {
+                read_messages(&file, |m| {
+                    if m.topic == GROUND_TRUTH_TOPIC {
+                        keep_gt(m);
+                    } else if let Some((c, 0)) = topics.camera_of(m.topic) {
+                        depth_frames[c] += 1;
+                    }
+                })?;
+            }
+        }
+        issues.missing_cameras =
+            topics.cameras.iter().zip(&depth_frames).filter(|(_, n)| **n == 0).map(|(c, _)| c.clone()).collect();
+        if issues.missing_cameras.len() == topics.cameras.len() {
+            let wanted: Vec<String> = topics.cameras.iter().map(|c| depth_topic(c)).collect();
+            return Err(format!("{name}: no depth images on any of {}", wanted.join(", ")));
         }
         gt.sort_by_key(|g| g.t_ns);
         // Ideal warnings from the distance series of every object.
@@ -258,11 +331,11 @@ impl ReplaySource {
             .collect();
         Ok(Self {
             path: file.clone(),
-            rx: std::sync::Mutex::new(spawn_reader(file, topics)),
+            rx: std::sync::Mutex::new(spawn_reader(file, topics, issues.clone())),
             truth,
             fps,
             frames: 0,
-            issues: ReplayIssues::default(),
+            issues,
             error: None,
             pending: None,
             started: false,

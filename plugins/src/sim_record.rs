@@ -12,7 +12,11 @@
 //! | `/pedrisk/<name>/instance_mask` | sensor_msgs/msg/Image, mono16 instance labels |
 //!
 //! `base_link` is the ego frame. The IMU frame is taken to coincide with
-//! its camera's depth optical frame. Times start at 0 s.
+//! its camera's depth optical frame. Times start at 0 s. The ground truth
+//! is written after the sensor data, in chunks of its own (log times are
+//! still the frames' stamps): a replay, which needs the whole series before
+//! the first frame to know the ideal warnings, reads it through the chunk
+//! index without decompressing every image twice.
 //!
 //! Beside the bag, the same ground truth as CSV: `truth.csv`
 //! (`t_s,id,px_m,py_m`, the columns every run writes) and `poses.csv`, the
@@ -195,6 +199,7 @@ pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Re
     let mut frame = SimFrame::default();
     let mut imu_samples = 0;
     let mut objects = Vec::new();
+    let mut ground_truth: Vec<(u64, Vec<u8>)> = Vec::new();
     let n = sim.frames();
     for f in 0..n {
         sim.render_frame(f, &mut frame);
@@ -238,7 +243,7 @@ pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Re
             frame.t_s, user.p.x, user.p.y, user.heading, et.x, et.y, et.z, er.x, er.y, er.z, er.w
         )
         .map_err(csv_err)?;
-        write(&mut out, ch.gt, t, &w.buf)?;
+        ground_truth.push((t, w.buf.clone()));
         let imu_frame = format!("{imu_cam}_imu_optical_frame");
         for s in &frame.imu {
             let ts = t_ns(s.t_s);
@@ -246,6 +251,12 @@ pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Re
             write(&mut out, ch.imu, ts, &w.buf)?;
         }
         imu_samples += frame.imu.len();
+    }
+    // The ground truth goes last, in chunks of its own, so that a replay
+    // reads it through the chunk index without decompressing the images.
+    out.flush().map_err(m)?;
+    for (t, data) in &ground_truth {
+        write(&mut out, ch.gt, *t, data)?;
     }
     out.finish().map_err(m)?;
     truth_csv.flush().map_err(csv_err)?;
