@@ -467,6 +467,8 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         out: args.out.clone(),
         experiment: args.experiment,
         foxglove: args.foxglove,
+        // Experiments 2–5 take minutes; experiment 1 a fraction of a second.
+        progress: (args.experiment >= 2).then(indicatif::MultiProgress::new),
         ..Default::default()
     };
 

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use bevy_ecs::schedule::IntoScheduleConfigs;
 use pedrisk_components::perception::Segmentation;
 use pedrisk_components::{FilteredVariant, Method, Variant, WarningScores};
 use pedrisk_plugins::foxglove_sink::{FoxglovePlugin, FoxgloveRecorder, RecorderOptions};
@@ -42,6 +43,16 @@ pub struct RunOptions {
     pub live_port: Option<u16>,
     /// Pace frames at the recording's own rate instead of as fast as possible.
     pub realtime: bool,
+    /// One bar per episode in this set (frames done of frames expected).
+    pub progress: Option<indicatif::MultiProgress>,
+}
+
+/// The episode's progress bar, ticked once per frame.
+#[derive(bevy_ecs::prelude::Resource)]
+struct FrameProgress(indicatif::ProgressBar);
+
+fn tick_progress(bar: bevy_ecs::prelude::Res<FrameProgress>) {
+    bar.0.inc(1);
 }
 
 /// What one episode produced.
@@ -111,6 +122,10 @@ pub fn run_episode(
 ) -> Result<EpisodeResult, EngineError> {
     let started = Instant::now();
     let mut app = engine_app(config);
+    let source_kind = match &source {
+        EpisodeSource::Recorded { .. } => SourceKind::Recorded,
+        _ => SourceKind::Other,
+    };
     let (name, intent, objects, n_frames) = match source {
         EpisodeSource::Truth(episode) => {
             let meta =
@@ -145,15 +160,30 @@ pub fn run_episode(
                 ReplaySource::open(path, topics, rig.fps as f64, &config.metrics).map_err(EngineError::Usage)?;
             let name = source.name();
             let objects = replay.objects();
+            let expected = replay.expected_frames();
             app.insert_resource(replay);
             app.insert_resource(segmentation).insert_resource(config.perception);
             if config.perception.stabilise {
                 app.insert_resource(FilteredVariant(Variant::Jpdaf));
             }
             app.add_plugins((ReplaySourcePlugin, PerceptionPlugin));
-            (name, format!("replay of {}", path.display()), objects, u64::MAX - 1)
+            (name, format!("replay of {}", path.display()), objects, expected)
         }
     };
+    // A recording's count is what its index says; it may end sooner or (without an index) later.
+    let max_frames = if matches!(source_kind, SourceKind::Recorded) { u64::MAX - 1 } else { n_frames };
+    if let Some(multi) = &opts.progress {
+        let pass = if config.perception.stabilise { " (stabilised)" } else { "" };
+        let bar = multi.add(indicatif::ProgressBar::new(n_frames));
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{prefix:>28} [{bar:30}] {pos}/{len} frames, {eta} left")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        bar.set_prefix(format!("{name}{pass}"));
+        app.insert_resource(FrameProgress(bar));
+        app.add_systems(bevy_app::Update, tick_progress.in_set(pedrisk_systems::PedriskSet::Sink));
+    }
     app.insert_resource(StageTiming::enabled());
     if let Some(dir) = out_dir {
         app.insert_resource(RunFiles::create(dir).map_err(EngineError::Output)?);
@@ -178,7 +208,10 @@ pub fn run_episode(
         app.insert_resource(rec);
         app.add_plugins(FoxglovePlugin);
     }
-    let frames = run_headless(&mut app, n_frames + 1, opts.realtime);
+    let frames = run_headless(&mut app, max_frames + 1, opts.realtime);
+    if let Some(bar) = app.world_mut().remove_resource::<FrameProgress>() {
+        bar.0.finish_and_clear();
+    }
     let world = app.world_mut();
     if let Some(mut rec) = world.get_resource_mut::<FoxgloveRecorder>() {
         rec.finish().map_err(EngineError::Output)?;
@@ -210,6 +243,11 @@ pub fn run_episode(
         report::write_episode_report(dir, &result, config, opts)?;
     }
     Ok(result)
+}
+
+enum SourceKind {
+    Recorded,
+    Other,
 }
 
 /// A file-system-safe directory name for an episode.

@@ -65,6 +65,8 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
         foxglove: args.foxglove || args.live.is_some(),
         live_port: args.live,
         realtime: args.realtime,
+        // Drawn on stderr when it is a terminal, hidden otherwise.
+        progress: Some(indicatif::MultiProgress::new()),
         ..Default::default()
     };
     let workers = crate::cli::worker_pool(args.threads)?;

@@ -46,16 +46,23 @@ pub const RECORD_LIMIT: usize = 256 << 20;
 /// The file is streamed: memory holds one chunk (decompressed) and a read
 /// buffer, whatever the file's size. Chunk CRCs are checked where the writer
 /// set them (rosbags leaves them 0).
-pub fn read_messages(path: &Path, mut visit: impl FnMut(&BagMessage<'_>)) -> Result<u64, String> {
+pub fn read_messages(path: &Path, visit: impl FnMut(&BagMessage<'_>)) -> Result<u64, String> {
+    let file = mcap_file(path)?;
+    let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    read_messages_from(&file.display().to_string(), f, visit)
+}
+
+/// [`read_messages`] from any reader; `name` is what errors call it.
+pub fn read_messages_from(
+    name: &str,
+    mut f: impl std::io::Read,
+    mut visit: impl FnMut(&BagMessage<'_>),
+) -> Result<u64, String> {
     use std::collections::HashMap;
-    use std::io::Read;
 
     use mcap::records::Record;
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
-    let file = mcap_file(path)?;
-    let name = file.display();
-    let mut f = std::fs::File::open(&file).map_err(|e| format!("{name}: {e}"))?;
     let options = LinearReaderOptions::default().with_validate_chunk_crcs(true).with_record_length_limit(RECORD_LIMIT);
     let mut reader = LinearReader::new_with_options(options);
     let mut schemas: HashMap<u16, String> = HashMap::new();
@@ -84,6 +91,13 @@ pub fn read_messages(path: &Path, mut visit: impl FnMut(&BagMessage<'_>)) -> Res
                 reader.notify_read(got);
             }
             LinearReadEvent::Record { opcode, data } => {
+                use mcap::records::op;
+                if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+                    continue;
+                }
+                if !record_fits(opcode, data) {
+                    return Err(format!("{name}: after {n} messages: a corrupt record (opcode {opcode:#04x})"));
+                }
                 let record =
                     mcap::parse_record(opcode, data).map_err(|e| format!("{name}: after {n} messages: {e}"))?;
                 match record {
@@ -130,32 +144,153 @@ pub struct TopicSummary {
 /// summary), or `None` when the file has none (a truncated recording, or a
 /// writer that wrote no summary).
 pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, String> {
-    use std::io::{Read, Seek};
-
-    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
-
     let file = mcap_file(path)?;
-    let name = file.display();
-    let mut f = std::fs::File::open(&file).map_err(|e| format!("{name}: {e}"))?;
-    let size = f.metadata().map_err(|e| format!("{name}: {e}"))?.len();
-    let mut reader = SummaryReader::new_with_options(
-        SummaryReaderOptions::default().with_file_size(size).with_record_length_limit(RECORD_LIMIT),
-    );
-    while let Some(event) = reader.next_event() {
-        // A file too damaged for its summary to be found is read linearly instead.
-        let Ok(event) = event else { return Ok(None) };
-        match event {
-            SummaryReadEvent::ReadRequest(n) => {
-                let got = f.read(reader.insert(n)).map_err(|e| format!("{name}: {e}"))?;
-                reader.notify_read(got);
+    let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    read_summary_from(&file.display().to_string(), f)
+}
+
+/// [`read_summary`] from any seekable reader. Every record is checked
+/// before the `mcap` crate parses it: its parser trusts the length prefixes
+/// of strings and allocates them up front (a fuzzed file asked for 4 GiB).
+pub fn read_summary_from(
+    name: &str,
+    mut f: impl std::io::Read + std::io::Seek,
+) -> Result<Option<mcap::Summary>, String> {
+    use std::io::SeekFrom;
+    use std::sync::Arc;
+
+    use mcap::records::{Record, op};
+
+    // Footer record (opcode, length, summary start, summary offset start, CRC) and the magic.
+    const FOOTER: u64 = 1 + 8 + 8 + 8 + 4;
+    let io = |e: std::io::Error| format!("{name}: {e}");
+    let size = f.seek(SeekFrom::End(0)).map_err(io)?;
+    if size < FOOTER + 8 + 8 {
+        return Ok(None);
+    }
+    let mut tail = [0u8; (FOOTER + 8) as usize];
+    f.seek(SeekFrom::Start(size - FOOTER - 8)).map_err(io)?;
+    f.read_exact(&mut tail).map_err(io)?;
+    if tail[..1] != [op::FOOTER] || tail[FOOTER as usize..] != mcap::MAGIC[..] {
+        return Ok(None);
+    }
+    let summary_start = u64::from_le_bytes(tail[9..17].try_into().expect("8 bytes"));
+    let summary_end = size - FOOTER - 8;
+    if summary_start == 0 || summary_start < 8 || summary_start > summary_end {
+        return Ok(None);
+    }
+    let len = summary_end - summary_start;
+    if len > RECORD_LIMIT as u64 {
+        return Ok(None);
+    }
+    let mut bytes = vec![0u8; len as usize];
+    f.seek(SeekFrom::Start(summary_start)).map_err(io)?;
+    f.read_exact(&mut bytes).map_err(io)?;
+
+    let mut summary = mcap::Summary::default();
+    let mut channels = Vec::new();
+    let mut at = 0usize;
+    while at < bytes.len() {
+        let Some(head) = bytes.get(at..at + 9) else { return Ok(None) };
+        let opcode = head[0];
+        let body_len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+        let Some(body) = usize::try_from(body_len).ok().and_then(|l| bytes.get(at + 9..(at + 9).checked_add(l)?))
+        else {
+            return Ok(None);
+        };
+        at += 9 + body.len();
+        if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::CHUNK_INDEX | op::STATISTICS) {
+            continue;
+        }
+        if !record_fits(opcode, body) {
+            return Ok(None);
+        }
+        let Ok(record) = mcap::parse_record(opcode, body) else { return Ok(None) };
+        match record {
+            Record::Schema { header, data } => {
+                let schema = mcap::Schema {
+                    id: header.id,
+                    name: header.name,
+                    encoding: header.encoding,
+                    data: std::borrow::Cow::Owned(data.into_owned()),
+                };
+                summary.schemas.insert(schema.id, Arc::new(schema));
             }
-            SummaryReadEvent::SeekRequest(to) => {
-                let pos = f.seek(to).map_err(|e| format!("{name}: {e}"))?;
-                reader.notify_seeked(pos);
-            }
+            Record::Channel(c) => channels.push(c),
+            Record::ChunkIndex(c) => summary.chunk_indexes.push(c),
+            Record::Statistics(s) => summary.stats = Some(s),
+            _ => {}
         }
     }
-    Ok(reader.finish())
+    for c in channels {
+        let schema = summary.schemas.get(&c.schema_id).cloned();
+        if c.schema_id != 0 && schema.is_none() {
+            return Ok(None);
+        }
+        let channel = mcap::Channel {
+            id: c.id,
+            topic: c.topic,
+            schema,
+            message_encoding: c.message_encoding,
+            metadata: c.metadata,
+        };
+        summary.channels.insert(channel.id, Arc::new(channel));
+    }
+    Ok(Some(summary))
+}
+
+/// Whether every length-prefixed string, byte field and map of a record
+/// lies inside the record, for the records whose parsing allocates by a
+/// length prefix. Layouts are the MCAP spec's.
+fn record_fits(opcode: u8, body: &[u8]) -> bool {
+    use mcap::records::op;
+
+    #[derive(Clone, Copy)]
+    enum F {
+        Fixed(usize),
+        Str,
+        Bytes32,
+        StrMap,
+        Map,
+    }
+    use F::*;
+    let layout: &[F] = match opcode {
+        op::HEADER => &[Str, Str],
+        op::SCHEMA => &[Fixed(2), Str, Str, Bytes32],
+        op::CHANNEL => &[Fixed(4), Str, Str, StrMap],
+        op::MESSAGE => &[Fixed(22)],
+        op::CHUNK => &[Fixed(28), Str, Fixed(8)],
+        op::ATTACHMENT => &[Fixed(16), Str, Str],
+        op::CHUNK_INDEX => &[Fixed(32), Map, Fixed(8), Str, Fixed(16)],
+        op::ATTACHMENT_INDEX => &[Fixed(40), Str, Str],
+        op::METADATA => &[Str, StrMap],
+        op::METADATA_INDEX => &[Fixed(16), Str],
+        op::STATISTICS => &[Fixed(42), Map],
+        op::MESSAGE_INDEX => &[Fixed(2), Map],
+        _ => &[],
+    };
+    let u32_at = |at: usize| body.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize);
+    let mut at = 0usize;
+    for field in layout {
+        let next = match *field {
+            Fixed(n) => Some(at + n),
+            Str | Bytes32 | Map => u32_at(at).and_then(|n| (at + 4).checked_add(n)),
+            StrMap => u32_at(at).and_then(|n| {
+                let end = (at + 4).checked_add(n)?;
+                // Each key and value is a string inside the map.
+                let mut p = at + 4;
+                while p < end {
+                    p = (p + 4).checked_add(u32_at(p)?)?;
+                }
+                (p == end).then_some(end)
+            }),
+        };
+        match next {
+            Some(n) if n <= body.len() => at = n,
+            _ => return false,
+        }
+    }
+    true
 }
 
 /// Topics of a summary with their schema names and message counts.
@@ -178,18 +313,28 @@ pub fn read_topic_indexed(
     path: &Path,
     summary: &mcap::Summary,
     topic: &str,
+    visit: impl FnMut(&BagMessage<'_>),
+) -> Result<Option<u64>, String> {
+    let file = mcap_file(path)?;
+    let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    read_topic_indexed_from(&file.display().to_string(), f, summary, topic, visit)
+}
+
+/// [`read_topic_indexed`] from any seekable reader.
+pub fn read_topic_indexed_from(
+    name: &str,
+    mut f: impl std::io::Read + std::io::Seek,
+    summary: &mcap::Summary,
+    topic: &str,
     mut visit: impl FnMut(&BagMessage<'_>),
 ) -> Result<Option<u64>, String> {
-    use std::io::{Read, Seek, SeekFrom};
+    use std::io::SeekFrom;
 
     use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions, ReadOrder};
 
     if summary.chunk_indexes.is_empty() {
         return Ok(None);
     }
-    let file = mcap_file(path)?;
-    let name = file.display();
-    let mut f = std::fs::File::open(&file).map_err(|e| format!("{name}: {e}"))?;
     let options = IndexedReaderOptions::new()
         .include_topics([topic])
         .with_order(ReadOrder::File)
@@ -200,6 +345,9 @@ pub fn read_topic_indexed(
     while let Some(event) = reader.next_event() {
         match event.map_err(|e| format!("{name}: {topic}: {e}"))? {
             IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                if length > RECORD_LIMIT {
+                    return Err(format!("{name}: {topic}: chunk of {length} bytes at {offset} is corrupt"));
+                }
                 buf.resize(length, 0);
                 f.seek(SeekFrom::Start(offset))
                     .and_then(|_| f.read_exact(&mut buf))
@@ -221,4 +369,67 @@ pub fn read_topic_indexed(
         }
     }
     Ok(Some(n))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::Cursor;
+
+    use super::*;
+
+    fn seed(name: &str) -> Vec<u8> {
+        std::fs::read(format!("{}/../fuzz/seeds/mcap_recording/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+    }
+
+    /// The fuzz seeds, written by the Python `mcap` package with zstd, lz4
+    /// and uncompressed chunks, read by all three paths alike.
+    #[test]
+    fn files_of_an_independent_writer_read_with_every_compression() {
+        for c in ["zstd", "lz4", "none"] {
+            let bytes = seed(&format!("tiny_{c}.mcap"));
+            let mut seen = Vec::new();
+            let n =
+                read_messages_from(c, Cursor::new(&bytes), |m| seen.push((m.topic.to_string(), m.schema.to_string())))
+                    .unwrap();
+            assert_eq!(n, 7, "{c}");
+            assert!(seen.contains(&("/camera/center/depth/image_rect_raw".into(), "sensor_msgs/msg/Image".into())));
+            let summary = read_summary_from(c, Cursor::new(&bytes)).unwrap().expect("the file has a summary");
+            let t = topics(&summary);
+            assert_eq!(t["/camera/center/imu"].schema, "sensor_msgs/msg/Imu");
+            assert_eq!(t["/camera/center/depth/image_rect_raw"].messages, Some(2));
+            let mut images = (0u32, 0u16);
+            let got =
+                read_topic_indexed_from(c, Cursor::new(&bytes), &summary, "/camera/center/depth/image_rect_raw", |m| {
+                    let mut img = crate::ros2::decode::ImageU16::default();
+                    crate::ros2::decode::image_u16(m.data, &mut img).unwrap();
+                    images.0 += 1;
+                    images.1 = img.data[1];
+                })
+                .unwrap();
+            assert_eq!((got, images.0), (Some(2), 2), "{c}");
+            // The seed's second frame: 37 + 900 + 1.
+            assert_eq!(images.1, 938);
+        }
+    }
+
+    /// Found by the fuzzer: records whose strings claim 4 GiB, in the data
+    /// and in the summary section. The reader refuses them instead of
+    /// allocating (the process would abort).
+    #[test]
+    fn a_string_longer_than_its_record_is_refused() {
+        let bytes = seed("regression-oom-string-length.mcap");
+        let r = read_messages_from("regression", Cursor::new(&bytes), |_| {});
+        assert!(r.is_err(), "{r:?}");
+        let _ = read_summary_from("regression", Cursor::new(&bytes)).unwrap();
+        let bytes = seed("regression-oom-chunk-in-summary.mcap");
+        if let Some(summary) = read_summary_from("regression", Cursor::new(&bytes)).unwrap() {
+            let _ = read_topic_indexed_from("regression", Cursor::new(&bytes), &summary, "/tf_static", |_| {});
+        }
+        let _ = read_messages_from("regression", Cursor::new(&bytes), |_| {});
+        let schema = [&3u16.to_le_bytes()[..], &u32::MAX.to_le_bytes()[..], b"x"].concat();
+        assert!(!record_fits(mcap::records::op::SCHEMA, &schema));
+        let ok =
+            [&3u16.to_le_bytes()[..], &1u32.to_le_bytes(), b"x", &0u32.to_le_bytes(), &0u32.to_le_bytes()].concat();
+        assert!(record_fits(mcap::records::op::SCHEMA, &ok));
+    }
 }

@@ -244,6 +244,7 @@ pub struct ReplaySource {
     pub error: Option<String>,
     pending: Option<Result<(ReplayFrame, ReplayIssues), String>>,
     started: bool,
+    expected_frames: u64,
 }
 
 impl ReplaySource {
@@ -339,7 +340,13 @@ impl ReplaySource {
             error: None,
             pending: None,
             started: false,
+            expected_frames: depth_frames.iter().copied().max().unwrap_or(0),
         })
+    }
+
+    /// Frames the file should give (depth images of its busiest camera), for progress bars.
+    pub fn expected_frames(&self) -> u64 {
+        self.expected_frames
     }
 
     pub fn has_truth(&self) -> bool {
