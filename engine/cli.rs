@@ -40,6 +40,8 @@ pub enum Command {
     Track(crate::track_file::TrackArgs),
     /// Render a scene through the simulated vest (three depth cameras and an IMU) into a rosbag2 MCAP bag with ground truth.
     Simulate(SimulateArgs),
+    /// Tune a method's parameters by a genetic algorithm on the training scenes; report the test scenes; write a pedrisk.toml fragment.
+    Optimize(crate::optimize::OptimizeArgs),
 }
 
 #[derive(Args, Debug)]
@@ -235,6 +237,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::DepthStats(args) => depth_stats(&args).map(|text| print!("{text}")),
         Command::Perceive(args) => crate::perceive::perceive(&args).map(|text| print!("{text}")),
         Command::Track(args) => crate::track_file::track(&args).map(|text| print!("{text}")),
+        Command::Optimize(args) => crate::optimize::optimize(&args).map(|text| print!("{text}")),
         Command::Replay(args) => crate::replay::replay(&args).and_then(|(text, all_ok)| {
             print!("{text}");
             if all_ok { Ok(()) } else { Err(EngineError::Usage("some recordings failed (listed above)".into())) }

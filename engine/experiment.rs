@@ -3,6 +3,7 @@
 //! (optionally with the paper's noise) straight into Assess.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use bevy_ecs::schedule::IntoScheduleConfigs;
@@ -11,6 +12,9 @@ use pedrisk_components::{FilteredVariant, Method, Variant, WarningScores};
 use pedrisk_plugins::foxglove_sink::{FoxglovePlugin, FoxgloveRecorder, RecorderOptions};
 use pedrisk_plugins::replay_source::{ReplayIssues, ReplaySource, ReplaySourcePlugin, ReplayTopics};
 use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
+use pedrisk_plugins::states_source::{
+    StatesFrame, StatesRecorder, StatesRecorderPlugin, StatesSource, StatesSourcePlugin,
+};
 use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSourcePlugin};
 use pedrisk_scenes::sim::Simulator;
 use pedrisk_scenes::sim::render::NoiseProfile;
@@ -45,6 +49,8 @@ pub struct RunOptions {
     pub realtime: bool,
     /// One bar per episode in this set (frames done of frames expected).
     pub progress: Option<indicatif::MultiProgress>,
+    /// Keep every frame's object states and ground truth in the result, for tuning.
+    pub capture: bool,
 }
 
 /// The episode's progress bar, ticked once per frame.
@@ -73,6 +79,11 @@ pub struct EpisodeResult {
     /// Mean wall time per stage per frame, µs.
     pub stage_us: Vec<(&'static str, f64)>,
     pub wall_s: f64,
+    /// The frames as Assess saw them (with `capture`), first pass and stabilised pass.
+    #[serde(skip)]
+    pub states: Option<Arc<Vec<StatesFrame>>>,
+    #[serde(skip)]
+    pub states_stabilised: Option<Arc<Vec<StatesFrame>>>,
 }
 
 impl EpisodeResult {
@@ -91,6 +102,8 @@ pub enum EpisodeSource {
     /// A rosbag2 MCAP recording (bag folder or .mcap file) through the
     /// perception pipeline; scored where it carries ground truth.
     Recorded { path: PathBuf, segmentation: Segmentation },
+    /// Object states captured from an earlier run, scored with `variant` as the filtered variant.
+    States { name: String, frames: Arc<Vec<StatesFrame>>, variant: Variant },
 }
 
 impl EpisodeSource {
@@ -98,6 +111,7 @@ impl EpisodeSource {
         match self {
             EpisodeSource::Truth(e) => e.name.clone(),
             EpisodeSource::Simulated { scene, .. } => scene.name.clone(),
+            EpisodeSource::States { name, .. } => name.clone(),
             EpisodeSource::Recorded { path, .. } => {
                 path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned())
             }
@@ -150,6 +164,15 @@ pub fn run_episode(
             app.add_plugins((SimSourcePlugin, PerceptionPlugin));
             meta
         }
+        EpisodeSource::States { name, frames, variant } => {
+            let n = frames.len() as u64;
+            let ids: std::collections::BTreeSet<u32> =
+                frames.iter().flat_map(|f| f.truth.iter().map(|o| o.id)).collect();
+            app.insert_resource(StatesSource::new(frames));
+            app.insert_resource(FilteredVariant(variant));
+            app.add_plugins(StatesSourcePlugin);
+            (name, "recorded object states".to_string(), ids.len(), n)
+        }
         EpisodeSource::Recorded { ref path, segmentation } => {
             let rig = &config.sim.rig;
             let topics = ReplayTopics {
@@ -183,6 +206,9 @@ pub fn run_episode(
         bar.set_prefix(format!("{name}{pass}"));
         app.insert_resource(FrameProgress(bar));
         app.add_systems(bevy_app::Update, tick_progress.in_set(pedrisk_systems::PedriskSet::Sink));
+    }
+    if opts.capture {
+        app.add_plugins(StatesRecorderPlugin);
     }
     app.insert_resource(StageTiming::enabled());
     if let Some(dir) = out_dir {
@@ -238,6 +264,8 @@ pub fn run_episode(
         replay: world.get_resource::<ReplaySource>().map(|r| r.issues.clone()),
         stage_us,
         wall_s: started.elapsed().as_secs_f64(),
+        states: world.remove_resource::<StatesRecorder>().map(|r| Arc::new(r.frames)),
+        states_stabilised: None,
     };
     if let Some(dir) = out_dir {
         report::write_episode_report(dir, &result, config, opts)?;
@@ -289,7 +317,7 @@ where
                 EpisodeSource::Recorded { path, segmentation } => {
                     Some(EpisodeSource::Recorded { path: path.clone(), segmentation: *segmentation })
                 }
-                EpisodeSource::Truth(_) => None,
+                EpisodeSource::Truth(_) | EpisodeSource::States { .. } => None,
             };
             let mut result = run_episode(config, source, opts, dir.as_deref())?;
             if let Some(source) = again {
@@ -304,6 +332,7 @@ where
                     *result.scores.get_mut(m, Variant::Jpdaf) = r.scores.get(m, Variant::Jpdaf);
                 }
                 result.tracking_stabilised = Some(r.tracking);
+                result.states_stabilised = r.states;
                 result.wall_s += r.wall_s;
                 if let Some(d) = &dir {
                     report::write_episode_report(d, &result, config, opts)?;

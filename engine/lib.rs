@@ -14,6 +14,7 @@ pub mod cli;
 pub mod config;
 pub mod error;
 pub mod experiment;
+pub mod optimize;
 pub mod perceive;
 pub mod replay;
 pub mod report;

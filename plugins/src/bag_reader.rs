@@ -251,7 +251,10 @@ fn record_fits(opcode: u8, body: &[u8]) -> bool {
         Str,
         Bytes32,
         StrMap,
-        Map,
+        /// A map or array of fixed-size entries: its byte length must be a
+        /// whole number of them, or the crate's parser reads past it and
+        /// every later field from the wrong place.
+        Map(usize),
     }
     use F::*;
     let layout: &[F] = match opcode {
@@ -261,12 +264,12 @@ fn record_fits(opcode: u8, body: &[u8]) -> bool {
         op::MESSAGE => &[Fixed(22)],
         op::CHUNK => &[Fixed(28), Str, Fixed(8)],
         op::ATTACHMENT => &[Fixed(16), Str, Str],
-        op::CHUNK_INDEX => &[Fixed(32), Map, Fixed(8), Str, Fixed(16)],
+        op::CHUNK_INDEX => &[Fixed(32), Map(10), Fixed(8), Str, Fixed(16)],
         op::ATTACHMENT_INDEX => &[Fixed(40), Str, Str],
         op::METADATA => &[Str, StrMap],
         op::METADATA_INDEX => &[Fixed(16), Str],
-        op::STATISTICS => &[Fixed(42), Map],
-        op::MESSAGE_INDEX => &[Fixed(2), Map],
+        op::STATISTICS => &[Fixed(42), Map(10)],
+        op::MESSAGE_INDEX => &[Fixed(2), Map(16)],
         _ => &[],
     };
     let u32_at = |at: usize| body.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize);
@@ -274,7 +277,8 @@ fn record_fits(opcode: u8, body: &[u8]) -> bool {
     for field in layout {
         let next = match *field {
             Fixed(n) => Some(at + n),
-            Str | Bytes32 | Map => u32_at(at).and_then(|n| (at + 4).checked_add(n)),
+            Str | Bytes32 => u32_at(at).and_then(|n| (at + 4).checked_add(n)),
+            Map(entry) => u32_at(at).filter(|n| n % entry == 0).and_then(|n| (at + 4).checked_add(n)),
             StrMap => u32_at(at).and_then(|n| {
                 let end = (at + 4).checked_add(n)?;
                 // Each key and value is a string inside the map.
@@ -421,11 +425,13 @@ mod tests {
         let r = read_messages_from("regression", Cursor::new(&bytes), |_| {});
         assert!(r.is_err(), "{r:?}");
         let _ = read_summary_from("regression", Cursor::new(&bytes)).unwrap();
-        let bytes = seed("regression-oom-chunk-in-summary.mcap");
-        if let Some(summary) = read_summary_from("regression", Cursor::new(&bytes)).unwrap() {
-            let _ = read_topic_indexed_from("regression", Cursor::new(&bytes), &summary, "/tf_static", |_| {});
+        for name in ["regression-oom-chunk-in-summary.mcap", "regression-oom-map-length.mcap"] {
+            let bytes = seed(name);
+            if let Some(summary) = read_summary_from("regression", Cursor::new(&bytes)).unwrap() {
+                let _ = read_topic_indexed_from("regression", Cursor::new(&bytes), &summary, "/tf_static", |_| {});
+            }
+            let _ = read_messages_from("regression", Cursor::new(&bytes), |_| {});
         }
-        let _ = read_messages_from("regression", Cursor::new(&bytes), |_| {});
         let schema = [&3u16.to_le_bytes()[..], &u32::MAX.to_le_bytes()[..], b"x"].concat();
         assert!(!record_fits(mcap::records::op::SCHEMA, &schema));
         let ok =

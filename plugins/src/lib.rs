@@ -8,6 +8,8 @@
 //! * `sim_record` (feature `mcap`): a simulated run as a rosbag2 MCAP bag.
 //! * `foxglove_sink` (feature `foxglove`, live server with `live`): the
 //!   engine's outputs as a Foxglove-viewable MCAP.
+//! * [`states_source`]: a run's object states and ground truth recorded and
+//!   played back, for tuning the methods without re-running perception.
 //! * [`preview`]: a PNG of a simulated frame and the scene from above.
 //! * [`depth_stats`]: valid-pixel ratio and plane residuals of depth images,
 //!   real and simulated, to ground the noise profile.
@@ -28,6 +30,7 @@ pub mod run_files;
 #[cfg(feature = "mcap")]
 pub mod sim_record;
 pub mod sim_source;
+pub mod states_source;
 pub mod truth;
 
 pub use run_files::{RunFiles, RunFilesPlugin};

@@ -1,0 +1,499 @@
+//! `pedrisk optimize`: tunes one method's parameters (and, for the
+//! hysteresis and JPDAF variants, its N_on / N_off) by a genetic algorithm
+//! on a fixed training split of the built-in scenes, and reports IoU on the
+//! test split, with the defaults beside it.
+//!
+//! Each scene is run once through the experiment's source (ground-truth
+//! states for experiment 1, the simulator and perception for 2–5) and its
+//! object states captured; every candidate is then scored on the captured
+//! states, which is exact (the methods' parameters change nothing upstream
+//! of Assess) and about as fast as experiment 1.
+//!
+//! The GA (no maintained crate fits: genevo's last release is from 2022,
+//! on rand 0.8): real-coded genes (log-scaled where the range spans
+//! decades, rounded for frame counts), tournament selection of 3, blend
+//! crossover (BLX-α, α = 0.3), Gaussian mutation of 10 % of a gene's range
+//! with probability 1/genes (at least 0.2), two elites. The first
+//! individual is the default config, so the tuned result never scores
+//! below the defaults on the training split. Everything random comes from
+//! one ChaCha8 generator seeded by `--seed`; candidates are scored in
+//! parallel (rayon) and their order never depends on the thread count.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use clap::Args;
+use pedrisk_components::{Method, Variant};
+use pedrisk_plugins::states_source::StatesFrame;
+use pedrisk_scenes::{Episode, Scene, catalogue};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::config::Config;
+use crate::error::EngineError;
+use crate::experiment::{EpisodeSource, RunOptions, pool, run_batch};
+
+/// The test split: every third built-in scene (catalogue order 3, 6, …),
+/// one of each kind of encounter. The other ten are the training split.
+pub const TEST_SCENES: [&str; 5] = ["side_right", "crowd", "stops_short", "converging", "head_height_sign"];
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MethodArg {
+    Distance,
+    Ttc,
+    Risk,
+}
+
+impl From<MethodArg> for Method {
+    fn from(m: MethodArg) -> Method {
+        match m {
+            MethodArg::Distance => Method::Distance,
+            MethodArg::Ttc => Method::Ttc,
+            MethodArg::Risk => Method::Risk,
+        }
+    }
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VariantArg {
+    Plain,
+    Hysteresis,
+    Jpdaf,
+}
+
+impl From<VariantArg> for Variant {
+    fn from(v: VariantArg) -> Variant {
+        match v {
+            VariantArg::Plain => Variant::Plain,
+            VariantArg::Hysteresis => Variant::Hysteresis,
+            VariantArg::Jpdaf => Variant::Jpdaf,
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct OptimizeArgs {
+    #[arg(long, value_enum)]
+    pub method: MethodArg,
+    #[arg(long, value_enum, default_value_t = VariantArg::Plain)]
+    pub variant: VariantArg,
+    /// 1 (object states) or 2–5 (simulator + perception; jpdaf needs 2–5).
+    #[arg(long, default_value_t = 1)]
+    pub experiment: u32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 24)]
+    pub population: usize,
+    #[arg(long, default_value_t = 15)]
+    pub generations: usize,
+    /// The tuned parameters, as a pedrisk.toml fragment for `evaluate --config`.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Starting config (defaults otherwise); its other sections are kept.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// One tunable parameter.
+#[derive(Clone, Copy)]
+pub struct Gene {
+    pub key: &'static str,
+    pub lo: f64,
+    pub hi: f64,
+    pub log: bool,
+    pub integer: bool,
+    get: fn(&Config) -> f64,
+    set: fn(&mut Config, f64),
+}
+
+impl Gene {
+    /// Position in [0, 1] of a value.
+    fn unit(&self, v: f64) -> f64 {
+        let u = if self.log {
+            (v.ln() - self.lo.ln()) / (self.hi.ln() - self.lo.ln())
+        } else {
+            (v - self.lo) / (self.hi - self.lo)
+        };
+        u.clamp(0.0, 1.0)
+    }
+
+    fn value(&self, u: f64) -> f64 {
+        let u = u.clamp(0.0, 1.0);
+        let v = if self.log {
+            (self.lo.ln() + u * (self.hi.ln() - self.lo.ln())).exp()
+        } else {
+            self.lo + u * (self.hi - self.lo)
+        };
+        if self.integer { v.round() } else { v }
+    }
+}
+
+macro_rules! gene {
+    ($key:literal, $lo:expr, $hi:expr, $log:expr, $int:expr, $($field:ident).+) => {
+        Gene {
+            key: $key,
+            lo: $lo,
+            hi: $hi,
+            log: $log,
+            integer: $int,
+            get: |c| c.$($field).+ as f64,
+            set: |c, v| c.$($field).+ = v as _,
+        }
+    };
+}
+
+/// The genes of `method` (its own parameters, plus N_on / N_off when the
+/// variant filters), with the ranges searched.
+pub fn genes(method: Method, variant: Variant) -> Vec<Gene> {
+    let mut g = match method {
+        Method::Distance => vec![gene!("distance.threshold_m", 0.5, 10.0, false, false, distance.threshold_m)],
+        Method::Ttc => vec![
+            gene!("ttc.distance_threshold_m", 0.2, 4.0, false, false, ttc.distance_threshold_m),
+            gene!("ttc.time_threshold_s", 0.3, 10.0, false, false, ttc.time_threshold_s),
+        ],
+        Method::Risk => risk_genes(),
+    };
+    if variant != Variant::Plain {
+        g.extend(match method {
+            Method::Risk => [
+                gene!("hysteresis.risk.on_frames", 1.0, 10.0, false, true, hysteresis.risk.on_frames),
+                gene!("hysteresis.risk.off_frames", 1.0, 30.0, false, true, hysteresis.risk.off_frames),
+            ],
+            Method::Ttc => [
+                gene!("hysteresis.ttc.on_frames", 1.0, 10.0, false, true, hysteresis.ttc.on_frames),
+                gene!("hysteresis.ttc.off_frames", 1.0, 30.0, false, true, hysteresis.ttc.off_frames),
+            ],
+            Method::Distance => [
+                gene!("hysteresis.distance.on_frames", 1.0, 10.0, false, true, hysteresis.distance.on_frames),
+                gene!("hysteresis.distance.off_frames", 1.0, 30.0, false, true, hysteresis.distance.off_frames),
+            ],
+        });
+    }
+    g
+}
+
+/// The risk model's parameters over wide ranges (also what `correlate` samples).
+pub fn risk_genes() -> Vec<Gene> {
+    vec![
+        gene!("risk.threshold", 0.001, 0.5, true, false, risk.threshold),
+        gene!("risk.horizon_s", 1.0, 6.0, false, false, risk.horizon_s),
+        gene!("risk.interval_s", 0.05, 0.5, false, false, risk.interval_s),
+        gene!("risk.escape_rate_hz", 0.05, 5.0, true, false, risk.escape_rate_hz),
+        gene!("risk.event_duration_s", 0.2, 3.0, false, false, risk.event_duration_s),
+        gene!("risk.growth_lon", 0.0, 2.0, false, false, risk.growth_lon),
+        gene!("risk.growth_lat", 0.0, 1.0, false, false, risk.growth_lat),
+        gene!("risk.growth_base_mps", 0.0, 0.5, false, false, risk.growth_base_mps),
+    ]
+}
+
+/// The config with gene values `u` (unit scale) applied.
+pub fn apply(base: &Config, genes: &[Gene], u: &[f64]) -> Config {
+    let mut c = base.clone();
+    for (g, &x) in genes.iter().zip(u) {
+        (g.set)(&mut c, g.value(x));
+    }
+    c
+}
+
+/// A scene's captured frames: the first pass and, for experiments 2–5, the stabilised pass.
+#[derive(Clone)]
+pub struct Captured {
+    pub name: String,
+    pub states: Arc<Vec<StatesFrame>>,
+    pub stabilised: Option<Arc<Vec<StatesFrame>>>,
+}
+
+/// Runs `scenes` once through experiment `experiment`'s source with `config`, keeping the states.
+pub fn capture(config: &Config, experiment: u32, scenes: &[Scene], jpdaf: bool) -> Result<Vec<Captured>, EngineError> {
+    let opts = RunOptions { experiment, capture: true, single_pass: !jpdaf, ..Default::default() };
+    let results = run_batch(
+        config,
+        scenes.len(),
+        |i| {
+            Ok(if experiment == 1 {
+                EpisodeSource::Truth(Episode::from_scene(&scenes[i]))
+            } else {
+                EpisodeSource::Simulated { scene: scenes[i].clone(), experiment }
+            })
+        },
+        &opts,
+    )?;
+    results
+        .into_iter()
+        .map(|r| {
+            let states = r.states.ok_or_else(|| EngineError::Usage(format!("{}: nothing captured", r.name)))?;
+            Ok(Captured { name: r.name, states, stabilised: r.states_stabilised })
+        })
+        .collect()
+}
+
+/// Pooled IoU of `method` / `variant` over the captured scenes with `config`.
+pub fn score(config: &Config, scenes: &[Captured], method: Method, variant: Variant) -> Result<f64, EngineError> {
+    let opts = RunOptions { single_pass: true, ..Default::default() };
+    let results = run_batch(
+        config,
+        scenes.len(),
+        |i| {
+            let s = &scenes[i];
+            let (frames, filtered) = match variant {
+                Variant::Jpdaf => (
+                    s.stabilised.clone().ok_or_else(|| {
+                        EngineError::Usage("the jpdaf variant needs experiments 2–5 (stabilised tracks)".into())
+                    })?,
+                    Variant::Jpdaf,
+                ),
+                _ => (s.states.clone(), Variant::Hysteresis),
+            };
+            Ok(EpisodeSource::States { name: s.name.clone(), frames, variant: filtered })
+        },
+        &opts,
+    )?;
+    Ok(pool(&results).get(method, variant).iou())
+}
+
+/// The built-in scenes split into (training, test).
+pub fn split_scenes() -> Result<(Vec<Scene>, Vec<Scene>), EngineError> {
+    let all = catalogue::builtin_scenes()?;
+    Ok(all.into_iter().partition(|s| !TEST_SCENES.contains(&s.name.as_str())))
+}
+
+/// What a GA run found.
+#[derive(Clone, Debug)]
+pub struct Tuned {
+    pub config: Config,
+    pub values: Vec<(&'static str, f64)>,
+    pub train_default: f64,
+    pub train_tuned: f64,
+    pub generations_run: usize,
+    pub interrupted: bool,
+}
+
+/// Size, length and seed of a GA run.
+#[derive(Clone, Copy, Debug)]
+pub struct GaSettings {
+    pub population: usize,
+    pub generations: usize,
+    pub seed: u64,
+}
+
+/// The GA over `genes`, maximising `fitness`; stops early when `stop` is set.
+pub fn genetic_search(
+    base: &Config,
+    genes: &[Gene],
+    ga: GaSettings,
+    stop: &AtomicBool,
+    progress: &indicatif::ProgressBar,
+    fitness: impl Fn(&Config) -> f64 + Sync,
+) -> (Vec<f64>, f64, usize) {
+    let n = genes.len();
+    let population = ga.population.max(4);
+    let generations = ga.generations;
+    let mut rng = ChaCha8Rng::seed_from_u64(ga.seed);
+    let eval = |pop: &[Vec<f64>]| -> Vec<f64> {
+        pop.par_iter()
+            .map(|u| {
+                let c = apply(base, genes, u);
+                if c.validate().is_err() { f64::NEG_INFINITY } else { fitness(&c) }
+            })
+            .collect()
+    };
+    let mut pop: Vec<Vec<f64>> = vec![genes.iter().map(|g| g.unit((g.get)(base))).collect()];
+    while pop.len() < population {
+        pop.push((0..n).map(|_| rng.random::<f64>()).collect());
+    }
+    let mut fit = eval(&pop);
+    progress.inc(1);
+    let p_mut = (1.0 / n as f64).max(0.2);
+    let mut done = 0;
+    for _ in 0..generations {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        let mut order: Vec<usize> = (0..pop.len()).collect();
+        order.sort_by(|&a, &b| fit[b].total_cmp(&fit[a]).then(a.cmp(&b)));
+        let mut next: Vec<Vec<f64>> = order.iter().take(2).map(|&i| pop[i].clone()).collect();
+        let mut next_fit: Vec<Option<f64>> = order.iter().take(2).map(|&i| Some(fit[i])).collect();
+        while next.len() < population {
+            let mut pick = || {
+                let mut best = rng.random_range(0..pop.len());
+                for _ in 0..2 {
+                    let c = rng.random_range(0..pop.len());
+                    if fit[c] > fit[best] {
+                        best = c;
+                    }
+                }
+                best
+            };
+            let (a, b) = (pick(), pick());
+            let mut child: Vec<f64> = if rng.random::<f64>() < 0.9 {
+                (0..n)
+                    .map(|k| {
+                        let (lo, hi) = (pop[a][k].min(pop[b][k]), pop[a][k].max(pop[b][k]));
+                        let d = (hi - lo) * 0.3;
+                        rng.random_range((lo - d)..=(hi + d))
+                    })
+                    .collect()
+            } else {
+                pop[a].clone()
+            };
+            for x in &mut child {
+                if rng.random::<f64>() < p_mut {
+                    let z: f64 = rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng);
+                    *x += 0.1 * z;
+                }
+                *x = x.clamp(0.0, 1.0);
+            }
+            next.push(child);
+            next_fit.push(None);
+        }
+        let fresh: Vec<Vec<f64>> =
+            next.iter().zip(&next_fit).filter(|(_, f)| f.is_none()).map(|(u, _)| u.clone()).collect();
+        let mut scored = eval(&fresh).into_iter();
+        fit = next_fit
+            .into_iter()
+            .map(|f| f.unwrap_or_else(|| scored.next().expect("one score per fresh child")))
+            .collect();
+        pop = next;
+        done += 1;
+        progress.inc(1);
+    }
+    let best = (0..pop.len()).max_by(|&a, &b| fit[a].total_cmp(&fit[b]).then(b.cmp(&a))).expect("non-empty population");
+    (pop[best].clone(), fit[best], done)
+}
+
+/// Set by Ctrl-C: long commands finish the step they are in, write what they have, and stop.
+pub fn interrupt_flag() -> &'static AtomicBool {
+    static FLAG: AtomicBool = AtomicBool::new(false);
+    static INSTALL: std::sync::Once = std::sync::Once::new();
+    INSTALL.call_once(|| {
+        let _ = ctrlc::set_handler(|| {
+            if FLAG.swap(true, Ordering::SeqCst) {
+                // A second Ctrl-C: stop now.
+                std::process::exit(130);
+            }
+            eprintln!(
+                "\ninterrupted: finishing the current step, then writing what is done (Ctrl-C again to quit now)"
+            );
+        });
+    });
+    &FLAG
+}
+
+/// Writes `text` to `path` through a temporary file and a rename, so that an
+/// interrupted run never leaves half a file.
+pub fn write_atomic(path: &Path, text: &[u8]) -> Result<(), EngineError> {
+    let err = |e: std::io::Error| EngineError::Output(format!("{}: {e}", path.display()));
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(err)?;
+    }
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    std::fs::write(&tmp, text).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(err)
+}
+
+/// Tunes on the training split; returns the tuned config and the report text.
+pub fn tune(
+    base: &Config,
+    method: Method,
+    variant: Variant,
+    train: &[Captured],
+    ga: GaSettings,
+    progress: &indicatif::ProgressBar,
+) -> Result<Tuned, EngineError> {
+    let genes = genes(method, variant);
+    let stop = interrupt_flag();
+    let train_default = score(base, train, method, variant)?;
+    let (best, train_tuned, done) = genetic_search(base, &genes, ga, stop, progress, |c| {
+        score(c, train, method, variant).unwrap_or(f64::NEG_INFINITY)
+    });
+    let config = apply(base, &genes, &best);
+    Ok(Tuned {
+        values: genes.iter().map(|g| (g.key, (g.get)(&config))).collect(),
+        config,
+        train_default,
+        train_tuned,
+        generations_run: done,
+        interrupted: stop.load(Ordering::Relaxed),
+    })
+}
+
+/// The tuned values as a pedrisk.toml fragment.
+pub fn toml_fragment(values: &[(&'static str, f64)], integer: impl Fn(&str) -> bool) -> String {
+    let mut sections: std::collections::BTreeMap<&str, Vec<String>> = std::collections::BTreeMap::new();
+    for (key, v) in values {
+        let (section, field) = key.rsplit_once('.').expect("genes are section.field");
+        let v = if integer(key) { format!("{}", *v as i64) } else { format!("{v:.6}") };
+        sections.entry(section).or_default().push(format!("{field} = {v}"));
+    }
+    sections.iter().map(|(s, lines)| format!("[{s}]\n{}\n", lines.join("\n"))).collect::<Vec<_>>().join("\n")
+}
+
+pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
+    let (method, variant) = (Method::from(args.method), Variant::from(args.variant));
+    if !(1..=5).contains(&args.experiment) {
+        return Err(EngineError::Usage(format!("--experiment must be 1–5, got {}", args.experiment)));
+    }
+    if variant == Variant::Jpdaf && args.experiment == 1 {
+        return Err(EngineError::Usage(
+            "--variant jpdaf needs --experiment 2–5 (it re-tracks perceived objects)".into(),
+        ));
+    }
+    if args.population < 4 || args.population > 10_000 || args.generations > 10_000 {
+        return Err(EngineError::Usage("--population must be 4–10000 and --generations at most 10000".into()));
+    }
+    let base = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let workers = crate::cli::worker_pool(args.threads)?;
+    let jpdaf = variant == Variant::Jpdaf;
+    workers.install(|| {
+        let (train_scenes, test_scenes) = split_scenes()?;
+        eprintln!(
+            "optimize: running {} training and {} test scenes once (experiment {})",
+            train_scenes.len(),
+            test_scenes.len(),
+            args.experiment
+        );
+        let train = capture(&base, args.experiment, &train_scenes, jpdaf)?;
+        let test = capture(&base, args.experiment, &test_scenes, jpdaf)?;
+        let ga = GaSettings { population: args.population, generations: args.generations, seed: args.seed };
+        let bar = indicatif::ProgressBar::new(args.generations as u64 + 1);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("generation {pos}/{len} [{bar:30}] {eta} left")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        let t = tune(&base, method, variant, &train, ga, &bar)?;
+        bar.finish_and_clear();
+        let test_default = score(&base, &test, method, variant)?;
+        let test_tuned = score(&t.config, &test, method, variant)?;
+        let genes = genes(method, variant);
+        let integer = |k: &str| genes.iter().any(|g| g.key == k && g.integer);
+        let header = format!(
+            "# pedrisk optimize --method {} --variant {} --experiment {} --seed {} --population {} --generations {}\n\
+             # {} generations run{}\n\
+             # IoU, default → tuned: training split {:.2} → {:.2} %, test split ({}) {:.2} → {:.2} %\n",
+            method.as_str(),
+            variant.as_str(),
+            args.experiment,
+            args.seed,
+            args.population,
+            args.generations,
+            t.generations_run,
+            if t.interrupted { " (interrupted: the best so far)" } else { "" },
+            t.train_default * 100.0,
+            t.train_tuned * 100.0,
+            TEST_SCENES.join(", "),
+            test_default * 100.0,
+            test_tuned * 100.0
+        );
+        let text = format!("{header}\n{}", toml_fragment(&t.values, integer));
+        write_atomic(&args.out, text.as_bytes())?;
+        Ok(format!("{text}\nwritten to {}\n", args.out.display()))
+    })
+}

@@ -1,0 +1,124 @@
+//! Object states recorded from a run and played back: what the assessment
+//! stage received (track ids and states) and the ground truth it was scored
+//! against, frame by frame. Tuning the methods (`pedrisk optimize`) and the
+//! parameter analyses replay these instead of running perception again for
+//! every candidate: the methods' parameters change nothing upstream of
+//! Assess, so a replay scores exactly as the original run would have.
+//!
+//! [`StatesRecorder`] captures in the Sink stage; [`StatesSource`] feeds
+//! Ingest, spawning and despawning track entities in the same order as the
+//! truth and perception sources do, so that hysteresis counters and track
+//! attribution see the same entities.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use pedrisk_components::{FrameClock, GroundTruthFrame, ObjectState, StreamEnd, TrackId, TruthObject};
+use pedrisk_systems::PedriskSet;
+
+/// One frame as Assess and Score saw it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StatesFrame {
+    pub clock: FrameClock,
+    pub truth_available: bool,
+    pub truth: Vec<TruthObject>,
+    /// By ascending track id.
+    pub tracks: Vec<(u32, ObjectState)>,
+}
+
+/// Captures every frame of a run (add with [`StatesRecorderPlugin`]).
+#[derive(Resource, Default)]
+pub struct StatesRecorder {
+    pub frames: Vec<StatesFrame>,
+}
+
+pub struct StatesRecorderPlugin;
+
+impl Plugin for StatesRecorderPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<StatesRecorder>();
+        app.add_systems(Update, record_states.in_set(PedriskSet::Sink));
+    }
+}
+
+pub fn record_states(
+    mut rec: ResMut<StatesRecorder>,
+    clock: Res<FrameClock>,
+    truth: Res<GroundTruthFrame>,
+    tracks: Query<(&TrackId, &ObjectState)>,
+) {
+    let mut t: Vec<(u32, ObjectState)> = tracks.iter().map(|(id, s)| (id.0, *s)).collect();
+    t.sort_unstable_by_key(|(id, _)| *id);
+    rec.frames.push(StatesFrame {
+        clock: *clock,
+        truth_available: truth.available,
+        truth: truth.objects.clone(),
+        tracks: t,
+    });
+}
+
+/// Plays recorded frames back into the engine.
+#[derive(Resource)]
+pub struct StatesSource {
+    frames: Arc<Vec<StatesFrame>>,
+    next: usize,
+    entities: BTreeMap<u32, Entity>,
+}
+
+impl StatesSource {
+    pub fn new(frames: Arc<Vec<StatesFrame>>) -> Self {
+        Self { frames, next: 0, entities: BTreeMap::new() }
+    }
+}
+
+pub struct StatesSourcePlugin;
+
+impl Plugin for StatesSourcePlugin {
+    fn build(&self, app: &mut App) {
+        app.add_systems(Update, ingest_states.in_set(PedriskSet::Ingest));
+    }
+}
+
+pub fn ingest_states(
+    mut commands: Commands,
+    mut source: ResMut<StatesSource>,
+    mut clock: ResMut<FrameClock>,
+    mut end: ResMut<StreamEnd>,
+    mut truth: ResMut<GroundTruthFrame>,
+    mut tracks: Query<&mut ObjectState, With<TrackId>>,
+) {
+    let src = &mut *source;
+    let Some(frame) = src.frames.get(src.next) else {
+        end.0 = true;
+        return;
+    };
+    src.next += 1;
+    end.0 = src.next >= src.frames.len();
+    *clock = frame.clock;
+    truth.available = frame.truth_available;
+    truth.objects.clone_from(&frame.truth);
+    // The truth and perception sources' order: ended tracks first, then the
+    // frame's tracks by id, new ones spawned.
+    let reported = &frame.tracks;
+    src.entities.retain(|id, e| {
+        let keep = reported.binary_search_by_key(id, |r| r.0).is_ok();
+        if !keep {
+            commands.entity(*e).despawn();
+        }
+        keep
+    });
+    for &(id, state) in reported {
+        match src.entities.get(&id) {
+            Some(&e) => {
+                if let Ok(mut st) = tracks.get_mut(e) {
+                    *st = state;
+                }
+            }
+            None => {
+                src.entities.insert(id, commands.spawn((TrackId(id), state)).id());
+            }
+        }
+    }
+}

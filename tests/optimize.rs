@@ -1,0 +1,114 @@
+//! Tuning: captured object states score exactly like the direct run, the
+//! GA is deterministic and never worse than the defaults on the training
+//! split, and its fragment is a config `evaluate` accepts.
+
+mod common;
+
+use common::{pedrisk, table_iou};
+use pedrisk::Config;
+use pedrisk::optimize::{capture, score};
+use pedrisk_components::{Method, Variant};
+use pedrisk_scenes::catalogue::builtin_scene;
+
+fn scenes(names: &[&str]) -> Vec<pedrisk_scenes::Scene> {
+    names.iter().map(|n| builtin_scene(n).unwrap().unwrap()).collect()
+}
+
+/// Scores from captured states equal the direct run's, for every method
+/// and variant, in experiment 1 and through perception (experiment 3,
+/// with the stabilised pass).
+#[test]
+fn captured_states_score_exactly_like_the_direct_run() {
+    let config = Config::default();
+    for (experiment, names) in [(1, vec!["head_on", "crowd", "wall_following"]), (3, vec!["side_left", "pole_in_path"])]
+    {
+        let dir = tempfile::tempdir().unwrap();
+        let mut args = vec!["evaluate".to_string(), "--experiment".into(), experiment.to_string()];
+        for n in &names {
+            args.extend(["--scene".to_string(), n.to_string()]);
+        }
+        args.extend(["--out".to_string(), dir.path().to_str().unwrap().to_string()]);
+        let o = pedrisk(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let captured = capture(&config, experiment, &scenes(&names), experiment > 1).unwrap();
+        let variants: &[Variant] = if experiment == 1 { &[Variant::Plain, Variant::Hysteresis] } else { &Variant::ALL };
+        for m in Method::ALL {
+            for &v in variants {
+                let direct = table_iou(dir.path(), m.as_str(), v.as_str());
+                let cached = score(&config, &captured, m, v).unwrap();
+                assert!(
+                    (direct - cached).abs() < 1e-9,
+                    "exp {experiment} {m:?} {v:?}: direct {direct}, cached {cached}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_ga_is_deterministic_beats_the_defaults_and_writes_a_usable_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, threads: &str| {
+        let out = dir.path().join(name);
+        let o = pedrisk(&[
+            "optimize",
+            "--method",
+            "ttc",
+            "--variant",
+            "hysteresis",
+            "--population",
+            "8",
+            "--generations",
+            "3",
+            "--seed",
+            "7",
+            "--threads",
+            threads,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out).unwrap()
+    };
+    let a = run("a.toml", "1");
+    let b = run("b.toml", "2");
+    assert_eq!(a, b, "same seed, same result, with 1 or 2 threads");
+    // "# IoU, default → tuned: training split X → Y %, test split (...) Z → W %"
+    let line = a.lines().find(|l| l.starts_with("# IoU")).unwrap();
+    let nums: Vec<f64> = line
+        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .filter(|s| s.contains('.'))
+        .map(|s| s.parse().unwrap())
+        .collect();
+    let (train_default, train_tuned, test_tuned) = (nums[0], nums[1], nums[3]);
+    assert!(train_tuned >= train_default, "{line}");
+    assert!(a.contains("[ttc]") && a.contains("[hysteresis.ttc]") && a.contains("on_frames = "), "{a}");
+    // evaluate accepts the fragment, and on the test scenes gives the reported IoU.
+    let cfg = dir.path().join("a.toml");
+    let out = dir.path().join("eval");
+    let mut args = vec!["evaluate", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    for s in pedrisk::optimize::TEST_SCENES {
+        args.extend(["--scene", s]);
+    }
+    let o = pedrisk(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let iou = table_iou(&out, "ttc", "hysteresis") * 100.0;
+    assert!((iou - test_tuned).abs() < 0.006, "evaluate {iou} vs reported {test_tuned}");
+}
+
+#[test]
+fn bad_optimize_arguments_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.toml");
+    let out = out.to_str().unwrap();
+    for (args, want) in [
+        (vec!["--method", "risk", "--variant", "jpdaf", "--experiment", "1"], "needs --experiment 2"),
+        (vec!["--method", "risk", "--experiment", "9"], "--experiment must be 1–5"),
+        (vec!["--method", "risk", "--population", "2"], "--population"),
+    ] {
+        let o = pedrisk(&[&["optimize", "--out", out][..], &args[..]].concat());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
