@@ -42,6 +42,14 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Tune a method's parameters by a genetic algorithm on the training scenes; report the test scenes; write a pedrisk.toml fragment.
     Optimize(crate::optimize::OptimizeArgs),
+    /// Sweep position noise or id swaps over the experiment-1 scenes and real trajectories; CSV and plots.
+    Noise(crate::analysis::NoiseArgs),
+    /// Sample the risk parameters, measure IoU, write the Spearman correlation matrix and a heatmap.
+    Correlate(crate::analysis::CorrelateArgs),
+    /// Table I with tuned parameters: every experiment, method and variant tuned on the training scenes, scored on the test scenes.
+    Table(crate::results::TableArgs),
+    /// The table, both noise sweeps and the correlation into one directory, and the README's results section.
+    Results(crate::results::ResultsArgs),
 }
 
 #[derive(Args, Debug)]
@@ -238,6 +246,10 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::Perceive(args) => crate::perceive::perceive(&args).map(|text| print!("{text}")),
         Command::Track(args) => crate::track_file::track(&args).map(|text| print!("{text}")),
         Command::Optimize(args) => crate::optimize::optimize(&args).map(|text| print!("{text}")),
+        Command::Noise(args) => crate::analysis::noise(&args).map(|text| print!("{text}")),
+        Command::Correlate(args) => crate::analysis::correlate(&args).map(|text| print!("{text}")),
+        Command::Table(args) => crate::results::table(&args).map(|text| print!("{text}")),
+        Command::Results(args) => crate::results::results(&args).map(|text| print!("{text}")),
         Command::Replay(args) => crate::replay::replay(&args).and_then(|(text, all_ok)| {
             print!("{text}");
             if all_ok { Ok(()) } else { Err(EngineError::Usage("some recordings failed (listed above)".into())) }
@@ -412,7 +424,7 @@ pub(crate) fn busiest_frame(sim: &pedrisk_scenes::sim::Simulator) -> usize {
     counts.iter().position(|&c| c == best).unwrap_or(0)
 }
 
-fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
+pub fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
     let mut files = Vec::new();
     for p in paths {
         if p.is_dir() {

@@ -9,6 +9,7 @@
 //! experiment harness ([`experiment`]), reports ([`report`]) and the CLI
 //! ([`cli`]).
 
+pub mod analysis;
 pub mod app;
 pub mod cli;
 pub mod config;
@@ -16,8 +17,10 @@ pub mod error;
 pub mod experiment;
 pub mod optimize;
 pub mod perceive;
+pub mod plot;
 pub mod replay;
 pub mod report;
+pub mod results;
 pub mod track_file;
 
 pub use app::{engine_app, run_headless};

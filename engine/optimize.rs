@@ -121,6 +121,11 @@ impl Gene {
         u.clamp(0.0, 1.0)
     }
 
+    /// The gene's value in a config.
+    pub fn value_of(&self, c: &Config) -> f64 {
+        (self.get)(c)
+    }
+
     fn value(&self, u: f64) -> f64 {
         let u = u.clamp(0.0, 1.0);
         let v = if self.log {

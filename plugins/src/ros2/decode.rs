@@ -97,7 +97,9 @@ pub fn image_u16(buf: &[u8], out: &mut ImageU16) -> Result<(), DecodeError> {
     let step = r.u32()? as usize;
     let data = r.bytes()?;
     let (w, h) = (width as usize, height as usize);
-    if step < w * 2 || data.len() < step.saturating_mul(h) || w.checked_mul(h).is_none() {
+    // An empty image is refused too: with no bytes per row, a height of 4 × 10⁹
+    // rows fits any message and would be looped over (found by fuzzing).
+    if w == 0 || h == 0 || step < w * 2 || data.len() < step.saturating_mul(h) || w.checked_mul(h).is_none() {
         return Err(DecodeError::Unsupported(format!(
             "image {width}×{height} with step {step} does not fit its {} bytes",
             data.len()
@@ -274,5 +276,19 @@ mod tests {
         assert!(ground_truth(&hostile).is_err());
         assert!(imu(&hostile).is_err());
         assert!(camera_info(&[]).is_err());
+        // Found by the fuzzer: width 0, step 0 and a huge height fit any message.
+        let mut w = CdrWriter::default();
+        msgs::image_u16(&mut w, 0, "cam", 0, 0, "16UC1", &[]);
+        let mut empty = w.buf.clone();
+        assert!(image_u16(&empty, &mut img).is_err(), "an empty image");
+        let height_at = empty.windows(8).position(|x| x == [0u8; 8]).unwrap();
+        empty[height_at..height_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(image_u16(&empty, &mut img).is_err());
+        let seed = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../fuzz/seeds/cdr_messages/regression-timeout-empty-image.cdr"
+        ))
+        .unwrap();
+        let _ = image_u16(&seed, &mut img);
     }
 }

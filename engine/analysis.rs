@@ -1,0 +1,401 @@
+//! The paper's analyses as commands: robustness to noise on the object
+//! states (`pedrisk noise`) and which risk parameters matter (`pedrisk
+//! correlate`). Both write CSV and figures (PNG and SVG), show progress,
+//! and on Ctrl-C finish the step they are in and write what is done.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+
+use clap::Args;
+use pedrisk_components::{Method, Variant};
+use pedrisk_plugins::{StateNoise, VelocitySource};
+use pedrisk_scenes::trajectories::TrajectorySet;
+use pedrisk_scenes::{Episode, Scene, catalogue};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::config::Config;
+use crate::error::EngineError;
+use crate::experiment::{EpisodeSource, RunOptions, pool, run_batch};
+use crate::optimize::{Gene, apply, capture, interrupt_flag, risk_genes, score, write_atomic};
+use crate::plot::{BandPlot, Curve, Heatmap, band_plot, heatmap};
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoiseKind {
+    /// Gaussian noise on each position coordinate, σ from 0 to 0.5 m.
+    Position,
+    /// Id swaps between objects, probability per object and frame from 0 to 0.2.
+    Idswap,
+}
+
+#[derive(Args, Debug)]
+pub struct NoiseArgs {
+    #[arg(long, value_enum)]
+    pub kind: NoiseKind,
+    /// Repetitions (seeds) per level.
+    #[arg(long, default_value_t = 30)]
+    pub reps: u64,
+    /// Noise levels, evenly spaced from 0 to the maximum (0.5 m or 0.2).
+    #[arg(long, default_value_t = 11)]
+    pub levels: usize,
+    /// Real trajectory files or directories (default: the shared data's pedestrians, when present).
+    #[arg(long, value_name = "PATH", num_args = 1..)]
+    pub trajectories: Vec<PathBuf>,
+    /// Leave the real trajectories out.
+    #[arg(long)]
+    pub no_real: bool,
+    /// Wearers taken from the real trajectories, evenly through them.
+    #[arg(long, default_value_t = 60)]
+    pub real_sample: usize,
+    /// Directory for noise_<kind>.csv, noise_<kind>_runs.csv and the plots.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// A dataset of the noise sweep: named episodes built on demand.
+struct Dataset {
+    name: String,
+    scenes: Vec<Scene>,
+    real: Vec<(usize, usize)>,
+    sets: Vec<TrajectorySet>,
+}
+
+impl Dataset {
+    fn len(&self) -> usize {
+        self.scenes.len() + self.real.len()
+    }
+
+    fn episode(&self, i: usize) -> Episode {
+        if i < self.scenes.len() {
+            Episode::from_scene(&self.scenes[i])
+        } else {
+            let (s, k) = self.real[i - self.scenes.len()];
+            self.sets[s].episode(k)
+        }
+    }
+}
+
+const VARIANTS: [Variant; 2] = [Variant::Plain, Variant::Hysteresis];
+
+/// One seed's IoU (%) per method (Table I order) and variant (plain, hysteresis).
+type RepScores = [[f64; 2]; 3];
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 { v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (mean, var.sqrt())
+}
+
+pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
+    if args.reps == 0 || args.reps > 10_000 || args.levels < 2 || args.levels > 1000 {
+        return Err(EngineError::Usage("--reps must be 1–10000 and --levels 2–1000".into()));
+    }
+    let config = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let (max, unit, label) = match args.kind {
+        NoiseKind::Position => (0.5, "position", "position noise σ (m)"),
+        NoiseKind::Idswap => (0.2, "idswap", "id-swap probability per object and frame"),
+    };
+    let mut datasets = vec![Dataset {
+        name: "scenes".into(),
+        scenes: catalogue::builtin_scenes()?,
+        real: Vec::new(),
+        sets: Vec::new(),
+    }];
+    if !args.no_real {
+        let paths = if args.trajectories.is_empty() {
+            let d = crate::cli::shared_data_dir(env!("CARGO_MANIFEST_DIR").as_ref()).join("pedestrians");
+            if d.is_dir() { vec![d] } else { Vec::new() }
+        } else {
+            args.trajectories.clone()
+        };
+        if !paths.is_empty() {
+            let sets: Vec<TrajectorySet> = crate::cli::trajectory_files(&paths)?
+                .iter()
+                .map(|f| TrajectorySet::load(f))
+                .collect::<Result<_, _>>()?;
+            let all: Vec<(usize, usize)> =
+                sets.iter().enumerate().flat_map(|(s, set)| (0..set.users.len()).map(move |k| (s, k))).collect();
+            let step = all.len().div_ceil(args.real_sample.max(1)).max(1);
+            let real: Vec<_> = all.into_iter().step_by(step).collect();
+            datasets.push(Dataset { name: "real".into(), scenes: Vec::new(), real, sets });
+        } else {
+            eprintln!("noise: no real trajectories found (give --trajectories, or --no-real); scenes only");
+        }
+    }
+    let levels: Vec<f64> = (0..args.levels).map(|i| max * i as f64 / (args.levels - 1) as f64).collect();
+    let workers = crate::cli::worker_pool(args.threads)?;
+    let stop = interrupt_flag();
+    let bar = indicatif::ProgressBar::new((levels.len() * datasets.len()) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("noise level {pos}/{len} [{bar:30}] {eta} left")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    // (dataset, level index) → per rep, per method and variant, IoU.
+    let mut runs: Vec<(usize, usize, Vec<RepScores>)> = Vec::new();
+    workers.install(|| -> Result<(), EngineError> {
+        for (d, data) in datasets.iter().enumerate() {
+            for (l, &level) in levels.iter().enumerate() {
+                if stop.load(Ordering::Relaxed) {
+                    return Ok(());
+                }
+                let reps: Vec<RepScores> = (0..args.reps)
+                    .into_par_iter()
+                    .map(|rep| {
+                        let noise = StateNoise {
+                            position_sigma_m: if args.kind == NoiseKind::Position { level } else { 0.0 },
+                            id_swap_p: if args.kind == NoiseKind::Idswap { level } else { 0.0 },
+                            seed: rep,
+                            velocity: VelocitySource::Auto,
+                        };
+                        let opts = RunOptions { noise, experiment: 1, ..Default::default() };
+                        let results =
+                            run_batch(&config, data.len(), |i| Ok(EpisodeSource::Truth(data.episode(i))), &opts)?;
+                        let scores = pool(&results);
+                        Ok(Method::ALL.map(|m| VARIANTS.map(|v| scores.get(m, v).iou() * 100.0)))
+                    })
+                    .collect::<Result<_, EngineError>>()?;
+                runs.push((d, l, reps));
+                bar.inc(1);
+            }
+        }
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    let interrupted = stop.load(Ordering::Relaxed);
+
+    let mut summary = String::from("dataset,kind,level,method,variant,mean_iou,std_iou,reps\n");
+    let mut raw = String::from("dataset,kind,level,rep,method,variant,iou\n");
+    for (d, l, reps) in &runs {
+        for (mi, m) in Method::ALL.iter().enumerate() {
+            for (vi, v) in VARIANTS.iter().enumerate() {
+                let vals: Vec<f64> = reps.iter().map(|r| r[mi][vi]).collect();
+                let (mean, std) = mean_std(&vals);
+                let (name, level) = (&datasets[*d].name, levels[*l]);
+                let _ = writeln!(
+                    summary,
+                    "{name},{unit},{level},{},{},{mean:.6},{std:.6},{}",
+                    m.as_str(),
+                    v.as_str(),
+                    vals.len()
+                );
+                for (rep, x) in vals.iter().enumerate() {
+                    let _ = writeln!(raw, "{name},{unit},{level},{rep},{},{},{x:.6}", m.as_str(), v.as_str());
+                }
+            }
+        }
+    }
+    write_atomic(&args.out.join(format!("noise_{unit}.csv")), summary.as_bytes())?;
+    write_atomic(&args.out.join(format!("noise_{unit}_runs.csv")), raw.as_bytes())?;
+    let mut text = String::new();
+    for (d, data) in datasets.iter().enumerate() {
+        let mut curves = Vec::new();
+        for (mi, m) in Method::ALL.iter().enumerate() {
+            for (vi, v) in VARIANTS.iter().enumerate() {
+                let points: Vec<(f64, f64, f64)> = runs
+                    .iter()
+                    .filter(|(dd, ..)| *dd == d)
+                    .map(|(_, l, reps)| {
+                        let vals: Vec<f64> = reps.iter().map(|r| r[mi][vi]).collect();
+                        let (mean, std) = mean_std(&vals);
+                        (levels[*l], mean, std)
+                    })
+                    .collect();
+                if points.is_empty() {
+                    continue;
+                }
+                curves.push(Curve {
+                    name: format!("{} {}", m.as_str(), v.as_str()),
+                    colour: mi,
+                    dashed: *v == Variant::Hysteresis,
+                    points,
+                });
+            }
+        }
+        if curves.is_empty() {
+            continue;
+        }
+        let what = if data.name == "scenes" {
+            format!("{} built-in scenes", data.scenes.len())
+        } else {
+            format!("{} real wearers (ETH/UCY, CITR)", data.real.len())
+        };
+        let plot = BandPlot {
+            title: format!("Warning IoU under {} noise: {what}, {} seeds per level", unit, args.reps),
+            x_label: label.into(),
+            y_label: "warning IoU (%), mean ± 1 s.d.".into(),
+            curves,
+        };
+        let stem = args.out.join(format!("noise_{unit}_{}", data.name));
+        band_plot(&stem, &plot).map_err(EngineError::Output)?;
+        let _ = writeln!(text, "{}: {}.png and .svg", data.name, stem.display());
+    }
+    let _ = writeln!(
+        text,
+        "wrote {} and noise_{unit}_runs.csv{}",
+        args.out.join(format!("noise_{unit}.csv")).display(),
+        if interrupted { " (interrupted: the levels done so far)" } else { "" }
+    );
+    Ok(text)
+}
+
+#[derive(Args, Debug)]
+pub struct CorrelateArgs {
+    /// Parameter samples.
+    #[arg(long, default_value_t = 200)]
+    pub samples: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The variant whose risk IoU is measured.
+    #[arg(long, value_enum, default_value_t = crate::optimize::VariantArg::Plain)]
+    pub variant: crate::optimize::VariantArg,
+    /// Directory for correlate_samples.csv, spearman.csv and the heatmap.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Ranks with ties averaged (1-based), as scipy's `rankdata`.
+pub fn ranks(v: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+    let mut r = vec![0.0; v.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+            j += 1;
+        }
+        let avg = (i + j) as f64 / 2.0 + 1.0;
+        for &k in &idx[i..=j] {
+            r[k] = avg;
+        }
+        i = j + 1;
+    }
+    r
+}
+
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    if saa == 0.0 || sbb == 0.0 { f64::NAN } else { sab / (saa * sbb).sqrt() }
+}
+
+/// Spearman's ρ between every pair of columns.
+pub fn spearman(columns: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let r: Vec<Vec<f64>> = columns.iter().map(|c| ranks(c)).collect();
+    (0..r.len()).map(|i| (0..r.len()).map(|j| pearson(&r[i], &r[j])).collect()).collect()
+}
+
+pub fn correlate(args: &CorrelateArgs) -> Result<String, EngineError> {
+    if !(3..=100_000).contains(&args.samples) {
+        return Err(EngineError::Usage(format!("--samples must be 3–100000, got {}", args.samples)));
+    }
+    let variant = Variant::from(args.variant);
+    if variant == Variant::Jpdaf {
+        return Err(EngineError::Usage("correlate runs on experiment 1: --variant plain or hysteresis".into()));
+    }
+    let base = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let genes: Vec<Gene> = risk_genes();
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let samples: Vec<Vec<f64>> =
+        (0..args.samples).map(|_| genes.iter().map(|_| rng.random::<f64>()).collect()).collect();
+    let workers = crate::cli::worker_pool(args.threads)?;
+    let stop = interrupt_flag();
+    let bar = indicatif::ProgressBar::new(args.samples as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("sample {pos}/{len} [{bar:30}] {eta} left")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let scored: Vec<(Vec<f64>, f64)> = workers.install(|| -> Result<_, EngineError> {
+        let scenes = capture(&base, 1, &catalogue::builtin_scenes()?, false)?;
+        let out: Vec<Option<(Vec<f64>, f64)>> = samples
+            .par_iter()
+            .map(|u| {
+                if stop.load(Ordering::Relaxed) {
+                    return Ok(None);
+                }
+                let c = apply(&base, &genes, u);
+                let values: Vec<f64> = genes.iter().map(|g| g.value_of(&c)).collect();
+                // An invalid sample (none in these ranges) would score nothing.
+                let iou = if c.validate().is_ok() { score(&c, &scenes, Method::Risk, variant)? * 100.0 } else { 0.0 };
+                bar.inc(1);
+                Ok(Some((values, iou)))
+            })
+            .collect::<Result<_, EngineError>>()?;
+        Ok(out.into_iter().flatten().collect())
+    })?;
+    bar.finish_and_clear();
+    if scored.len() < 3 {
+        return Err(EngineError::Usage("interrupted before three samples were scored".into()));
+    }
+    let mut names: Vec<String> = genes.iter().map(|g| g.key.to_string()).collect();
+    names.push(format!("risk IoU ({})", variant.as_str()));
+    let mut columns: Vec<Vec<f64>> = (0..genes.len()).map(|k| scored.iter().map(|s| s.0[k]).collect()).collect();
+    columns.push(scored.iter().map(|s| s.1).collect());
+    let rho = spearman(&columns);
+
+    let mut csv = names.iter().map(|n| csv_name(n)).collect::<Vec<_>>().join(",") + "\n";
+    for i in 0..scored.len() {
+        let row: Vec<String> = columns.iter().map(|c| format!("{:.17e}", c[i])).collect();
+        csv.push_str(&row.join(","));
+        csv.push('\n');
+    }
+    write_atomic(&args.out.join("correlate_samples.csv"), csv.as_bytes())?;
+    let mut m = format!("name,{}\n", names.iter().map(|n| csv_name(n)).collect::<Vec<_>>().join(","));
+    for (i, row) in rho.iter().enumerate() {
+        let _ = writeln!(
+            m,
+            "{},{}",
+            csv_name(&names[i]),
+            row.iter().map(|v| format!("{v:.17e}")).collect::<Vec<_>>().join(",")
+        );
+    }
+    write_atomic(&args.out.join("spearman.csv"), m.as_bytes())?;
+    let h = Heatmap {
+        title: format!(
+            "Spearman ρ of risk parameters and risk IoU ({}, {} samples, experiment 1 scenes)",
+            variant.as_str(),
+            scored.len()
+        ),
+        names: names.clone(),
+        values: rho.clone(),
+    };
+    heatmap(&args.out.join("spearman"), &h).map_err(EngineError::Output)?;
+    let last = rho.len() - 1;
+    let mut text = format!("Spearman ρ with the risk IoU ({} samples):\n", scored.len());
+    let mut order: Vec<usize> = (0..last).collect();
+    order.sort_by(|&a, &b| rho[b][last].abs().total_cmp(&rho[a][last].abs()));
+    for k in order {
+        let _ = writeln!(text, "  {:<24} {:+.3}", names[k], rho[k][last]);
+    }
+    let _ = writeln!(text, "wrote {}", args.out.display());
+    Ok(text)
+}
+
+fn csv_name(n: &str) -> String {
+    if n.contains(',') || n.contains(' ') { format!("\"{n}\"") } else { n.to_string() }
+}
