@@ -53,6 +53,36 @@ pub struct RunOptions {
     pub capture: bool,
 }
 
+/// The cue method's filtered warnings over a run: track-frames warned and
+/// warning onsets (a track's warning switching on), for summaries of runs
+/// without ground truth.
+#[derive(bevy_ecs::prelude::Resource, Default)]
+struct WarningCount {
+    track_frames: u64,
+    onsets: u64,
+    on: std::collections::BTreeSet<bevy_ecs::entity::Entity>,
+}
+
+fn count_warnings(
+    mut count: bevy_ecs::prelude::ResMut<WarningCount>,
+    cue: bevy_ecs::prelude::Res<pedrisk_systems::warn::CueMethod>,
+    variant: bevy_ecs::prelude::Res<FilteredVariant>,
+    tracks: bevy_ecs::prelude::Query<(bevy_ecs::entity::Entity, &pedrisk_components::Warning)>,
+) {
+    let count = &mut *count;
+    let before = std::mem::take(&mut count.on);
+    let mut on = std::collections::BTreeSet::new();
+    for (e, w) in &tracks {
+        let warned = if variant.0 == Variant::Plain { w.raw(cue.0) } else { w.filtered(cue.0) };
+        if warned {
+            count.track_frames += 1;
+            count.onsets += u64::from(!before.contains(&e));
+            on.insert(e);
+        }
+    }
+    count.on = on;
+}
+
 /// The episode's progress bar, ticked once per frame.
 #[derive(bevy_ecs::prelude::Resource)]
 struct FrameProgress(indicatif::ProgressBar);
@@ -79,6 +109,9 @@ pub struct EpisodeResult {
     /// Mean wall time per stage per frame, µs.
     pub stage_us: Vec<(&'static str, f64)>,
     pub wall_s: f64,
+    /// Track-frames warned by the cue method (filtered variant), and warning onsets.
+    pub warned_track_frames: u64,
+    pub warning_onsets: u64,
     /// The frames as Assess saw them (with `capture`), first pass and stabilised pass.
     #[serde(skip)]
     pub states: Option<Arc<Vec<StatesFrame>>>,
@@ -210,6 +243,8 @@ pub fn run_episode(
     if opts.capture {
         app.add_plugins(StatesRecorderPlugin);
     }
+    app.init_resource::<WarningCount>();
+    app.add_systems(bevy_app::Update, count_warnings.in_set(pedrisk_systems::PedriskSet::Sink));
     app.insert_resource(StageTiming::enabled());
     if let Some(dir) = out_dir {
         app.insert_resource(RunFiles::create(dir).map_err(EngineError::Output)?);
@@ -264,6 +299,8 @@ pub fn run_episode(
         replay: world.get_resource::<ReplaySource>().map(|r| r.issues.clone()),
         stage_us,
         wall_s: started.elapsed().as_secs_f64(),
+        warned_track_frames: world.resource::<WarningCount>().track_frames,
+        warning_onsets: world.resource::<WarningCount>().onsets,
         states: world.remove_resource::<StatesRecorder>().map(|r| Arc::new(r.frames)),
         states_stabilised: None,
     };

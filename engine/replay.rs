@@ -81,8 +81,8 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
             .collect()
     });
     let mut text = format!(
-        "{:<28} {:>7} {:>8} {:>8} {:>9} | IoU % risk: {:>6} {:>6} {:>6} | dropped msgs, frames missing a camera\n",
-        "recording", "frames", "data s", "wall s", "× real", "plain", "hyst", "jpdaf"
+        "{:<28} {:>7} {:>8} {:>8} {:>9} {:>9} | IoU % risk: {:>6} {:>6} {:>6} | dropped msgs, frames missing a camera\n",
+        "recording", "frames", "data s", "wall s", "× real", "warnings", "plain", "hyst", "jpdaf"
     );
     let mut ok = Vec::new();
     let mut failed = 0;
@@ -96,12 +96,13 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
                 };
                 let issues = r.replay.clone().unwrap_or_default();
                 text.push_str(&format!(
-                    "{:<28} {:>7} {:>8.1} {:>8.2} {:>9.1} |              {:>6} {:>6} {:>6} | {} {}\n",
+                    "{:<28} {:>7} {:>8.1} {:>8.2} {:>9.1} {:>9} |              {:>6} {:>6} {:>6} | {} {}\n",
                     r.name,
                     r.frames,
                     data_s,
                     r.wall_s,
                     data_s / r.wall_s.max(1e-9),
+                    r.warning_onsets,
                     iou(Variant::Plain),
                     iou(Variant::Hysteresis),
                     iou(Variant::Jpdaf),

@@ -63,6 +63,8 @@ pub fn write_episode_report(
         "replay": r.replay,
         "timing_us_per_frame": timing,
         "wall_s": r.wall_s,
+        "warned_track_frames": r.warned_track_frames,
+        "warning_onsets": r.warning_onsets,
         "config": config,
     });
     write_json(&dir.join("report.json"), &value)

@@ -108,6 +108,9 @@ fn a_recording_written_by_rosbags_replays() {
     assert_eq!(report["replay"]["undecodable"], 0, "every message decoded");
     assert_eq!(report["replay"]["out_of_order"], 0);
     assert_eq!(report["replay"]["frames_missing_a_camera"], 0);
+    // No ground truth in it, but the box comes within 0.5 m: the summary counts its warning.
+    assert!(report["warning_onsets"].as_u64().unwrap() >= 1, "{report}");
+    assert!(report["warned_track_frames"].as_u64().unwrap() >= 5, "{report}");
     // The box ahead (its front face 2 m → 0.5 m away, 0.6 m wide) is a track.
     let (_, states) = common::read_csv(&out.join("rec/states.csv"));
     let near_box = states.iter().filter(|r| {
