@@ -97,10 +97,7 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
     if args.reps == 0 || args.reps > 10_000 || args.levels < 2 || args.levels > 1000 {
         return Err(EngineError::Usage("--reps must be 1–10000 and --levels 2–1000".into()));
     }
-    let config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let config = Config::load_or_default(args.config.as_deref())?;
     let (max, unit, label) = match args.kind {
         NoiseKind::Position => (0.5, "position", "position noise σ (m)"),
         NoiseKind::Idswap => (0.2, "idswap", "id-swap probability per object and frame"),
@@ -135,11 +132,9 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
     let levels: Vec<f64> = (0..args.levels).map(|i| max * i as f64 / (args.levels - 1) as f64).collect();
     let workers = crate::cli::worker_pool(args.threads)?;
     let stop = interrupt_flag();
-    let bar = indicatif::ProgressBar::new((levels.len() * datasets.len()) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("noise level {pos}/{len} [{bar:30}] {eta} left")
-            .expect("valid template")
-            .progress_chars("=> "),
+    let bar = crate::cli::progress_bar(
+        (levels.len() * datasets.len()) as u64,
+        "noise level {pos}/{len} [{bar:30}] {eta} left",
     );
     // (dataset, level index) → per rep, per method and variant, IoU.
     let mut runs: Vec<(usize, usize, Vec<RepScores>)> = Vec::new();
@@ -314,22 +309,14 @@ pub fn correlate(args: &CorrelateArgs) -> Result<String, EngineError> {
     if variant == Variant::Jpdaf {
         return Err(EngineError::Usage("correlate runs on experiment 1: --variant plain or hysteresis".into()));
     }
-    let base = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let base = Config::load_or_default(args.config.as_deref())?;
     let genes: Vec<Gene> = risk_genes();
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let samples: Vec<Vec<f64>> =
         (0..args.samples).map(|_| genes.iter().map(|_| rng.random::<f64>()).collect()).collect();
     let workers = crate::cli::worker_pool(args.threads)?;
     let stop = interrupt_flag();
-    let bar = indicatif::ProgressBar::new(args.samples as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("sample {pos}/{len} [{bar:30}] {eta} left")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
+    let bar = crate::cli::progress_bar(args.samples as u64, "sample {pos}/{len} [{bar:30}] {eta} left");
     let scored: Vec<(Vec<f64>, f64)> = workers.install(|| -> Result<_, EngineError> {
         let scenes = capture(&base, 1, &catalogue::builtin_scenes()?, false)?;
         let out: Vec<Option<(Vec<f64>, f64)>> = samples

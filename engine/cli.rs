@@ -100,10 +100,7 @@ impl SimOptions {
     /// The config file (or the defaults) with `--noise` applied.
     pub fn load_config(&self) -> Result<Config, EngineError> {
         use pedrisk_scenes::sim::render::NoiseProfile;
-        let mut config = match &self.config {
-            Some(p) => Config::load(p)?,
-            None => Config::default(),
-        };
+        let mut config = Config::load_or_default(self.config.as_deref())?;
         if let Some(n) = self.noise {
             config.sim.depth.profile = match n {
                 NoiseArg::Clean => NoiseProfile::Clean,
@@ -464,10 +461,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     if !(args.id_swap.is_finite() && (0.0..=1.0).contains(&args.id_swap)) {
         return Err(EngineError::Usage(format!("--id-swap must be a probability in [0, 1], got {}", args.id_swap)));
     }
-    let config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let config = Config::load_or_default(args.config.as_deref())?;
     let opts = RunOptions {
         noise: StateNoise {
             position_sigma_m: args.noise_sigma,
@@ -595,6 +589,16 @@ pub fn worker_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, EngineEr
         .num_threads(threads)
         .build()
         .map_err(|e| EngineError::Usage(format!("cannot start {threads} threads: {e}")))
+}
+
+/// A progress bar on stderr (hidden when it is not a terminal); `template`
+/// is indicatif's, with `{bar:30}` for the bar.
+pub fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(template) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
 }
 
 /// Where the shared real data lives: `PEDRISK_DATA`, else `../shared/data`

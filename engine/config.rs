@@ -211,6 +211,11 @@ fn in_range(v: f64, lo: f64, hi: f64) -> bool {
 
 impl Config {
     /// Reads and validates a config file.
+    /// The file's config, or the defaults when there is none.
+    pub fn load_or_default(path: Option<&std::path::Path>) -> Result<Config, EngineError> {
+        path.map_or_else(|| Ok(Config::default()), Config::load)
+    }
+
     pub fn load(path: &std::path::Path) -> Result<Config, EngineError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| EngineError::Config {

@@ -230,12 +230,8 @@ pub fn run_episode(
     let max_frames = if matches!(source_kind, SourceKind::Recorded) { u64::MAX - 1 } else { n_frames };
     if let Some(multi) = &opts.progress {
         let pass = if config.perception.stabilise { " (stabilised)" } else { "" };
-        let bar = multi.add(indicatif::ProgressBar::new(n_frames));
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{prefix:>28} [{bar:30}] {pos}/{len} frames, {eta} left")
-                .expect("valid template")
-                .progress_chars("=> "),
-        );
+        let bar =
+            multi.add(crate::cli::progress_bar(n_frames, "{prefix:>28} [{bar:30}] {pos}/{len} frames, {eta} left"));
         bar.set_prefix(format!("{name}{pass}"));
         app.insert_resource(FrameProgress(bar));
         app.add_systems(bevy_app::Update, tick_progress.in_set(pedrisk_systems::PedriskSet::Sink));

@@ -450,10 +450,7 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
     if args.population < 4 || args.population > 10_000 || args.generations > 10_000 {
         return Err(EngineError::Usage("--population must be 4–10000 and --generations at most 10000".into()));
     }
-    let base = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let base = Config::load_or_default(args.config.as_deref())?;
     let workers = crate::cli::worker_pool(args.threads)?;
     let jpdaf = variant == Variant::Jpdaf;
     workers.install(|| {
@@ -467,12 +464,7 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
         let train = capture(&base, args.experiment, &train_scenes, jpdaf)?;
         let test = capture(&base, args.experiment, &test_scenes, jpdaf)?;
         let ga = GaSettings { population: args.population, generations: args.generations, seed: args.seed };
-        let bar = indicatif::ProgressBar::new(args.generations as u64 + 1);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("generation {pos}/{len} [{bar:30}] {eta} left")
-                .expect("valid template")
-                .progress_chars("=> "),
-        );
+        let bar = crate::cli::progress_bar(args.generations as u64 + 1, "generation {pos}/{len} [{bar:30}] {eta} left");
         let t = tune(&base, method, variant, &train, ga, &bar)?;
         bar.finish_and_clear();
         let test_default = score(&base, &test, method, variant)?;

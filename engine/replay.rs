@@ -50,10 +50,7 @@ pub struct ReplayArgs {
 }
 
 pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
-    let config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let config = Config::load_or_default(args.config.as_deref())?;
     if args.live.is_some() && args.recordings.len() != 1 {
         return Err(EngineError::Usage("--live serves one recording at a time".into()));
     }

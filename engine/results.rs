@@ -75,21 +75,13 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
     if args.population < 4 || args.population > 10_000 || args.generations > 10_000 {
         return Err(EngineError::Usage("--population must be 4–10000 and --generations at most 10000".into()));
     }
-    let base = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let base = Config::load_or_default(args.config.as_deref())?;
     let ga = GaSettings { population: args.population, generations: args.generations, seed: args.seed };
     let workers = crate::cli::worker_pool(args.threads)?;
     let stop = interrupt_flag();
     let cells_per = |e: u32| if e == 1 { 6 } else { 9 };
     let total: u64 = args.experiments.iter().map(|&e| cells_per(e) * (args.generations as u64 + 1)).sum();
-    let bar = indicatif::ProgressBar::new(total);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>28} [{bar:30}] {percent}% {eta} left")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
+    let bar = crate::cli::progress_bar(total, "{msg:>28} [{bar:30}] {percent}% {eta} left");
     let mut cells = Vec::new();
     workers.install(|| -> Result<(), EngineError> {
         let (train_scenes, test_scenes) = split_scenes()?;

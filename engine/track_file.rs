@@ -71,10 +71,7 @@ fn read_frames(path: &PathBuf) -> Result<Vec<(f64, Vec<DVec2>)>, EngineError> {
 }
 
 pub fn track(args: &TrackArgs) -> Result<String, EngineError> {
-    let config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let config = Config::load_or_default(args.config.as_deref())?;
     let frames = read_frames(&args.detections)?;
     let mut kalman = Tracker::new(config.perception.tracker);
     let mut particle = ParticleTracker::new(config.perception.particle);

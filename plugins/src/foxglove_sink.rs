@@ -253,7 +253,6 @@ pub fn record(
     let t_ns = clock.t_ns;
     let t = timestamp(t_ns);
     let variant = variant.map_or(Variant::Hysteresis, |v| v.0);
-    let before = rec.messages;
 
     if let Some(cloud) = &cloud {
         let msg = rec.cloud(&cloud.points, t);
@@ -401,7 +400,6 @@ pub fn record(
         rec.channels.tf.log_with_time(&FrameTransforms { transforms }, t_ns);
         rec.messages += 1;
     }
-    debug_assert!(rec.messages > before);
 }
 
 #[cfg(test)]

@@ -99,26 +99,5 @@ pub fn ingest_states(
     *clock = frame.clock;
     truth.available = frame.truth_available;
     truth.objects.clone_from(&frame.truth);
-    // The truth and perception sources' order: ended tracks first, then the
-    // frame's tracks by id, new ones spawned.
-    let reported = &frame.tracks;
-    src.entities.retain(|id, e| {
-        let keep = reported.binary_search_by_key(id, |r| r.0).is_ok();
-        if !keep {
-            commands.entity(*e).despawn();
-        }
-        keep
-    });
-    for &(id, state) in reported {
-        match src.entities.get(&id) {
-            Some(&e) => {
-                if let Ok(mut st) = tracks.get_mut(e) {
-                    *st = state;
-                }
-            }
-            None => {
-                src.entities.insert(id, commands.spawn((TrackId(id), state)).id());
-            }
-        }
-    }
+    pedrisk_systems::track::sync_track_entities(&mut commands, &mut src.entities, &frame.tracks, &mut tracks);
 }

@@ -195,6 +195,8 @@ pub struct TruthSource {
     pub next_frame: usize,
     noise: NoiseModel,
     reported: Vec<ReportedState>,
+    /// `reported` as (id, state), for the entity sync.
+    pairs: Vec<(u32, ObjectState)>,
     entities: BTreeMap<u32, Entity>,
 }
 
@@ -202,7 +204,15 @@ impl TruthSource {
     pub fn new(episode: Episode, noise: StateNoise, metric: &MetricParams) -> Self {
         let ideal = ideal_warnings(&episode, metric);
         let noise = NoiseModel::new(noise, &episode);
-        Self { episode, ideal, next_frame: 0, noise, reported: Vec::new(), entities: BTreeMap::new() }
+        Self {
+            episode,
+            ideal,
+            next_frame: 0,
+            noise,
+            reported: Vec::new(),
+            pairs: Vec::new(),
+            entities: BTreeMap::new(),
+        }
     }
 
     pub fn frames(&self) -> usize {
@@ -239,27 +249,9 @@ pub fn ingest_truth_states(
 
     src.noise.frame(&src.episode, f, &mut src.reported);
     // Tracks whose id is not reported this frame end; new ids start tracks.
-    let reported = &src.reported;
-    src.entities.retain(|id, e| {
-        let keep = reported.binary_search_by_key(id, |r| r.id).is_ok();
-        if !keep {
-            commands.entity(*e).despawn();
-        }
-        keep
-    });
-    for r in reported {
-        match src.entities.get(&r.id) {
-            Some(&e) => {
-                if let Ok(mut st) = tracks.get_mut(e) {
-                    *st = r.state;
-                }
-            }
-            None => {
-                let e = commands.spawn((TrackId(r.id), r.state)).id();
-                src.entities.insert(r.id, e);
-            }
-        }
-    }
+    src.pairs.clear();
+    src.pairs.extend(src.reported.iter().map(|r| (r.id, r.state)));
+    pedrisk_systems::track::sync_track_entities(&mut commands, &mut src.entities, &src.pairs, &mut tracks);
 }
 
 #[cfg(test)]

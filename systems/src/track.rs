@@ -206,6 +206,38 @@ impl Tracker {
     }
 }
 
+/// Makes the track entities match `reported` (sorted by id): entities of ids
+/// no longer reported are despawned first (in id order), then reported ids
+/// update their entity's state or spawn one. Every source of object states
+/// does it this way, so that replays of captured states see the same
+/// entities in the same order as the run they came from.
+pub fn sync_track_entities(
+    commands: &mut bevy_ecs::system::Commands,
+    entities: &mut std::collections::BTreeMap<u32, bevy_ecs::entity::Entity>,
+    reported: &[(u32, ObjectState)],
+    tracks: &mut bevy_ecs::system::Query<&mut ObjectState, bevy_ecs::query::With<pedrisk_components::TrackId>>,
+) {
+    entities.retain(|id, e| {
+        let keep = reported.binary_search_by_key(id, |r| r.0).is_ok();
+        if !keep {
+            commands.entity(*e).despawn();
+        }
+        keep
+    });
+    for &(id, state) in reported {
+        match entities.get(&id) {
+            Some(&e) => {
+                if let Ok(mut s) = tracks.get_mut(e) {
+                    *s = state;
+                }
+            }
+            None => {
+                entities.insert(id, commands.spawn((pedrisk_components::TrackId(id), state)).id());
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

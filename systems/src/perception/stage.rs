@@ -505,23 +505,5 @@ pub fn publish_tracks(
     let state = &mut *state;
     let confirmed = &mut state.confirmed;
     confirmed.sort_unstable_by_key(|c| c.0);
-    state.entities.retain(|id, e| {
-        let keep = confirmed.binary_search_by_key(id, |c| c.0).is_ok();
-        if !keep {
-            commands.entity(*e).despawn();
-        }
-        keep
-    });
-    for &(id, st) in confirmed.iter() {
-        match state.entities.get(&id) {
-            Some(&e) => {
-                if let Ok(mut s) = tracks.get_mut(e) {
-                    *s = st;
-                }
-            }
-            None => {
-                state.entities.insert(id, commands.spawn((TrackId(id), st)).id());
-            }
-        }
-    }
+    crate::track::sync_track_entities(&mut commands, &mut state.entities, confirmed, &mut tracks);
 }
