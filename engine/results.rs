@@ -216,6 +216,15 @@ pub struct ResultsArgs {
     /// A fast, small run (CI): 2 seeds × 3 levels, 20 samples, GA 4 × 1, experiments 1 and 3.
     #[arg(long)]
     pub quick: bool,
+    /// GA population and generations per table cell (42 cells; a candidate of experiments 2–5
+    /// takes about 0.2 s here, so 12 × 6 keeps the table near 15 minutes).
+    #[arg(long, default_value_t = 12)]
+    pub population: usize,
+    #[arg(long, default_value_t = 6)]
+    pub generations: usize,
+    /// Wearers of the real trajectories in the noise sweeps.
+    #[arg(long, default_value_t = 40)]
+    pub real_sample: usize,
     #[arg(long)]
     pub threads: Option<usize>,
 }
@@ -231,8 +240,8 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
     let t = TableArgs {
         out: out.clone(),
         experiments: if q { vec![1, 3] } else { vec![1, 2, 3, 4, 5] },
-        population: if q { 4 } else { 24 },
-        generations: if q { 1 } else { 15 },
+        population: if q { 4 } else { args.population },
+        generations: if q { 1 } else { args.generations },
         seed: 0,
         config: None,
         threads: args.threads,
@@ -250,7 +259,7 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
             levels: if q { 3 } else { 11 },
             trajectories: Vec::new(),
             no_real: false,
-            real_sample: if q { 10 } else { 60 },
+            real_sample: if q { 10 } else { args.real_sample },
             out: out.clone(),
             config: None,
             threads: args.threads,
@@ -270,7 +279,7 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
     let section = results_section(out, &md);
     write_atomic(&out.join("results.md"), section.as_bytes())?;
     if let Some(readme) = &args.readme {
-        replace_section(readme, &section, out)?;
+        replace_section(readme, &section)?;
         let _ = writeln!(log, "rewrote the results section of {}", readme.display());
     }
     Ok(format!("{section}\n{log}"))
@@ -286,7 +295,7 @@ fn results_section(out: &Path, table_md: &str) -> String {
         .map(|s| s.trim().to_string())
         .unwrap_or_default();
     format!(
-        "Regenerate with `cargo run --release -- results --readme README.md` (about 40 minutes on this \
+        "Regenerate with `cargo run --release -- results --readme README.md` (about 35 minutes on this \
          machine; `--quick` for a small run). Measured {date}.\n\n\
          ### Table I with tuned parameters\n\n{table_md}\n\
          ### Robustness to noise on the object states\n\n\
@@ -309,7 +318,7 @@ fn results_section(out: &Path, table_md: &str) -> String {
     )
 }
 
-fn replace_section(readme: &Path, section: &str, _out: &Path) -> Result<(), EngineError> {
+fn replace_section(readme: &Path, section: &str) -> Result<(), EngineError> {
     let err = |e: std::io::Error| EngineError::Output(format!("{}: {e}", readme.display()));
     let text = std::fs::read_to_string(readme).map_err(err)?;
     let (Some(a), Some(b)) = (text.find(README_BEGIN), text.find(README_END)) else {

@@ -112,3 +112,34 @@ fn bad_optimize_arguments_are_clear_errors() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
+
+/// The Table I command on experiment 1 with a tiny GA: markdown, JSON with
+/// the paper's numbers, and one fragment per cell that is a valid config.
+#[test]
+fn table_writes_markdown_json_and_valid_fragments() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let o = pedrisk(&["table", "--experiments", "1", "--population", "4", "--generations", "1", "--out", out]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(dir.path().join("table.md")).unwrap();
+    assert!(
+        md.contains("| 1 Scene Object States | Plain |") && md.contains("| 1 Scene Object States | Hysteresis |"),
+        "{md}"
+    );
+    assert!(md.contains("paper 86.78"), "{md}");
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("table.json")).unwrap()).unwrap();
+    let cells = j["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 6, "3 methods × plain, hysteresis");
+    for c in cells {
+        let iou = c["test_iou_tuned"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&iou) && c["paper_iou"].as_f64().unwrap() > 0.0, "{c}");
+        let f = dir.path().join(format!(
+            "tuned/exp1_{}_{}.toml",
+            c["method"].as_str().unwrap(),
+            c["variant"].as_str().unwrap()
+        ));
+        let check = pedrisk(&["config", "--check", f.to_str().unwrap()]);
+        assert!(check.status.success(), "{}: {}", f.display(), String::from_utf8_lossy(&check.stderr));
+    }
+}
