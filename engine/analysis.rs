@@ -98,9 +98,9 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
         return Err(EngineError::Usage("--reps must be 1–10000 and --levels 2–1000".into()));
     }
     let config = Config::load_or_default(args.config.as_deref())?;
-    let (max, unit, label) = match args.kind {
-        NoiseKind::Position => (0.5, "position", "position noise σ (m)"),
-        NoiseKind::Idswap => (0.2, "idswap", "id-swap probability per object and frame"),
+    let (max, unit, label, what_noise) = match args.kind {
+        NoiseKind::Position => (0.5, "position", "position noise σ (m)", "position noise"),
+        NoiseKind::Idswap => (0.2, "idswap", "id-swap probability per object and frame", "id swaps"),
     };
     let mut datasets = vec![Dataset {
         name: "scenes".into(),
@@ -226,7 +226,7 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
             format!("{} real wearers (ETH/UCY, CITR)", data.real.len())
         };
         let plot = BandPlot {
-            title: format!("Warning IoU under {} noise: {what}, {} seeds per level", unit, args.reps),
+            title: format!("Warning IoU under {what_noise}: {what}, {} seeds per level", args.reps),
             x_label: label.into(),
             y_label: "warning IoU (%), mean ± 1 s.d.".into(),
             curves,
