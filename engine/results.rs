@@ -295,7 +295,7 @@ fn results_section(out: &Path, table_md: &str) -> String {
         .map(|s| s.trim().to_string())
         .unwrap_or_default();
     format!(
-        "Regenerate with `cargo run --release -- results --readme README.md` (about 35 minutes on this \
+        "Regenerate with `cargo run --release -- results --readme README.md` (about 20 minutes on this \
          machine; `--quick` for a small run). Measured {date}.\n\n\
          ### Table I with tuned parameters\n\n{table_md}\n\
          ### Robustness to noise on the object states\n\n\
