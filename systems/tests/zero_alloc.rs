@@ -1,0 +1,90 @@
+//! Steady state allocates nothing: after warm-up, the Assess and Warn
+//! stages (distance, TTC and risk, hysteresis, most-relevant selection)
+//! run frame after frame on 50 moving tracks without a single heap
+//! allocation, counted by a global allocator that counts. The executor is
+//! bevy's single-threaded one, as on the device.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::SingleThreadedExecutor;
+use pedrisk_components::{
+    DistanceParams, FilteredVariant, HysteresisParams, MostRelevant, ObjectState, RiskParams, TrackId, TtcParams,
+};
+use pedrisk_systems::{assess, hysteresis, warn};
+
+struct Counting;
+
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// The tracks' states at `frame` (the query state is built once: building
+/// one allocates, which is the test's, not the stages').
+fn moving_tracks(world: &mut World, q: &mut QueryState<(&TrackId, &mut ObjectState)>, frame: u32) {
+    let t = frame as f64 / 15.0;
+    for (id, mut s) in q.iter_mut(world) {
+        let k = id.0 as f64;
+        // Walkers at 2–12 m, some heading for the wearer, some passing.
+        let a = (k * 0.37).sin() * 1.4;
+        let r = 2.0 + (k * 1.7) % 10.0 - 0.3 * (t % 10.0);
+        s.p = glam::DVec2::new(r * a.cos(), r * a.sin());
+        s.v = glam::DVec2::new(-1.2 * a.cos() + 0.1 * k.sin(), -1.2 * a.sin());
+    }
+}
+
+#[test]
+fn assess_and_warn_allocate_nothing_after_warm_up() {
+    let mut world = World::new();
+    world.insert_resource(DistanceParams::default());
+    world.insert_resource(TtcParams::default());
+    world.insert_resource(RiskParams::default());
+    world.insert_resource(HysteresisParams::default());
+    world.insert_resource(FilteredVariant::default());
+    world.insert_resource(MostRelevant::default());
+    world.insert_resource(warn::CueMethod::default());
+    world.insert_resource(assess::RiskScratch::default());
+    for i in 0..50 {
+        world.spawn((TrackId(i), ObjectState::default()));
+    }
+    let mut schedule = Schedule::default();
+    schedule.set_executor(SingleThreadedExecutor::new());
+    schedule.add_systems(
+        (
+            (assess::assess_distance, assess::assess_ttc, assess::assess_risk),
+            (hysteresis::apply_hysteresis, warn::select_most_relevant).chain(),
+        )
+            .chain(),
+    );
+    let mut q = world.query::<(&TrackId, &mut ObjectState)>();
+    for f in 0..30 {
+        moving_tracks(&mut world, &mut q, f);
+        schedule.run(&mut world);
+    }
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let mut warned = 0;
+    for f in 30..330 {
+        moving_tracks(&mut world, &mut q, f);
+        schedule.run(&mut world);
+        warned += u32::from(world.resource::<MostRelevant>().track.is_some());
+    }
+    let during = ALLOCS.load(Ordering::Relaxed) - before;
+    assert!(warned > 0, "the scene warns, so the warning path ran");
+    assert_eq!(during, 0, "{during} allocations in 300 frames of Assess + Warn");
+}
