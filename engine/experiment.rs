@@ -73,7 +73,7 @@ fn count_warnings(
     let before = std::mem::take(&mut count.on);
     let mut on = std::collections::BTreeSet::new();
     for (e, w) in &tracks {
-        let warned = if variant.0 == Variant::Plain { w.raw(cue.0) } else { w.filtered(cue.0) };
+        let warned = w.given(cue.0, variant.0);
         if warned {
             count.track_frames += 1;
             count.onsets += u64::from(!before.contains(&e));

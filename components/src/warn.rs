@@ -56,6 +56,12 @@ impl Warning {
     pub fn filtered(&self, m: Method) -> bool {
         self.hysteresis[m.index()].on
     }
+
+    /// The warning the wearer gets from method `m` in a run whose output
+    /// variant is `variant`: raw for plain, after hysteresis otherwise.
+    pub fn given(&self, m: Method, variant: Variant) -> bool {
+        if variant == Variant::Plain { self.raw(m) } else { self.filtered(m) }
+    }
 }
 
 /// The object the cue stage should announce: the warned track of highest

@@ -229,12 +229,6 @@ fn entity(t: Timestamp, id: String) -> SceneEntity {
     SceneEntity { timestamp: Some(t), frame_id: EGO_FRAME.into(), id, frame_locked: true, ..Default::default() }
 }
 
-/// Whether the wearer is warned of this track by method `m` in a run whose
-/// filtered variant is `variant`.
-fn warned(w: &Warning, m: Method, variant: Variant) -> bool {
-    if variant == Variant::Plain { w.raw(m) } else { w.filtered(m) }
-}
-
 #[allow(clippy::too_many_arguments)]
 pub fn record(
     mut rec: ResMut<FoxgloveRecorder>,
@@ -310,7 +304,7 @@ pub fn record(
     rows.sort_by_key(|(id, ..)| id.0);
     let mut entities = Vec::with_capacity(rows.len());
     for (id, s, w, a) in &rows {
-        let any = Method::ALL.iter().any(|&m| warned(w, m, variant));
+        let any = Method::ALL.iter().any(|&m| w.given(m, variant));
         let p = Vec3::new(s.p.x as f32, s.p.y as f32, 0.85);
         let mut e = entity(t, format!("track {}", id.0));
         e.cubes.push(CubePrimitive {
@@ -356,7 +350,7 @@ pub fn record(
 
     for (id, s, w, a) in &rows {
         for m in Method::ALL {
-            if !warned(w, m, variant) {
+            if !w.given(m, variant) {
                 continue;
             }
             let log = Log {
