@@ -20,7 +20,8 @@ pub fn engine_app(config: &Config) -> App {
         .insert_resource(config.risk)
         .insert_resource(config.hysteresis)
         .insert_resource(config.metrics)
-        .insert_resource(CueMethod(config.warn.cue_method));
+        .insert_resource(CueMethod(config.warn.cue_method))
+        .insert_resource(config.cue);
     set_executor(&mut app, config);
     app
 }

@@ -50,6 +50,10 @@ pub enum Command {
     Table(crate::results::TableArgs),
     /// The table, both noise sweeps and the correlation into one directory, and the README's results section.
     Results(crate::results::ResultsArgs),
+    /// Render a run's audio cues offline to a stereo WAV file (no sound card needed).
+    Cues(crate::cues::CuesArgs),
+    /// Run on the vest's RealSense cameras (feature `realsense`), cues on the sound card (feature `audio`).
+    Live(crate::live::LiveArgs),
 }
 
 #[derive(Args, Debug)]
@@ -247,6 +251,8 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::Correlate(args) => crate::analysis::correlate(&args).map(|text| print!("{text}")),
         Command::Table(args) => crate::results::table(&args).map(|text| print!("{text}")),
         Command::Results(args) => crate::results::results(&args).map(|text| print!("{text}")),
+        Command::Cues(args) => crate::cues::cues(&args).map(|text| print!("{text}")),
+        Command::Live(args) => crate::live::live(&args).map(|text| print!("{text}")),
         Command::Replay(args) => crate::replay::replay(&args).and_then(|(text, all_ok)| {
             print!("{text}");
             if all_ok { Ok(()) } else { Err(EngineError::Usage("some recordings failed (listed above)".into())) }

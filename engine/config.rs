@@ -1,7 +1,8 @@
 //! `pedrisk.toml`: one section per stage, every parameter with a default.
 //! Unknown keys and absurd values are errors that name the file and line.
 
-use pedrisk_components::{DistanceParams, HysteresisParams, Method, MetricParams, RiskParams, TtcParams};
+use pedrisk_components::device::RealSenseConfig;
+use pedrisk_components::{CueProfile, DistanceParams, HysteresisParams, Method, MetricParams, RiskParams, TtcParams};
 use serde::{Deserialize, Serialize};
 
 use pedrisk_scenes::sim::SimConfig;
@@ -56,9 +57,11 @@ pub struct Config {
     pub risk: RiskParams,
     pub hysteresis: HysteresisParams,
     pub warn: WarnConfig,
+    pub cue: CueProfile,
     pub metrics: MetricParams,
     pub sim: SimConfig,
     pub perception: PerceptionParams,
+    pub realsense: RealSenseConfig,
 }
 
 /// (section, key, meaning) for every parameter; `--print-defaults` prints
@@ -89,6 +92,29 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ("hysteresis.distance", "on_frames", "N_on for distance"),
     ("hysteresis.distance", "off_frames", "N_off for distance"),
     ("warn", "cue_method", "method whose warnings pick the most relevant object: risk, ttc or distance"),
+    ("cue", "mode", "\"continuous\": repeat while warned, faster as danger grows; \"onset\": one cue per warning"),
+    ("cue", "volume", "output gain, 0–1"),
+    ("cue", "max_rate_hz", "repetitions per second at full urgency (risk or closeness 1)"),
+    ("cue", "min_rate_hz", "repetitions per second at urgency 0"),
+    ("cue", "beep_ms", "length of one beep, ms"),
+    ("cue", "object_hz", "pitch of the object cue, Hz"),
+    ("cue", "hole_hz", "pitch of the hole / drop-off cue, Hz"),
+    ("cue", "degraded_hz", "pitch of the sensor-degraded cue, Hz"),
+    ("cue", "interaural_delay_us", "delay of the far ear at 90° azimuth, µs (0: panning only)"),
+    ("cue", "near_m", "closeness is 1 at this distance, m"),
+    ("cue", "far_m", "...and 0 at this distance, m"),
+    ("cue", "hole_range_m", "holes and drop-offs nearer than this are announced, m"),
+    ("cue", "degraded_after_s", "a degraded sensor is announced after lasting this long, s"),
+    ("realsense", "serials", "serial number of each camera, in the order of sim.rig.cameras"),
+    ("realsense", "width", "depth stream width as the sensor delivers it (landscape), px"),
+    ("realsense", "height", "depth stream height, px"),
+    ("realsense", "fps", "depth frame rate, Hz"),
+    (
+        "realsense",
+        "portrait_roll_deg",
+        "roll of each sensor about its optical axis on the vest (±90 portrait, 0 landscape)",
+    ),
+    ("realsense", "lost_after_s", "a camera that delivers nothing this long is lost, s"),
     ("metrics", "bubble_m", "ideal warning: the safety bubble radius, m"),
     ("metrics", "release_m", "ideal warning: on until the object is farther than this, m"),
     ("metrics", "lead_s", "ideal warning: starts this long before the bubble is entered, s"),
@@ -384,12 +410,17 @@ impl Config {
             "compute_threads",
             format!("engine.compute_threads must be at most 1024, got {}", self.engine.compute_threads),
         )?;
-        // The simulator's and perception's messages start with the dotted key they are about.
-        self.sim.validate().and_then(|_| self.perception.validate()).map_err(|msg| {
-            let path = msg.split_whitespace().next().unwrap_or("sim").trim_end_matches(':');
-            let (section, key) = path.rsplit_once('.').unwrap_or(("sim", path));
-            (section.to_string(), key.to_string(), msg.clone())
-        })?;
+        // The messages start with the dotted key they are about.
+        self.sim
+            .validate()
+            .and_then(|_| self.perception.validate())
+            .and_then(|_| self.cue.validate())
+            .and_then(|_| self.realsense.validate())
+            .map_err(|msg| {
+                let path = msg.split_whitespace().next().unwrap_or("sim").trim_end_matches(':');
+                let (section, key) = path.rsplit_once('.').unwrap_or(("sim", path));
+                (section.to_string(), key.to_string(), msg.clone())
+            })?;
         Ok(())
     }
 

@@ -1,7 +1,8 @@
 use pedrisk_scenes::SceneError;
 
 /// Every error the engine reports to a user. Input errors (files, config,
-/// arguments) exit with 2, failures to write output with 1.
+/// arguments) exit with 2, failures to write output with 1, no usable
+/// device (`pedrisk live` without cameras) with 3.
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
     #[error(transparent)]
@@ -12,12 +13,16 @@ pub enum EngineError {
     Usage(String),
     #[error("writing output: {0}")]
     Output(String),
+    /// No usable device (cameras): exit code 3.
+    #[error("{0}")]
+    Device(String),
 }
 
 impl EngineError {
     pub fn exit_code(&self) -> i32 {
         match self {
             EngineError::Output(_) => 1,
+            EngineError::Device(_) => 3,
             _ => 2,
         }
     }

@@ -51,6 +51,20 @@ pub struct RunOptions {
     pub progress: Option<indicatif::MultiProgress>,
     /// Keep every frame's object states and ground truth in the result, for tuning.
     pub capture: bool,
+    /// Keep every frame's cue command (with its sensor time), for `pedrisk cues`.
+    pub cues: bool,
+}
+
+/// Every frame's cue command, for rendering offline.
+#[derive(bevy_ecs::prelude::Resource, Default)]
+struct CueLog(Vec<(f64, pedrisk_components::CueCommand)>);
+
+fn log_cues(
+    mut log: bevy_ecs::prelude::ResMut<CueLog>,
+    clock: bevy_ecs::prelude::Res<pedrisk_components::FrameClock>,
+    cmd: bevy_ecs::prelude::Res<pedrisk_components::CueCommand>,
+) {
+    log.0.push((clock.t_s(), *cmd));
 }
 
 /// The cue method's filtered warnings over a run: track-frames warned and
@@ -117,6 +131,9 @@ pub struct EpisodeResult {
     pub states: Option<Arc<Vec<StatesFrame>>>,
     #[serde(skip)]
     pub states_stabilised: Option<Arc<Vec<StatesFrame>>>,
+    /// Every frame's cue command with its sensor time, when `RunOptions::cues`.
+    #[serde(skip)]
+    pub cues: Option<Vec<(f64, pedrisk_components::CueCommand)>>,
 }
 
 impl EpisodeResult {
@@ -158,6 +175,28 @@ pub fn experiment_setup(experiment: u32) -> (Segmentation, NoiseProfile) {
     let seg = if experiment.is_multiple_of(2) { Segmentation::Masks } else { Segmentation::Clusters };
     let noise = if experiment >= 4 { NoiseProfile::Realsense } else { NoiseProfile::Clean };
     (seg, noise)
+}
+
+/// A RealSense `.bag` recording as the source: librealsense's playback
+/// device, as the centre (IMU) camera of the rig.
+#[cfg(feature = "realsense")]
+fn add_bag_source(app: &mut bevy_app::App, config: &Config, path: &Path) -> Result<(), EngineError> {
+    use pedrisk_plugins::realsense_source::{RealSenseRig, RealSenseSource, RealSenseSourcePlugin};
+    let rig = crate::live::rig_cameras(config);
+    let camera = rig.iter().position(|c| c.2).unwrap_or(0);
+    let source =
+        RealSenseRig::open_bag(path, &config.realsense, &rig, camera).map_err(|e| EngineError::Usage(e.to_string()))?;
+    app.insert_resource(RealSenseSource::new(source));
+    app.add_plugins(RealSenseSourcePlugin);
+    Ok(())
+}
+
+#[cfg(not(feature = "realsense"))]
+fn add_bag_source(_: &mut bevy_app::App, _: &Config, path: &Path) -> Result<(), EngineError> {
+    Err(EngineError::Usage(format!(
+        "{}: RealSense .bag playback needs the `realsense` feature (scripts/setup_realsense.sh, then cargo build --release --features realsense)",
+        path.display()
+    )))
 }
 
 /// Runs one episode through the engine.
@@ -206,6 +245,16 @@ pub fn run_episode(
             app.add_plugins(StatesSourcePlugin);
             (name, "recorded object states".to_string(), ids.len(), n)
         }
+        EpisodeSource::Recorded { ref path, segmentation } if path.extension().is_some_and(|e| e == "bag") => {
+            let name = source.name();
+            add_bag_source(&mut app, config, path)?;
+            app.insert_resource(segmentation).insert_resource(config.perception);
+            if config.perception.stabilise {
+                app.insert_resource(FilteredVariant(Variant::Jpdaf));
+            }
+            app.add_plugins(PerceptionPlugin);
+            (name, format!("RealSense playback of {}", path.display()), 0, 0)
+        }
         EpisodeSource::Recorded { ref path, segmentation } => {
             let rig = &config.sim.rig;
             let topics = ReplayTopics {
@@ -238,6 +287,10 @@ pub fn run_episode(
     }
     if opts.capture {
         app.add_plugins(StatesRecorderPlugin);
+    }
+    if opts.cues {
+        app.init_resource::<CueLog>();
+        app.add_systems(bevy_app::Update, log_cues.in_set(pedrisk_systems::PedriskSet::Sink));
     }
     app.init_resource::<WarningCount>();
     app.add_systems(bevy_app::Update, count_warnings.in_set(pedrisk_systems::PedriskSet::Sink));
@@ -298,6 +351,7 @@ pub fn run_episode(
         warned_track_frames: world.resource::<WarningCount>().track_frames,
         warning_onsets: world.resource::<WarningCount>().onsets,
         states: world.remove_resource::<StatesRecorder>().map(|r| Arc::new(r.frames)),
+        cues: world.remove_resource::<CueLog>().map(|l| l.0),
         states_stabilised: None,
     };
     if let Some(dir) = out_dir {

@@ -7,6 +7,8 @@
 //! origin at the wearer), relative to the wearer, as the device sees them.
 
 pub mod assess;
+pub mod cue;
+pub mod device;
 pub mod frame;
 pub mod params;
 pub mod perception;
@@ -15,6 +17,7 @@ pub mod truth;
 pub mod warn;
 
 pub use assess::{Assessment, DistanceAssessment, Method, MethodAssessment, RiskAssessment, TtcAssessment};
+pub use cue::{CueCommand, CueKind, CueMode, CueProfile};
 pub use frame::{FrameClock, StreamEnd};
 pub use params::{DistanceParams, HysteresisCounts, HysteresisParams, RiskParams, TtcParams};
 pub use track::{ObjectState, TrackId};

@@ -17,12 +17,17 @@
 //! Hardware and heavy formats (RealSense, audio, MCAP) will come as cargo
 //! features so that a firmware build takes none of them.
 
+#[cfg(feature = "audio")]
+pub mod audio_out;
 #[cfg(feature = "mcap")]
 pub mod bag_reader;
+pub mod cue_audio;
 pub mod depth_stats;
 #[cfg(feature = "foxglove")]
 pub mod foxglove_sink;
 pub mod preview;
+#[cfg(feature = "realsense")]
+pub mod realsense_source;
 #[cfg(feature = "mcap")]
 pub mod replay_source;
 pub mod ros2;

@@ -8,6 +8,7 @@
 
 pub mod assess;
 pub mod assign;
+pub mod cue;
 pub mod hysteresis;
 pub mod imu;
 pub mod jpda;
@@ -22,8 +23,8 @@ pub mod warn;
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    DistanceParams, FilteredVariant, FrameClock, GroundTruthFrame, HysteresisParams, MetricParams, MostRelevant,
-    RiskParams, StreamEnd, TtcParams, WarningScores,
+    CueCommand, CueProfile, DistanceParams, FilteredVariant, FrameClock, GroundTruthFrame, HysteresisParams,
+    MetricParams, MostRelevant, RiskParams, StreamEnd, TtcParams, WarningScores,
 };
 
 /// The stages of one frame, in data-flow order (ARCHITECTURE.md).
@@ -112,6 +113,8 @@ impl Plugin for CorePlugin {
             .init_resource::<FilteredVariant>()
             .init_resource::<MostRelevant>()
             .init_resource::<warn::CueMethod>()
+            .init_resource::<CueProfile>()
+            .init_resource::<CueCommand>()
             .init_resource::<assess::RiskScratch>()
             .init_resource::<GroundTruthFrame>()
             .init_resource::<WarningScores>()
@@ -124,6 +127,7 @@ impl Plugin for CorePlugin {
             Update,
             (hysteresis::apply_hysteresis, warn::select_most_relevant).chain().in_set(PedriskSet::Warn),
         );
+        app.add_systems(Update, cue::issue_cues.in_set(PedriskSet::Cue));
         app.init_resource::<metrics::MotAccumulator>();
         app.add_systems(Update, (metrics::score_warnings, metrics::score_tracks).in_set(PedriskSet::Score));
     }
