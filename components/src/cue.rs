@@ -38,7 +38,8 @@ pub struct CueProfile {
     pub far_m: f32,
     /// Holes and drop-offs nearer than this are announced, m.
     pub hole_range_m: f32,
-    /// A degraded sensor is announced after it has lasted this long, s.
+    /// A degraded sensor is announced after it has lasted this long, s. The
+    /// default outlasts the IMU's levelling window at start-up (2.2 s).
     pub degraded_after_s: f32,
 }
 
@@ -57,7 +58,7 @@ impl Default for CueProfile {
             near_m: 0.5,
             far_m: 4.0,
             hole_range_m: 2.0,
-            degraded_after_s: 1.0,
+            degraded_after_s: 2.5,
         }
     }
 }

@@ -1,5 +1,10 @@
 //! pedrisk sources and sinks: the parts with I/O.
 //!
+//! * [`host`]: the embedding API for device firmware ([`host::Engine`],
+//!   [`host::PedriskPlugin`]): push depth and IMU, step, read warnings and cues.
+//! * [`cue_audio`]: cue commands into stereo sound (shared by the WAV
+//!   renderer and `audio_out`, the cpal output of feature `audio`).
+//! * `realsense_source` (feature `realsense`): D4xx cameras and `.bag` playback.
 //! * [`truth`]: experiment 1's source, ground-truth object states from a
 //!   sampled scene or real trajectories, with the paper's noise types.
 //! * [`sim_source`]: experiments 2–5's source, the sensor simulator.
@@ -14,8 +19,8 @@
 //! * [`depth_stats`]: valid-pixel ratio and plane residuals of depth images,
 //!   real and simulated, to ground the noise profile.
 //!
-//! Hardware and heavy formats (RealSense, audio, MCAP) will come as cargo
-//! features so that a firmware build takes none of them.
+//! Hardware and heavy formats (RealSense, audio, MCAP, Foxglove) are cargo
+//! features, so that a firmware build (`--no-default-features`) takes none.
 
 #[cfg(feature = "audio")]
 pub mod audio_out;
@@ -25,6 +30,7 @@ pub mod cue_audio;
 pub mod depth_stats;
 #[cfg(feature = "foxglove")]
 pub mod foxglove_sink;
+pub mod host;
 pub mod preview;
 #[cfg(feature = "realsense")]
 pub mod realsense_source;
