@@ -11,27 +11,14 @@ use pedrisk_components::FrameClock;
 use pedrisk_components::perception::{
     Degraded, DepthFrames, DepthImageIn, Detections, ImuSamples, SceneCloud, Segmentation,
 };
-use pedrisk_scenes::catalogue::builtin_scene;
-use pedrisk_scenes::sim::render::DepthNoise;
-use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
+use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{ClusterParams, ClusterScratch, cluster_points};
 use pedrisk_systems::perception::fusion::{VoxelGrid, deproject_into, voxel_downsample};
 use pedrisk_systems::perception::ground::{PointClass, classify, fit_ground};
 use pedrisk_systems::perception::stage::{PerceptionParams, PerceptionState, detect, fuse, segment, track};
 
-/// Frames 30..60 of the crowd scene (2–4 s), rendered once.
-fn rendered() -> (Simulator, Vec<SimFrame>) {
-    let cfg = SimConfig { depth: DepthNoise::realsense(), ..SimConfig::default() };
-    let mut sim = Simulator::new(builtin_scene("crowd").unwrap().unwrap(), cfg, 1).unwrap();
-    let frames = (30..60)
-        .map(|f| {
-            let mut frame = SimFrame::default();
-            sim.render_frame(f, &mut frame);
-            frame
-        })
-        .collect();
-    (sim, frames)
-}
+mod common;
+use common::rendered_crowd as rendered;
 
 fn stages(c: &mut Criterion) {
     let (sim, frames) = rendered();

@@ -15,6 +15,13 @@ use crate::config::{Config, ExecutorKind};
 pub fn engine_app(config: &Config) -> App {
     let mut app = App::new();
     app.add_plugins(CorePlugin);
+    insert_params(&mut app, config);
+    set_executor(&mut app, config);
+    app
+}
+
+/// The configured parameters of the core stages as resources.
+pub fn insert_params(app: &mut App, config: &Config) {
     app.insert_resource(config.distance)
         .insert_resource(config.ttc)
         .insert_resource(config.risk)
@@ -22,8 +29,6 @@ pub fn engine_app(config: &Config) -> App {
         .insert_resource(config.metrics)
         .insert_resource(CueMethod(config.warn.cue_method))
         .insert_resource(config.cue);
-    set_executor(&mut app, config);
-    app
 }
 
 fn set_executor(app: &mut App, config: &Config) {

@@ -52,6 +52,8 @@ pub enum Command {
     Results(crate::results::ResultsArgs),
     /// Render a run's audio cues offline to a stereo WAV file (no sound card needed).
     Cues(crate::cues::CuesArgs),
+    /// Time the whole per-frame schedule on a simulated scene: per-stage median and p99, frames/s, × real time, memory.
+    Bench(crate::bench::BenchArgs),
     /// Run on the vest's RealSense cameras (feature `realsense`), cues on the sound card (feature `audio`).
     Live(crate::live::LiveArgs),
 }
@@ -252,6 +254,10 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::Table(args) => crate::results::table(&args).map(|text| print!("{text}")),
         Command::Results(args) => crate::results::results(&args).map(|text| print!("{text}")),
         Command::Cues(args) => crate::cues::cues(&args).map(|text| print!("{text}")),
+        Command::Bench(args) => crate::bench::bench(&args).and_then(|(text, ok)| {
+            print!("{text}");
+            if ok { Ok(()) } else { Err(EngineError::Output("memory check failed (above)".into())) }
+        }),
         Command::Live(args) => crate::live::live(&args).map(|text| print!("{text}")),
         Command::Replay(args) => crate::replay::replay(&args).and_then(|(text, all_ok)| {
             print!("{text}");

@@ -9,7 +9,7 @@ use glam::Affine3A;
 use pedrisk_components::FrameClock;
 use pedrisk_components::perception::{DepthFrames, ImuSamples};
 use pedrisk_plugins::depth_stats::load_depth_png;
-use pedrisk_plugins::realsense_source::{RealSenseConfig, RealSenseRig};
+use pedrisk_plugins::realsense_source::{BagCamera, RealSenseConfig, RealSenseRig};
 
 fn rig() -> Vec<(String, Affine3A, bool)> {
     ["left", "centre", "right"].iter().map(|n| (n.to_string(), Affine3A::IDENTITY, *n == "centre")).collect()
@@ -86,4 +86,30 @@ fn live_without_cameras_exits_3_naming_the_expected_serials() {
     assert_eq!(o.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("no RealSense devices found") && stderr.contains("223456789012"), "{stderr}");
     assert!(!stderr.contains("panicked"));
+}
+
+#[test]
+fn a_camera_lost_mid_run_degrades_to_the_others() {
+    let Some(data) = common::shared_data() else { return };
+    let bag = data.join("realsense/single_depth_color_640x480.bag");
+    // The centre camera's recording repeats; the left one's ends after two frames.
+    let bags = [BagCamera { path: &bag, camera: 0, repeat: false }, BagCamera { path: &bag, camera: 1, repeat: true }];
+    let mut source = RealSenseRig::open_bags(&bags, &RealSenseConfig::default(), &rig()).unwrap();
+    let (mut frames, mut imu, mut clock) = (DepthFrames::default(), ImuSamples::default(), FrameClock::default());
+    let (mut left, mut centre, mut last_t) = (Vec::new(), 0, 0);
+    for _ in 0..40 {
+        assert!(source.next_frame(&mut frames, &mut imu, &mut clock), "the centre camera goes on");
+        left.push(frames.cameras[0].present);
+        centre += usize::from(frames.cameras[1].present);
+        assert!(clock.t_ns > last_t, "the frame clock keeps rising when the recording repeats");
+        last_t = clock.t_ns;
+        if source.cameras_alive() == 1 && left.iter().rev().take(3).all(|p| !p) {
+            break;
+        }
+    }
+    assert_eq!(source.lost_cameras(), vec!["left".to_string()]);
+    assert_eq!(source.cameras_alive(), 1);
+    assert!(left.iter().any(|p| *p), "the left camera delivered before it was lost");
+    assert!(!*left.last().unwrap());
+    assert!(centre >= left.iter().filter(|p| **p).count() + 3, "{centre} centre frames");
 }

@@ -48,6 +48,16 @@ pub enum RealSenseError {
     Playback { path: String, message: String },
 }
 
+/// A `.bag` recording played back as one rig camera.
+#[derive(Clone, Copy, Debug)]
+pub struct BagCamera<'a> {
+    pub path: &'a Path,
+    /// Index into the rig's cameras.
+    pub camera: usize,
+    /// Start again at the end (librealsense's repeat option).
+    pub repeat: bool,
+}
+
 /// One camera's pipeline and what the source knows of it.
 struct Camera {
     name: String,
@@ -71,6 +81,7 @@ pub struct RealSenseRig {
     frame_period: Duration,
     last_accel: Option<DVec3>,
     frames: u64,
+    /// The last frame's time, ns.
     t0_ns: Option<u64>,
     // Keeps librealsense alive as long as the pipelines.
     _context: Context,
@@ -165,43 +176,65 @@ impl RealSenseRig {
         rig: &[(String, Affine3A, bool)],
         camera: usize,
     ) -> Result<Self, RealSenseError> {
-        let fail = |m: String| RealSenseError::Playback { path: path.display().to_string(), message: m };
-        if !path.is_file() {
-            return Err(fail("no such file".into()));
-        }
+        Self::open_bags(&[BagCamera { path, camera, repeat: false }], config, rig)
+    }
+
+    /// Plays back one `.bag` recording per rig camera, together (three
+    /// cameras recorded separately). A recording that ends before the others
+    /// is that camera lost: announced, and the run goes on with the rest.
+    pub fn open_bags(
+        bags: &[BagCamera<'_>],
+        config: &RealSenseConfig,
+        rig: &[(String, Affine3A, bool)],
+    ) -> Result<Self, RealSenseError> {
         let context = Context::new().map_err(|e| RealSenseError::Context(e.to_string()))?;
-        // librealsense's playback does not resolve `..` in a path.
-        let path = &path.canonicalize().map_err(|e| fail(e.to_string()))?;
-        // Depth and motion when recorded, else depth alone; never colour,
-        // which would make the pipeline's syncer hold back depth frames.
-        let bag_config = |motion: bool| -> Result<RsConfig, RealSenseError> {
-            let mut c = RsConfig::new();
-            c.enable_device_from_file(path, false).map_err(|e| fail(e.to_string()))?;
-            c.enable_stream(Rs2StreamKind::Depth, None, 0, 0, Rs2Format::Z16, 0).map_err(|e| fail(e.to_string()))?;
-            if motion {
-                for kind in [Rs2StreamKind::Gyro, Rs2StreamKind::Accel] {
-                    c.enable_stream(kind, None, 0, 0, Rs2Format::MotionXyz32F, 0).map_err(|e| fail(e.to_string()))?;
-                }
+        let mut cameras = Vec::new();
+        let mut rig_index = Vec::new();
+        for bag in bags {
+            let fail = |m: String| RealSenseError::Playback { path: bag.path.display().to_string(), message: m };
+            if !bag.path.is_file() {
+                return Err(fail("no such file".into()));
             }
-            Ok(c)
-        };
-        let pipeline = InactivePipeline::try_from(&context).map_err(|e| fail(e.to_string()))?;
-        let with_motion = bag_config(true)?;
-        let c = if pipeline.can_resolve(&with_motion) { with_motion } else { bag_config(false)? };
-        let pipeline = pipeline.start(Some(c)).map_err(|e| fail(e.to_string()))?;
-        let (name, pose, imu) = rig.get(camera).cloned().ok_or_else(|| fail(format!("no rig camera {camera}")))?;
-        let cam = Camera {
-            name,
-            serial: path.display().to_string(),
-            pipeline: Some(pipeline),
-            // A recording's own mount is unknown; the rig's pose, unrolled.
-            ego_from_camera: pose,
-            imu,
-            model: None,
-            last_frame: Instant::now(),
-            lost: false,
-        };
-        Ok(Self::assemble(context, vec![cam], vec![camera], rig, true, config))
+            if rig_index.contains(&bag.camera) {
+                return Err(fail(format!("rig camera {} given twice", bag.camera)));
+            }
+            // librealsense's playback does not resolve `..` in a path.
+            let path = &bag.path.canonicalize().map_err(|e| fail(e.to_string()))?;
+            // Depth and motion when recorded, else depth alone; never colour,
+            // which would make the pipeline's syncer hold back depth frames.
+            let bag_config = |motion: bool| -> Result<RsConfig, RealSenseError> {
+                let mut c = RsConfig::new();
+                c.enable_device_from_file(path, bag.repeat).map_err(|e| fail(e.to_string()))?;
+                c.enable_stream(Rs2StreamKind::Depth, None, 0, 0, Rs2Format::Z16, 0)
+                    .map_err(|e| fail(e.to_string()))?;
+                if motion {
+                    for kind in [Rs2StreamKind::Gyro, Rs2StreamKind::Accel] {
+                        c.enable_stream(kind, None, 0, 0, Rs2Format::MotionXyz32F, 0)
+                            .map_err(|e| fail(e.to_string()))?;
+                    }
+                }
+                Ok(c)
+            };
+            let pipeline = InactivePipeline::try_from(&context).map_err(|e| fail(e.to_string()))?;
+            let with_motion = bag_config(true)?;
+            let c = if pipeline.can_resolve(&with_motion) { with_motion } else { bag_config(false)? };
+            let pipeline = pipeline.start(Some(c)).map_err(|e| fail(e.to_string()))?;
+            let (name, pose, imu) =
+                rig.get(bag.camera).cloned().ok_or_else(|| fail(format!("no rig camera {}", bag.camera)))?;
+            cameras.push(Camera {
+                name,
+                serial: path.display().to_string(),
+                pipeline: Some(pipeline),
+                // A recording's own mount is unknown; the rig's pose, unrolled.
+                ego_from_camera: pose,
+                imu,
+                model: None,
+                last_frame: Instant::now(),
+                lost: false,
+            });
+            rig_index.push(bag.camera);
+        }
+        Ok(Self::assemble(context, cameras, rig_index, rig, true, config))
     }
 
     fn assemble(
@@ -257,43 +290,56 @@ impl RealSenseRig {
             let rig_i = self.rig_index[k];
             let wait = k == lead;
             let got = self.pull(k, wait, &mut frames.cameras[rig_i], imu);
-            let cam = &mut self.cameras[k];
             match got {
                 Ok(Some(t_ns)) => {
-                    cam.last_frame = Instant::now();
+                    self.cameras[k].last_frame = Instant::now();
                     if wait || stamp.is_none() {
                         stamp = Some(t_ns);
                     }
                 }
-                Ok(None) => {
-                    if cam.last_frame.elapsed() > self.lost_after {
-                        if !self.playback {
-                            eprintln!(
-                                "realsense: camera {} ({}) lost: no frame for {:?}",
-                                cam.name, cam.serial, self.lost_after
-                            );
-                        }
-                        cam.lost = true;
-                        cam.pipeline = None;
-                    }
+                Ok(None) if self.cameras[k].last_frame.elapsed() > self.lost_after => {
+                    let why = format!("no frame for {:?}", self.lost_after);
+                    self.lose(k, &why);
                 }
-                Err(message) => {
-                    eprintln!("realsense: camera {} ({}) lost: {message}", cam.name, cam.serial);
-                    cam.lost = true;
-                    cam.pipeline = None;
-                }
+                Ok(None) => {}
+                Err(message) => self.lose(k, &message),
             }
         }
         let Some(t_ns) = stamp else {
             // Nothing this time: another try, unless every camera is gone.
             return self.cameras.iter().any(|c| !c.lost);
         };
-        let t0 = *self.t0_ns.get_or_insert(t_ns);
+        // A device clock going back (a recording starting again, a device
+        // reset) continues the frame clock at the nominal rate.
+        let t_ns = match self.t0_ns {
+            Some(last) if t_ns <= last => last + self.frame_period.as_nanos() as u64,
+            _ => t_ns,
+        };
+        self.t0_ns = Some(t_ns);
         clock.index = self.frames;
-        clock.t_ns = t_ns.max(t0);
+        clock.t_ns = t_ns;
         clock.dt_s = self.frame_period.as_secs_f64();
         self.frames += 1;
         true
+    }
+
+    /// Marks camera `k` lost. Announced when others go on, or live; the
+    /// last camera of a playback ending is the end of the recording.
+    fn lose(&mut self, k: usize, why: &str) {
+        self.cameras[k].lost = true;
+        self.cameras[k].pipeline = None;
+        let alive = self.cameras_alive();
+        let cam = &self.cameras[k];
+        if alive > 0 {
+            eprintln!("realsense: camera {} ({}) lost: {why}; going on with {alive} camera(s)", cam.name, cam.serial);
+        } else if !self.playback {
+            eprintln!("realsense: camera {} ({}) lost: {why}; no camera left", cam.name, cam.serial);
+        }
+    }
+
+    /// The cameras lost so far, by rig name.
+    pub fn lost_cameras(&self) -> Vec<String> {
+        self.cameras.iter().filter(|c| c.lost).map(|c| c.name.clone()).collect()
     }
 
     /// One camera's frames since the last call: the newest depth image into

@@ -72,6 +72,10 @@ pub fn issue_cues(
     // most relevant of them.
     std::mem::swap(&mut st.warned, &mut st.previous);
     st.warned.clear();
+    // Room for every track: the lists only grow when the track count does.
+    let n = tracks.iter().len();
+    st.warned.reserve(n);
+    st.previous.reserve(n);
     let mut new_episode: Option<(u32, f32, f64)> = None;
     for (id, s, w) in &tracks {
         if !w.filtered(method.0) {
@@ -179,6 +183,103 @@ mod tests {
         let p = CueProfile::default();
         let rates: Vec<f32> = (0..=10).map(|i| object_cue(&p, &relevant(20.0, i as f64 / 10.0)).rate_hz).collect();
         assert!(rates.windows(2).all(|w| w[1] > w[0]), "{rates:?}");
+    }
+
+    /// A world with the Cue stage's inputs, and a schedule running it.
+    fn cue_world(mode: CueMode) -> (World, Schedule) {
+        let mut world = World::new();
+        world.insert_resource(CueProfile { mode, ..CueProfile::default() });
+        world.insert_resource(CueMethod::default());
+        world.insert_resource(MostRelevant::default());
+        world.insert_resource(FrameClock::default());
+        world.insert_resource(CueCommand::default());
+        world.insert_resource(Degraded::default());
+        let mut schedule = Schedule::default();
+        schedule.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
+        schedule.add_systems(issue_cues);
+        (world, schedule)
+    }
+
+    fn at(world: &mut World, schedule: &mut Schedule, t_s: f64) -> CueCommand {
+        world.resource_mut::<FrameClock>().t_ns = (t_s * 1e9) as u64;
+        schedule.run(world);
+        *world.resource::<CueCommand>()
+    }
+
+    fn warned(on: bool) -> Warning {
+        let mut w = Warning::default();
+        w.hysteresis[Method::Risk.index()].on = on;
+        w
+    }
+
+    #[test]
+    fn degraded_is_announced_once_it_lasts() {
+        let (mut world, mut schedule) = cue_world(CueMode::Continuous);
+        assert_eq!(at(&mut world, &mut schedule, 0.0).kind, CueKind::Silence);
+        world.resource_mut::<Degraded>().cameras_missing = 1;
+        assert_eq!(at(&mut world, &mut schedule, 1.0).kind, CueKind::Silence);
+        assert_eq!(at(&mut world, &mut schedule, 3.0).kind, CueKind::Silence, "2 s < degraded_after_s");
+        let c = at(&mut world, &mut schedule, 3.6);
+        assert_eq!((c.kind, c.tone_hz), (CueKind::Degraded, CueProfile::default().degraded_hz));
+        world.resource_mut::<Degraded>().cameras_missing = 0;
+        assert_eq!(at(&mut world, &mut schedule, 3.7).kind, CueKind::Silence);
+    }
+
+    #[test]
+    fn holes_in_range_are_announced_below_objects() {
+        let (mut world, mut schedule) = cue_world(CueMode::Continuous);
+        let hole = |x: f32, y: f32| DetectedCluster {
+            centroid: glam::Vec3::new(x, y, 0.0),
+            nearest_xy: glam::Vec2::new(x, y),
+            min: glam::Vec3::ZERO,
+            max: glam::Vec3::ZERO,
+            points: 20,
+            hole: true,
+            detection: glam::DVec2::new(x as f64, y as f64),
+        };
+        let far = world.spawn(hole(5.0, 0.0)).id();
+        assert_eq!(at(&mut world, &mut schedule, 0.0).kind, CueKind::Silence, "5 m is beyond hole_range_m");
+        world.spawn(hole(1.0, 1.0));
+        let c = at(&mut world, &mut schedule, 0.1);
+        assert_eq!(c.kind, CueKind::Hole);
+        assert!((c.azimuth_rad - std::f32::consts::FRAC_PI_4).abs() < 1e-6);
+        world.despawn(far);
+        // An object warning outranks the hole.
+        let e = world.spawn((TrackId(7), ObjectState::new(2.0, 0.0, -1.0, 0.0), warned(true))).id();
+        *world.resource_mut::<MostRelevant>() = MostRelevant {
+            track: Some((e, 7)),
+            method: Some(Method::Risk),
+            azimuth_rad: 0.0,
+            distance_m: 2.0,
+            value: 0.5,
+        };
+        assert_eq!(at(&mut world, &mut schedule, 0.2).kind, CueKind::Object);
+    }
+
+    #[test]
+    fn onsets_count_warning_episodes() {
+        let (mut world, mut schedule) = cue_world(CueMode::Onset);
+        let a = world.spawn((TrackId(1), ObjectState::new(2.0, 1.0, -1.0, 0.0), warned(false))).id();
+        let b = world.spawn((TrackId(2), ObjectState::new(3.0, -1.0, -1.0, 0.0), warned(false))).id();
+        assert_eq!(at(&mut world, &mut schedule, 0.0).onsets, 0);
+        // Both start warning in one frame: two onsets.
+        world.entity_mut(a).insert(warned(true));
+        world.entity_mut(b).insert(warned(true));
+        *world.resource_mut::<MostRelevant>() = MostRelevant {
+            track: Some((a, 1)),
+            method: Some(Method::Risk),
+            azimuth_rad: 0.46,
+            distance_m: 2.2,
+            value: 0.3,
+        };
+        let c = at(&mut world, &mut schedule, 0.1);
+        assert_eq!((c.onsets, c.repeat, c.kind), (2, false, CueKind::Object));
+        // Still warning: no new onset. Off, then on again: a new episode.
+        assert_eq!(at(&mut world, &mut schedule, 0.2).onsets, 2);
+        world.entity_mut(a).insert(warned(false));
+        assert_eq!(at(&mut world, &mut schedule, 0.3).onsets, 2);
+        world.entity_mut(a).insert(warned(true));
+        assert_eq!(at(&mut world, &mut schedule, 0.4).onsets, 3);
     }
 
     #[test]

@@ -1,5 +1,6 @@
-//! Steady state allocates nothing: after warm-up, the Assess and Warn
-//! stages (distance, TTC and risk, hysteresis, most-relevant selection)
+//! Steady state allocates nothing: after warm-up, the Assess, Warn and Cue
+//! stages (distance, TTC and risk, hysteresis, most-relevant selection, the
+//! cue command)
 //! run frame after frame on 50 moving tracks without a single heap
 //! allocation, counted by a global allocator that counts. The executor is
 //! bevy's single-threaded one, as on the device.
@@ -10,9 +11,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::SingleThreadedExecutor;
 use pedrisk_components::{
-    DistanceParams, FilteredVariant, HysteresisParams, MostRelevant, ObjectState, RiskParams, TrackId, TtcParams,
+    CueCommand, CueProfile, DistanceParams, FilteredVariant, FrameClock, HysteresisParams, MostRelevant, ObjectState,
+    RiskParams, TrackId, TtcParams,
 };
-use pedrisk_systems::{assess, hysteresis, warn};
+use pedrisk_systems::{assess, cue, hysteresis, warn};
 
 struct Counting;
 
@@ -50,7 +52,7 @@ fn moving_tracks(world: &mut World, q: &mut QueryState<(&TrackId, &mut ObjectSta
 }
 
 #[test]
-fn assess_and_warn_allocate_nothing_after_warm_up() {
+fn assess_warn_and_cue_allocate_nothing_after_warm_up() {
     let mut world = World::new();
     world.insert_resource(DistanceParams::default());
     world.insert_resource(TtcParams::default());
@@ -60,6 +62,9 @@ fn assess_and_warn_allocate_nothing_after_warm_up() {
     world.insert_resource(MostRelevant::default());
     world.insert_resource(warn::CueMethod::default());
     world.insert_resource(assess::RiskScratch::default());
+    world.insert_resource(CueProfile::default());
+    world.insert_resource(CueCommand::default());
+    world.insert_resource(FrameClock::default());
     for i in 0..50 {
         world.spawn((TrackId(i), ObjectState::default()));
     }
@@ -68,7 +73,7 @@ fn assess_and_warn_allocate_nothing_after_warm_up() {
     schedule.add_systems(
         (
             (assess::assess_distance, assess::assess_ttc, assess::assess_risk),
-            (hysteresis::apply_hysteresis, warn::select_most_relevant).chain(),
+            (hysteresis::apply_hysteresis, warn::select_most_relevant, cue::issue_cues).chain(),
         )
             .chain(),
     );
@@ -78,13 +83,14 @@ fn assess_and_warn_allocate_nothing_after_warm_up() {
         schedule.run(&mut world);
     }
     let before = ALLOCS.load(Ordering::Relaxed);
-    let mut warned = 0;
+    let (mut warned, mut cued) = (0, 0);
     for f in 30..330 {
         moving_tracks(&mut world, &mut q, f);
         schedule.run(&mut world);
         warned += u32::from(world.resource::<MostRelevant>().track.is_some());
+        cued += u32::from(world.resource::<CueCommand>().kind != pedrisk_components::CueKind::Silence);
     }
     let during = ALLOCS.load(Ordering::Relaxed) - before;
-    assert!(warned > 0, "the scene warns, so the warning path ran");
-    assert_eq!(during, 0, "{during} allocations in 300 frames of Assess + Warn");
+    assert!(warned > 0 && cued > 0, "the scene warns and cues, so those paths ran");
+    assert_eq!(during, 0, "{during} allocations in 300 frames of Assess + Warn + Cue");
 }

@@ -1,0 +1,19 @@
+//! What several benches share.
+
+use pedrisk_scenes::catalogue::builtin_scene;
+use pedrisk_scenes::sim::render::DepthNoise;
+use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
+
+/// Frames 30..60 of the crowd scene (2–4 s) with `realsense` noise, rendered once.
+pub fn rendered_crowd() -> (Simulator, Vec<SimFrame>) {
+    let cfg = SimConfig { depth: DepthNoise::realsense(), ..SimConfig::default() };
+    let mut sim = Simulator::new(builtin_scene("crowd").unwrap().unwrap(), cfg, 1).unwrap();
+    let frames = (30..60)
+        .map(|f| {
+            let mut frame = SimFrame::default();
+            sim.render_frame(f, &mut frame);
+            frame
+        })
+        .collect();
+    (sim, frames)
+}
