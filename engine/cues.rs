@@ -41,6 +41,10 @@ pub struct CuesArgs {
     /// Config file (pedrisk.toml): `[cue]` is the profile.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Also play the cues on the sound card at the run's pace (feature `audio`);
+    /// without one, a message, and the WAV is still written.
+    #[arg(long)]
+    pub play: bool,
 }
 
 pub fn cues(args: &CuesArgs) -> Result<String, EngineError> {
@@ -68,6 +72,9 @@ pub fn cues(args: &CuesArgs) -> Result<String, EngineError> {
         args.sample_rate,
     )
     .map_err(EngineError::Output)?;
+    if args.play {
+        play(&config, &log);
+    }
     let count = |k: CueKind| log.iter().filter(|(_, c)| c.kind == k).count();
     let onsets = log.last().map_or(0, |(_, c)| c.onsets);
     let mode = match config.cue.mode {
@@ -90,6 +97,34 @@ pub fn cues(args: &CuesArgs) -> Result<String, EngineError> {
         args.sample_rate,
         summary.peak
     ))
+}
+
+/// Plays a run's cue log on the sound card at its own pace. Without a sound
+/// card (or the feature) it says so; the run and its WAV are unaffected.
+#[cfg(feature = "audio")]
+fn play(config: &Config, log: &[(f64, pedrisk_components::CueCommand)]) {
+    let out = match pedrisk_plugins::audio_out::AudioOutput::open_default(&config.cue) {
+        Ok(out) => out,
+        Err(e) => {
+            eprintln!("audio: {e}; nothing played (the WAV is written)");
+            return;
+        }
+    };
+    eprintln!("audio: playing on {}", out.device_name);
+    let started = std::time::Instant::now();
+    let t0 = log.first().map_or(0.0, |c| c.0);
+    for (t, cmd) in log {
+        let due = std::time::Duration::from_secs_f64((t - t0).clamp(0.0, 3600.0));
+        if let Some(wait) = due.checked_sub(started.elapsed()) {
+            std::thread::sleep(wait);
+        }
+        out.shared.publish(cmd);
+    }
+}
+
+#[cfg(not(feature = "audio"))]
+fn play(_: &Config, _: &[(f64, pedrisk_components::CueCommand)]) {
+    eprintln!("audio: this pedrisk was built without the `audio` feature; nothing played (the WAV is written)");
 }
 
 /// The sound card's output for a live run: the cue commands published to

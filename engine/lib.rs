@@ -6,8 +6,11 @@
 //! their `SystemSet`s), `pedrisk-scenes` (scenes and trajectories) and
 //! `pedrisk-plugins` (sources and sinks). It holds configuration loading
 //! ([`config`]), the app assembly and headless runner ([`app`]), the
-//! experiment harness ([`experiment`]), reports ([`report`]) and the CLI
-//! ([`cli`]).
+//! experiment harness ([`experiment`]), reports ([`report`]), the CLI
+//! ([`cli`]) and its commands: replays ([`replay`]), tuning and analyses
+//! ([`optimize`], [`analysis`], [`results`]), cue rendering ([`cues`]), the
+//! live device run ([`live`]) and the schedule bench ([`bench`]). Firmware
+//! embeds `pedrisk_plugins::host` instead, which needs none of this crate.
 
 pub mod analysis;
 pub mod app;

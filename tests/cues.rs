@@ -143,3 +143,16 @@ fn live_without_cameras_exits_3() {
     assert_eq!(o.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("RealSense") && !stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn without_a_sound_card_play_says_so_and_the_run_goes_on() {
+    // CI has no sound card (and a build may lack the audio feature): a
+    // message on stderr, exit 0, and the WAV written all the same.
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("c.wav");
+    let o = common::pedrisk(&["cues", "crossing_miss", "--wav", wav.to_str().unwrap(), "--play"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("audio:") && !stderr.contains("panicked"), "{stderr}");
+    assert!(wav.is_file());
+}
