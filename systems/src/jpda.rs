@@ -50,7 +50,13 @@ pub struct JpdaScratch {
     rows: Vec<usize>,
     cols: Vec<usize>,
     cost: Vec<f64>,
+    /// Murty's events (large clusters).
     events: Vec<(f64, Vec<usize>)>,
+    /// Enumerated events (small clusters), flat: costs, and `rows` columns per event.
+    event_cost: Vec<f64>,
+    event_cols: Vec<usize>,
+    sol: Vec<usize>,
+    used: Vec<bool>,
 }
 
 fn find(p: &mut [usize], mut i: usize) -> usize {
@@ -118,14 +124,23 @@ pub fn marginals(lik: &[f64], t: usize, m: usize, params: &JpdaParams, s: &mut J
             let deg = (0..nc).filter(|&b| s.cost[a * width + b] < FORBIDDEN).count();
             acc.checked_mul(deg + 1).filter(|&n| n <= params.exact_events)
         });
-        if bound.is_none() || !enumerate(&s.cost, nr, width, params.exact_events, &mut s.events) {
+        let cost = std::mem::take(&mut s.cost);
+        let exact = bound.is_some() && enumerate(&cost, nr, width, params.exact_events, s);
+        s.cost = cost;
+        if !exact {
             m_best(&s.cost, nr, width, params.m_best.max(1), &mut s.murty, &mut s.events);
+            s.event_cost.clear();
+            s.event_cols.clear();
+            for (c, sol) in &s.events {
+                s.event_cost.push(*c);
+                s.event_cols.extend_from_slice(sol);
+            }
         }
-        let Some(c0) = s.events.iter().map(|e| e.0).min_by(f64::total_cmp) else { continue };
-        let total: f64 = s.events.iter().map(|e| (c0 - e.0).exp()).sum();
-        for (c, sol) in &s.events {
+        let Some(c0) = s.event_cost.iter().copied().min_by(f64::total_cmp) else { continue };
+        let total: f64 = s.event_cost.iter().map(|c| (c0 - c).exp()).sum();
+        for (e, c) in s.event_cost.iter().enumerate() {
             let w = (c0 - c).exp() / total;
-            for (a, &col) in sol.iter().enumerate() {
+            for (a, &col) in s.event_cols[e * nr..(e + 1) * nr].iter().enumerate() {
                 let i = s.rows[a];
                 let k = if col < nc { 1 + s.cols[col] } else { 0 };
                 beta[i * (m + 1) + k] += w;
@@ -134,46 +149,50 @@ pub fn marginals(lik: &[f64], t: usize, m: usize, params: &JpdaParams, s: &mut J
     }
 }
 
-/// Every joint event of a cluster (depth-first over its rows), if there
-/// are at most `cap`; false (and `out` unspecified) when there are more.
-fn enumerate(cost: &[f64], rows: usize, cols: usize, cap: usize, out: &mut Vec<(f64, Vec<usize>)>) -> bool {
-    fn rec(
-        r: usize,
-        acc: f64,
-        sol: &mut Vec<usize>,
-        used: &mut Vec<bool>,
-        ctx: (&[f64], usize, usize, usize),
-        out: &mut Vec<(f64, Vec<usize>)>,
-    ) -> bool {
-        let (cost, rows, cols, cap) = ctx;
-        if r == rows {
-            if out.len() == cap {
+/// Every joint event of a cluster (depth-first over its rows) into the
+/// scratch's flat event lists, if there are at most `cap`; false (lists
+/// unspecified) when there are more. Allocation-free once the lists have grown.
+fn enumerate(cost: &[f64], rows: usize, cols: usize, cap: usize, s: &mut JpdaScratch) -> bool {
+    struct Ctx<'a> {
+        cost: &'a [f64],
+        rows: usize,
+        cols: usize,
+        cap: usize,
+    }
+    fn rec(r: usize, acc: f64, ctx: &Ctx, s: &mut JpdaScratch) -> bool {
+        if r == ctx.rows {
+            if s.event_cost.len() == ctx.cap {
                 return false;
             }
-            out.push((acc, sol.clone()));
+            s.event_cost.push(acc);
+            s.event_cols.extend_from_slice(&s.sol);
             return true;
         }
-        for c in 0..cols {
-            let x = cost[r * cols + c];
-            if used[c] || x >= FORBIDDEN {
+        for c in 0..ctx.cols {
+            let x = ctx.cost[r * ctx.cols + c];
+            if s.used[c] || x >= FORBIDDEN {
                 continue;
             }
-            used[c] = true;
-            sol.push(c);
-            let ok = rec(r + 1, acc + x, sol, used, ctx, out);
-            sol.pop();
-            used[c] = false;
+            s.used[c] = true;
+            s.sol.push(c);
+            let ok = rec(r + 1, acc + x, ctx, s);
+            s.sol.pop();
+            s.used[c] = false;
             if !ok {
                 return false;
             }
         }
         true
     }
-    out.clear();
+    s.event_cost.clear();
+    s.event_cols.clear();
     if cap == 0 {
         return false;
     }
-    rec(0, 0.0, &mut Vec::with_capacity(rows), &mut vec![false; cols], (cost, rows, cols, cap), out)
+    s.sol.clear();
+    s.used.clear();
+    s.used.resize(cols, false);
+    rec(0, 0.0, &Ctx { cost, rows, cols, cap }, s)
 }
 
 #[cfg(test)]

@@ -159,7 +159,18 @@ pub struct ParticleTracker {
     resample: ParticleSet,
     cdf: Vec<f64>,
     valid: Vec<DVec2>,
+    // Per-frame buffers, reused: births, the association of one track, the
+    // merge's means and flags, and the particle sets of deleted tracks
+    // (kept for the next births, at most `SPARE_SETS`).
+    births: Vec<DVec2>,
+    assoc: Vec<(usize, f64, f64)>,
+    means: Vec<(DVec2, DVec2)>,
+    gone: Vec<bool>,
+    spare: Vec<ParticleSet>,
 }
+
+/// Particle sets of deleted tracks kept for reuse.
+const SPARE_SETS: usize = 64;
 
 impl Default for ParticleTracker {
     fn default() -> Self {
@@ -189,6 +200,26 @@ impl ParticleTracker {
             resample: ParticleSet::default(),
             cdf: Vec::new(),
             valid: Vec::new(),
+            births: Vec::new(),
+            assoc: Vec::new(),
+            means: Vec::new(),
+            gone: Vec::new(),
+            spare: Vec::new(),
+        }
+    }
+
+    /// Deletes the tracks `keep` rejects, in order, keeping their particle
+    /// sets for reuse.
+    fn delete_tracks(&mut self, mut keep: impl FnMut(usize, &ParticleTrack) -> bool) {
+        let mut k = 0;
+        let spare = &mut self.spare;
+        for gone in self.tracks.extract_if(.., |t| {
+            k += 1;
+            !keep(k - 1, t)
+        }) {
+            if spare.len() < SPARE_SETS {
+                spare.push(gone.set);
+            }
         }
     }
 
@@ -270,16 +301,18 @@ impl ParticleTracker {
         }
         // Births from what no track explains (before tracks are deleted, so
         // that β's indices still hold).
-        let births: Vec<DVec2> = (0..m)
-            .filter(|&j| (0..t).map(|i| self.beta[i * (m + 1) + 1 + j]).sum::<f64>() < 0.2)
-            .map(|j| valid[j])
-            .collect();
+        let mut births = std::mem::take(&mut self.births);
+        births.clear();
+        births.extend(
+            (0..m).filter(|&j| (0..t).map(|i| self.beta[i * (m + 1) + 1 + j]).sum::<f64>() < 0.2).map(|j| valid[j]),
+        );
         let max_misses = self.params.max_misses;
-        self.tracks.retain(|t| if t.confirmed { t.misses <= max_misses } else { t.misses == 0 });
+        self.delete_tracks(|_, t| if t.confirmed { t.misses <= max_misses } else { t.misses == 0 });
         self.merge();
-        for z in births {
+        for &z in &births {
             self.spawn(z);
         }
+        self.births = births;
         self.valid = valid;
     }
 
@@ -308,20 +341,19 @@ impl ParticleTracker {
         let m = z.len();
         let beta = &self.beta[i * (m + 1)..(i + 1) * (m + 1)];
         let s = &mut self.tracks[i].set;
-        let assoc: Vec<(usize, f64, f64)> = (0..m)
-            .filter(|&j| beta[1 + j] > 1e-12 && self.lik[i * m + j] > 0.0)
-            .map(|j| {
-                let r = self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z[j].length_squared();
-                (j, beta[1 + j] / self.lik[i * m + j], 1.0 / (r * r))
-            })
-            .collect();
+        let assoc = &mut self.assoc;
+        assoc.clear();
+        assoc.extend((0..m).filter(|&j| beta[1 + j] > 1e-12 && self.lik[i * m + j] > 0.0).map(|j| {
+            let r = self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z[j].length_squared();
+            (j, beta[1 + j] / self.lik[i * m + j], 1.0 / (r * r))
+        }));
         if assoc.is_empty() {
             return; // missed for sure: the prior stands
         }
         let mut total = 0.0;
         for n in 0..s.w.len() {
             let mut f = beta[0];
-            for &(j, k, inv) in &assoc {
+            for &(j, k, inv) in assoc.iter() {
                 f += k * gauss2(z[j].x - s.px[n], z[j].y - s.py[n], inv);
             }
             s.w[n] *= f;
@@ -341,8 +373,12 @@ impl ParticleTracker {
 
     fn merge(&mut self) {
         let (dm, dv) = (self.params.merge_m, self.params.merge_mps);
-        let means: Vec<(DVec2, DVec2)> = self.tracks.iter().map(|t| t.set.mean()).collect();
-        let mut gone = vec![false; self.tracks.len()];
+        let mut means = std::mem::take(&mut self.means);
+        let mut gone = std::mem::take(&mut self.gone);
+        means.clear();
+        means.extend(self.tracks.iter().map(|t| t.set.mean()));
+        gone.clear();
+        gone.resize(self.tracks.len(), false);
         for a in 0..self.tracks.len() {
             for b in a + 1..self.tracks.len() {
                 let (ta, tb) = (&self.tracks[a], &self.tracks[b]);
@@ -355,24 +391,22 @@ impl ParticleTracker {
                 }
             }
         }
-        let mut k = 0;
-        self.tracks.retain(|_| {
-            k += 1;
-            !gone[k - 1]
-        });
+        self.delete_tracks(|k, _| !gone[k]);
+        self.means = means;
+        self.gone = gone;
     }
 
     fn spawn(&mut self, z: DVec2) {
         let n = self.params.particles.max(1);
         let r = self.sigma(z);
         let sv = self.params.init_speed_sigma;
-        let mut set = ParticleSet {
-            px: Vec::with_capacity(n),
-            py: Vec::with_capacity(n),
-            vx: Vec::with_capacity(n),
-            vy: Vec::with_capacity(n),
-            w: vec![1.0 / n as f64; n],
-        };
+        let mut set = self.spare.pop().unwrap_or_default();
+        for v in [&mut set.px, &mut set.py, &mut set.vx, &mut set.vy] {
+            v.clear();
+            v.reserve(n);
+        }
+        set.w.clear();
+        set.w.resize(n, 1.0 / n as f64);
         for _ in 0..n {
             let (a, b, c, d): (f64, f64, f64, f64) = (
                 StandardNormal.sample(&mut self.rng),

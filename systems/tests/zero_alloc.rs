@@ -1,12 +1,10 @@
 //! Steady state allocates nothing: after warm-up, the Assess, Warn and Cue
 //! stages (distance, TTC and risk, hysteresis, most-relevant selection, the
-//! cue command)
-//! run frame after frame on 50 moving tracks without a single heap
+//! cue command) run frame after frame on 50 moving tracks without a single heap
 //! allocation, counted by a global allocator that counts. The executor is
 //! bevy's single-threaded one, as on the device.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
+mod common;
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::SingleThreadedExecutor;
@@ -16,26 +14,8 @@ use pedrisk_components::{
 };
 use pedrisk_systems::{assess, cue, hysteresis, warn};
 
-struct Counting;
-
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: common::Counting = common::Counting;
 
 /// The tracks' states at `frame` (the query state is built once: building
 /// one allocates, which is the test's, not the stages').
@@ -82,7 +62,7 @@ fn assess_warn_and_cue_allocate_nothing_after_warm_up() {
         moving_tracks(&mut world, &mut q, f);
         schedule.run(&mut world);
     }
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = common::allocations();
     let (mut warned, mut cued) = (0, 0);
     for f in 30..330 {
         moving_tracks(&mut world, &mut q, f);
@@ -90,7 +70,7 @@ fn assess_warn_and_cue_allocate_nothing_after_warm_up() {
         warned += u32::from(world.resource::<MostRelevant>().track.is_some());
         cued += u32::from(world.resource::<CueCommand>().kind != pedrisk_components::CueKind::Silence);
     }
-    let during = ALLOCS.load(Ordering::Relaxed) - before;
+    let during = common::allocations() - before;
     assert!(warned > 0 && cued > 0, "the scene warns and cues, so those paths ran");
     assert_eq!(during, 0, "{during} allocations in 300 frames of Assess + Warn + Cue");
 }
