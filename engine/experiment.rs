@@ -177,6 +177,16 @@ pub fn experiment_setup(experiment: u32) -> (Segmentation, NoiseProfile) {
     (seg, noise)
 }
 
+/// The perception stages with the configured parameters. Hysteresis on
+/// stabilised tracks is the table's third block (Hyst+JPDAF).
+fn add_perception(app: &mut bevy_app::App, config: &Config, segmentation: Segmentation) {
+    app.insert_resource(segmentation).insert_resource(config.perception);
+    if config.perception.stabilise {
+        app.insert_resource(FilteredVariant(Variant::Jpdaf));
+    }
+    app.add_plugins(PerceptionPlugin);
+}
+
 /// A RealSense `.bag` recording as the source: librealsense's playback
 /// device, as the centre (IMU) camera of the rig.
 #[cfg(feature = "realsense")]
@@ -228,12 +238,8 @@ pub fn run_episode(
             let meta =
                 (sim.scene.name.clone(), sim.scene.intent.clone(), sim.episode.object_ids().len(), sim.frames() as u64);
             app.insert_resource(SimSource::new(sim, &config.metrics));
-            app.insert_resource(seg).insert_resource(config.perception);
-            if config.perception.stabilise {
-                // Hysteresis on stabilised tracks is the table's third block.
-                app.insert_resource(FilteredVariant(Variant::Jpdaf));
-            }
-            app.add_plugins((SimSourcePlugin, PerceptionPlugin));
+            app.add_plugins(SimSourcePlugin);
+            add_perception(&mut app, config, seg);
             meta
         }
         EpisodeSource::States { name, frames, variant } => {
@@ -248,11 +254,7 @@ pub fn run_episode(
         EpisodeSource::Recorded { ref path, segmentation } if path.extension().is_some_and(|e| e == "bag") => {
             let name = source.name();
             add_bag_source(&mut app, config, path)?;
-            app.insert_resource(segmentation).insert_resource(config.perception);
-            if config.perception.stabilise {
-                app.insert_resource(FilteredVariant(Variant::Jpdaf));
-            }
-            app.add_plugins(PerceptionPlugin);
+            add_perception(&mut app, config, segmentation);
             (name, format!("RealSense playback of {}", path.display()), 0, 0)
         }
         EpisodeSource::Recorded { ref path, segmentation } => {
@@ -267,11 +269,8 @@ pub fn run_episode(
             let objects = replay.objects();
             let expected = replay.expected_frames();
             app.insert_resource(replay);
-            app.insert_resource(segmentation).insert_resource(config.perception);
-            if config.perception.stabilise {
-                app.insert_resource(FilteredVariant(Variant::Jpdaf));
-            }
-            app.add_plugins((ReplaySourcePlugin, PerceptionPlugin));
+            app.add_plugins(ReplaySourcePlugin);
+            add_perception(&mut app, config, segmentation);
             (name, format!("replay of {}", path.display()), objects, expected)
         }
     };
