@@ -2,11 +2,9 @@
 //! and executor, and the headless runner that steps the schedule once per
 //! frame.
 
-use bevy_app::{App, Main, Update};
-use bevy_ecs::schedule::Schedule;
-use bevy_ecs::schedule::{MultiThreadedExecutor, SingleThreadedExecutor};
-use bevy_tasks::{ComputeTaskPool, TaskPoolBuilder};
+use bevy_app::App;
 use pedrisk_components::{FrameClock, StreamEnd};
+use pedrisk_plugins::host::{Parallelism, set_parallelism};
 use pedrisk_systems::{CorePlugin, warn::CueMethod};
 
 use crate::config::{Config, ExecutorKind};
@@ -32,25 +30,11 @@ pub fn insert_params(app: &mut App, config: &Config) {
 }
 
 fn set_executor(app: &mut App, config: &Config) {
-    let multi = config.engine.executor == ExecutorKind::Multi;
-    if multi {
-        let threads = config.engine.compute_threads;
-        ComputeTaskPool::get_or_init(|| {
-            let b = TaskPoolBuilder::new();
-            if threads > 0 { b.num_threads(threads).build() } else { b.build() }
-        });
-    }
-    let apply = |s: &mut Schedule| {
-        if multi {
-            s.set_executor(MultiThreadedExecutor::new());
-        } else {
-            s.set_executor(SingleThreadedExecutor::new());
-        }
+    let parallelism = match config.engine.executor {
+        ExecutorKind::Single => Parallelism::Single,
+        ExecutorKind::Multi => Parallelism::Multi { threads: config.engine.compute_threads },
     };
-    app.edit_schedule(Update, apply);
-    app.edit_schedule(Main, |s| {
-        s.set_executor(SingleThreadedExecutor::new());
-    });
+    set_parallelism(app, parallelism);
 }
 
 /// Steps the schedule once per frame until the source reports the end of
