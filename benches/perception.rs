@@ -13,7 +13,7 @@ use pedrisk_components::perception::{
 };
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{ClusterParams, ClusterScratch, cluster_points};
-use pedrisk_systems::perception::fusion::{VoxelGrid, deproject_into, voxel_downsample};
+use pedrisk_systems::perception::fusion::{FuseScratch, VoxelGrid, deproject_into, fuse_image, voxel_downsample};
 use pedrisk_systems::perception::ground::{PointClass, classify, fit_ground};
 use pedrisk_systems::perception::stage::{PerceptionParams, PerceptionState, detect, fuse, segment, track};
 
@@ -46,6 +46,7 @@ fn stages(c: &mut Criterion) {
         clusters.len()
     );
     let mut buf = Vec::new();
+    let mut fs = FuseScratch::default();
     c.bench_function("perception/deproject_3x480x848_stride3", |b| {
         b.iter(|| {
             buf.clear();
@@ -59,7 +60,7 @@ fn stages(c: &mut Criterion) {
             buf.clear();
             grid.begin(p.voxel_m, raw / 3);
             for (m, d) in models.iter().zip(&frame.depth) {
-                pedrisk_systems::perception::fusion::deproject_each(m, d, p.pixel_stride, range, |_, q| grid.add(q));
+                fuse_image(m, d, p.pixel_stride, range, glam::Quat::IDENTITY, &mut grid, &mut fs);
             }
             grid.finish_into(&mut buf);
         })

@@ -10,7 +10,7 @@ use clap::Args;
 use glam::Vec3;
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{ClusterScratch, cluster_points};
-use pedrisk_systems::perception::fusion::{VoxelGrid, deproject_each, deproject_into};
+use pedrisk_systems::perception::fusion::{FuseScratch, VoxelGrid, deproject_into, fuse_image};
 use pedrisk_systems::perception::ground::{PointClass, classify, fit_ground};
 use serde_json::json;
 
@@ -67,6 +67,7 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
     // The same steps as the Fuse, Segment and Cluster systems on one frame
     // (no IMU levelling: a single frame in the vest frame).
     let (mut grid, mut voxels, mut objects) = (VoxelGrid::default(), Vec::new(), Vec::new());
+    let mut fs = FuseScratch::default();
     let (mut cs, mut clusters) = (ClusterScratch::default(), Vec::new());
     let (mut t_fuse, mut t_ground, mut t_cluster) = (Vec::new(), Vec::new(), Vec::new());
     let mut plane = None;
@@ -75,7 +76,7 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
         voxels.clear();
         grid.begin(p.voxel_m, full.len() / p.pixel_stride.pow(2) / 3);
         for (m, d) in models.iter().zip(&frame.depth) {
-            deproject_each(m, d, p.pixel_stride, range, |_, q| grid.add(q));
+            fuse_image(m, d, p.pixel_stride, range, glam::Quat::IDENTITY, &mut grid, &mut fs);
         }
         grid.finish_into(&mut voxels);
         let t1 = Instant::now();

@@ -52,6 +52,77 @@ pub fn deproject_each(
     n
 }
 
+/// Reused buffers of [`fuse_image`]: one sample row's valid columns and
+/// depths, and each sample column's normalised x.
+#[derive(Clone, Debug, Default)]
+pub struct FuseScratch {
+    cols: Vec<u32>,
+    z: Vec<f32>,
+    xn: Vec<f32>,
+}
+
+/// Deprojects one depth image at `stride` (the pixels of
+/// [`deproject_each`]), rotated by `level` after `ego_from_camera`, and adds
+/// the points to `grid`. Returns how many points were added.
+///
+/// Two things make it faster than `deproject_each` feeding
+/// `grid.add(level * p)`, measured with `cargo bench --bench perception`:
+/// - `level` is folded into the camera's transform once per image instead
+///   of a quaternion rotation per point (a fifth of fusion's time). The
+///   points equal the per-point form up to float rounding.
+/// - Each sample row is first compacted to its valid samples without a
+///   branch per pixel: about half the pixels are invalid or out of range,
+///   in no predictable pattern, and the mispredicted branch on the depth
+///   value was the hottest instruction of fusion (perf annotate).
+pub fn fuse_image(
+    cam: &DepthCameraModel,
+    depth: &[u16],
+    stride: usize,
+    range_m: (f32, f32),
+    level: glam::Quat,
+    grid: &mut VoxelGrid,
+    scratch: &mut FuseScratch,
+) -> usize {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    if !cam.is_valid() || depth.len() != w * h {
+        return 0;
+    }
+    let stride = stride.max(1);
+    let ncols = w.div_ceil(stride);
+    let FuseScratch { cols, z: zs, xn } = scratch;
+    cols.clear();
+    cols.resize(ncols, 0);
+    zs.clear();
+    zs.resize(ncols, 0.0);
+    xn.clear();
+    xn.extend((0..w).step_by(stride).map(|u| (u as f32 - cam.cx) / cam.fx));
+    let level_from_camera = glam::Affine3A::from_quat(level) * cam.ego_from_camera;
+    let m = level_from_camera.matrix3;
+    let t: Vec3A = level_from_camera.translation;
+    let (lo, hi, scale) = (range_m.0, range_m.1, cam.depth_scale);
+    let mut total = 0;
+    for v in (0..h).step_by(stride) {
+        let line = &depth[v * w..(v + 1) * w];
+        let mut n = 0;
+        for (c, &d) in line.iter().step_by(stride).enumerate() {
+            let z = d as f32 * scale;
+            cols[n] = c as u32;
+            zs[n] = z;
+            // The test of deproject_each: depth 0 is invalid, and a depth
+            // outside the range is skipped.
+            n += (d != 0 && !(z < lo) && !(z > hi)) as usize;
+        }
+        let yn = (v as f32 - cam.cy) / cam.fy;
+        let row: Vec3A = m.y_axis * yn + m.z_axis;
+        for (&c, &z) in cols[..n].iter().zip(&zs[..n]) {
+            let p: Vec3 = (t + (row + m.x_axis * xn[c as usize]) * z).into();
+            grid.add(p);
+        }
+        total += n;
+    }
+    total
+}
+
 /// Appends the valid pixels of one depth image, deprojected into the ego
 /// frame, to `out` (see [`deproject_each`]).
 pub fn deproject_into(

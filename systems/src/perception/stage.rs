@@ -23,7 +23,7 @@ use pedrisk_components::{FrameClock, ObjectState, TrackId};
 use serde::{Deserialize, Serialize};
 
 use super::cluster::{Cluster, ClusterAcc, ClusterParams, ClusterScratch, cluster_points};
-use super::fusion::{VoxelGrid, deproject_each};
+use super::fusion::{FuseScratch, VoxelGrid, deproject_each, fuse_image};
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
 use crate::PedriskSet;
 use crate::imu::{AttitudeFilter, AttitudeParams};
@@ -209,6 +209,7 @@ pub struct PerceptionState {
     cluster_entities: Vec<Entity>,
     labels: Vec<u16>,
     voxel: VoxelGrid,
+    fuse: FuseScratch,
     cluster: ClusterScratch,
     entities: BTreeMap<u32, Entity>,
     groups: BTreeMap<u16, ClusterAcc>,
@@ -296,8 +297,7 @@ pub fn fuse(
         };
         let range = (params.min_depth_m, params.max_depth_m);
         if voxels {
-            let grid = &mut state.voxel;
-            deproject_each(&model, &cam.depth, stride, range, |_, p| grid.add(level * p));
+            fuse_image(&model, &cam.depth, stride, range, level, &mut state.voxel, &mut state.fuse);
             continue;
         }
         let with_labels = cam.labels.len() == cam.depth.len();

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Hashes every run file of experiments 1-5 (--out) and of the real-trajectory
+# runs, so that a refactor or an optimisation that must not change behaviour
+# can be checked: run it before and after and compare the last line.
+#
+#   scripts/hash_runs.sh [PEDRISK_BINARY] [OUT_DIR]
+#
+# Prints one "sha256  path" line per file, then "total <sha256 of those lines>".
+# The trajectory runs need the shared data (../shared/data or PEDRISK_DATA);
+# without it they are left out, and the script says so.
+set -euo pipefail
+bin="${1:-target/release/pedrisk}"
+out="${2:-$(mktemp -d)}"
+data="${PEDRISK_DATA:-$(dirname "$0")/../../shared/data}"
+mkdir -p "$out"
+for e in 1 2 3 4 5; do
+  "$bin" evaluate --experiment "$e" --out "$out/exp$e" > "$out/exp$e.txt"
+done
+if [ -d "$data/pedestrians" ]; then
+  "$bin" evaluate --trajectories "$data/pedestrians" --noise-sigma 0.1 --seed 1 --out "$out/eth_ucy" > "$out/eth_ucy.txt"
+else
+  echo "note: no shared data at $data: trajectory runs left out" >&2
+fi
+(cd "$out" && find . -type f | LC_ALL=C sort | xargs sha256sum) > "$out/hashes.txt"
+cat "$out/hashes.txt"
+echo "total $(sha256sum < "$out/hashes.txt" | cut -d' ' -f1)"
