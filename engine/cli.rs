@@ -229,46 +229,57 @@ pub struct ConfigArgs {
     pub check: Option<PathBuf>,
 }
 
+/// Writes a command's report to stdout: the one place the CLI prints its
+/// results, so that a closed pipe or a full disk is handled once (a broken
+/// pipe is [`EngineError::BrokenPipe`], any other failure an output error).
+pub fn emit(text: &str) -> Result<(), EngineError> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(|e| match e.kind() {
+        std::io::ErrorKind::BrokenPipe => EngineError::BrokenPipe,
+        _ => EngineError::Output(format!("stdout: {e}")),
+    })
+}
+
 pub fn run(cli: Cli) -> Result<(), EngineError> {
     match cli.command {
-        Command::Evaluate(args) => evaluate(&args).map(|text| print!("{text}")),
+        Command::Evaluate(args) => evaluate(&args).and_then(|text| emit(&text)),
         Command::Config(args) => {
             if let Some(path) = &args.check {
                 let cfg = Config::load(path)?;
-                print!("{}", toml::to_string(&cfg).expect("config serializes"));
-                Ok(())
+                emit(&toml::to_string(&cfg).expect("config serializes"))
             } else if args.print_defaults {
-                print!("{}", Config::defaults_toml());
-                Ok(())
+                emit(&Config::defaults_toml())
             } else {
                 Err(EngineError::Usage("pedrisk config: give --print-defaults or --check FILE".into()))
             }
         }
-        Command::Simulate(args) => simulate(&args).map(|text| print!("{text}")),
-        Command::DepthStats(args) => depth_stats(&args).map(|text| print!("{text}")),
-        Command::Perceive(args) => crate::perceive::perceive(&args).map(|text| print!("{text}")),
-        Command::Track(args) => crate::track_file::track(&args).map(|text| print!("{text}")),
-        Command::Optimize(args) => crate::optimize::optimize(&args).map(|text| print!("{text}")),
-        Command::Noise(args) => crate::analysis::noise(&args).map(|text| print!("{text}")),
-        Command::Correlate(args) => crate::analysis::correlate(&args).map(|text| print!("{text}")),
-        Command::Table(args) => crate::results::table(&args).map(|text| print!("{text}")),
-        Command::Results(args) => crate::results::results(&args).map(|text| print!("{text}")),
-        Command::Cues(args) => crate::cues::cues(&args).map(|text| print!("{text}")),
+        Command::Simulate(args) => simulate(&args).and_then(|text| emit(&text)),
+        Command::DepthStats(args) => depth_stats(&args).and_then(|text| emit(&text)),
+        Command::Perceive(args) => crate::perceive::perceive(&args).and_then(|text| emit(&text)),
+        Command::Track(args) => crate::track_file::track(&args).and_then(|text| emit(&text)),
+        Command::Optimize(args) => crate::optimize::optimize(&args).and_then(|text| emit(&text)),
+        Command::Noise(args) => crate::analysis::noise(&args).and_then(|text| emit(&text)),
+        Command::Correlate(args) => crate::analysis::correlate(&args).and_then(|text| emit(&text)),
+        Command::Table(args) => crate::results::table(&args).and_then(|text| emit(&text)),
+        Command::Results(args) => crate::results::results(&args).and_then(|text| emit(&text)),
+        Command::Cues(args) => crate::cues::cues(&args).and_then(|text| emit(&text)),
         Command::Bench(args) => crate::bench::bench(&args).and_then(|(text, ok)| {
-            print!("{text}");
+            emit(&text)?;
             if ok { Ok(()) } else { Err(EngineError::Output("memory check failed (above)".into())) }
         }),
-        Command::Live(args) => crate::live::live(&args).map(|text| print!("{text}")),
+        Command::Live(args) => crate::live::live(&args).and_then(|text| emit(&text)),
         Command::Replay(args) => crate::replay::replay(&args).and_then(|(text, all_ok)| {
-            print!("{text}");
+            emit(&text)?;
             if all_ok { Ok(()) } else { Err(EngineError::Usage("some recordings failed (listed above)".into())) }
         }),
         Command::Scenes => {
+            let mut list = String::new();
             for (name, text) in catalogue::BUILTIN {
                 let scene = Scene::parse(name, text)?;
-                println!("{name:16} {}", scene.intent);
+                list.push_str(&format!("{name:16} {}\n", scene.intent));
             }
-            Ok(())
+            emit(&list)
         }
     }
 }
@@ -447,11 +458,31 @@ pub fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> 
                 .collect();
             found.sort();
             files.extend(found);
-        } else if p.is_file() {
+        } else if p.exists() {
+            // A FIFO or a device is refused by the reader, with its kind.
             files.push(p.clone());
         } else {
             return Err(EngineError::Usage(format!("{}: no such file or directory", p.display())));
         }
+    }
+    // Runs are named by file stem: two inputs of one name would write over
+    // each other's episodes (and the last would win in the table).
+    let mut seen: std::collections::BTreeMap<String, &PathBuf> = std::collections::BTreeMap::new();
+    for f in &files {
+        let stem = f.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+        if let Some(first) = seen.insert(stem.clone(), f) {
+            return Err(EngineError::Usage(format!(
+                "{} and {} are both named `{stem}`: their runs would collide; rename one",
+                first.display(),
+                f.display()
+            )));
+        }
+    }
+    if files.is_empty() && !paths.is_empty() {
+        return Err(EngineError::Usage(format!(
+            "no trajectory files (*.csv) in {}",
+            paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        )));
     }
     Ok(files)
 }
@@ -515,8 +546,36 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     } else {
         Vec::new()
     };
-    let sets: Vec<TrajectorySet> =
-        trajectory_files(&args.trajectories)?.iter().map(|f| TrajectorySet::load(f)).collect::<Result<_, _>>()?;
+    let files = trajectory_files(&args.trajectories)?;
+    let sets: Vec<TrajectorySet> = files.iter().map(|f| TrajectorySet::load(f)).collect::<Result<_, _>>()?;
+    // Episodes are written under the scene's name: two scenes of one name
+    // would write over each other.
+    let mut names = std::collections::BTreeMap::new();
+    for (i, scene) in scenes.iter().enumerate() {
+        if let Some(first) = names.insert(scene.name.as_str(), i) {
+            let what =
+                |k: usize| args.scene_files.get(k).map_or_else(|| "--scene".to_string(), |p| p.display().to_string());
+            return Err(EngineError::Usage(format!(
+                "two scenes are named `{}` ({} and {}): their runs would collide",
+                scene.name,
+                what(first),
+                what(i)
+            )));
+        }
+    }
+    // No work is not a perfect score.
+    for (set, file) in sets.iter().zip(&files) {
+        if set.users.is_empty() {
+            return Err(EngineError::Usage(format!(
+                "{}: no pedestrian walks {} m or more, so there is no wearer to evaluate",
+                file.display(),
+                pedrisk_scenes::trajectories::MIN_USER_PATH_M
+            )));
+        }
+    }
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).map_err(|e| EngineError::Output(format!("{}: {e}", out.display())))?;
+    }
 
     let workers = worker_pool(args.threads)?;
 

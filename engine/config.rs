@@ -244,11 +244,7 @@ impl Config {
 
     pub fn load(path: &std::path::Path) -> Result<Config, EngineError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| EngineError::Config {
-            file: file.clone(),
-            line: 0,
-            msg: e.to_string(),
-        })?;
+        let text = pedrisk_scenes::input::read_text(path, "config file", pedrisk_scenes::input::MAX_CONFIG_BYTES)?;
         Self::parse(&file, &text)
     }
 

@@ -2,7 +2,7 @@ use pedrisk_scenes::SceneError;
 
 /// Every error the engine reports to a user. Input errors (files, config,
 /// arguments) exit with 2, failures to write output with 1, no usable
-/// device (`pedrisk live` without cameras) with 3.
+/// device (`pedrisk live` without cameras) with 3, a closed stdout with 141.
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
     #[error(transparent)]
@@ -16,6 +16,10 @@ pub enum EngineError {
     /// No usable device (cameras): exit code 3.
     #[error("{0}")]
     Device(String),
+    /// Whoever read stdout has gone (`pedrisk scenes | head -1`): the run
+    /// ends quietly with 141, the status of a process ended by SIGPIPE.
+    #[error("stdout closed")]
+    BrokenPipe,
 }
 
 impl EngineError {
@@ -23,6 +27,7 @@ impl EngineError {
         match self {
             EngineError::Output(_) => 1,
             EngineError::Device(_) => 3,
+            EngineError::BrokenPipe => 141,
             _ => 2,
         }
     }

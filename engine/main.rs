@@ -3,7 +3,11 @@ use clap::Parser;
 fn main() {
     let cli = pedrisk::cli::Cli::parse();
     if let Err(e) = pedrisk::cli::run(cli) {
-        eprintln!("pedrisk: {e}");
+        if !matches!(e, pedrisk::EngineError::BrokenPipe) {
+            // stderr may be closed too: nothing is left to tell then.
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "pedrisk: {e}");
+        }
         std::process::exit(e.exit_code());
     }
 }

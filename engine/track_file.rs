@@ -39,8 +39,8 @@ pub struct TrackArgs {
 }
 
 /// Reads the detections, grouped into frames.
-fn read_frames(path: &PathBuf) -> Result<Vec<(f64, Vec<DVec2>)>, EngineError> {
-    let text = std::fs::read_to_string(path).map_err(|e| EngineError::Usage(format!("{}: {e}", path.display())))?;
+fn read_frames(path: &std::path::Path) -> Result<Vec<(f64, Vec<DVec2>)>, EngineError> {
+    let text = pedrisk_scenes::input::read_text(path, "detection file", pedrisk_scenes::input::MAX_CSV_BYTES)?;
     let mut lines = text.lines().enumerate();
     let bad = |n: usize, what: &str| EngineError::Usage(format!("{}:{}: {what}", path.display(), n + 1));
     match lines.next() {
@@ -60,6 +60,11 @@ fn read_frames(path: &PathBuf) -> Result<Vec<(f64, Vec<DVec2>)>, EngineError> {
         let [t, x, y] = v[..] else { return Err(bad(n, "not three numbers")) };
         if !(t.is_finite() && x.is_finite() && y.is_finite()) {
             return Err(bad(n, "a value is not finite"));
+        }
+        // Detections are in the wearer's frame: 100 km is far beyond any
+        // sensor, and the filters' squares of 1e308 overflow.
+        if !((0.0..=1e9).contains(&t) && x.abs() <= 1e5 && y.abs() <= 1e5) {
+            return Err(bad(n, "t_s must be in [0, 1e9] s and x_m, y_m within ±1e5 m"));
         }
         match frames.last_mut() {
             Some((ft, z)) if *ft == t => z.push(DVec2::new(x, y)),

@@ -4,6 +4,7 @@
 
 pub mod catalogue;
 pub mod episode;
+pub mod input;
 pub mod path;
 pub mod scene;
 pub mod sim;

@@ -248,16 +248,20 @@ impl Ctx<'_> {
     }
 }
 
+/// Largest |coordinate| of a scene point, m (a scene is at most an hour
+/// long, so 100 km is far beyond any path; 1e308 overflowed into inf).
+pub const MAX_SCENE_COORD_M: f64 = 1e5;
+
+/// A point with finite coordinates within ±[`MAX_SCENE_COORD_M`].
 fn finite2(a: [f64; 2]) -> Option<DVec2> {
     let v = DVec2::from(a);
-    v.is_finite().then_some(v)
+    (v.is_finite() && v.abs().max_element() <= MAX_SCENE_COORD_M).then_some(v)
 }
 
 impl Scene {
     /// Reads a scene file from disk.
     pub fn load(path: &FsPath) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| SceneError::Io { file: path.display().to_string(), msg: e.to_string() })?;
+        let text = crate::input::read_text(path, "scene file", crate::input::MAX_CONFIG_BYTES)?;
         Scene::parse(&path.display().to_string(), &text)
     }
 
@@ -285,7 +289,7 @@ impl Scene {
         let uspan = raw.user.span();
         let u = raw.user.into_inner();
         let Some(start) = finite2(u.start) else {
-            return cx.err(uspan, "user.start must be two finite numbers");
+            return cx.err(uspan, "user.start must be two finite numbers within ±100 km");
         };
         let user = Mover {
             path: build_path(&cx, uspan.clone(), start, u.heading_deg, 0.0, &u.path)?,
@@ -312,7 +316,7 @@ impl Scene {
                 return cx.err(span, format!("object {}: vanish_s must come after appear_s", o.id));
             }
             let Some(start) = finite2(o.start) else {
-                return cx.err(span, format!("object {}: start must be two finite numbers", o.id));
+                return cx.err(span, format!("object {}: start must be two finite numbers within ±100 km", o.id));
             };
             let path = build_path(&cx, span.clone(), start, o.heading_deg, o.appear_s, &o.path)?;
             let mover = Mover { path, appear_s: o.appear_s, vanish_s };
@@ -454,7 +458,7 @@ fn build_path(
         let (piece, duration) = match (s.to, s.speed, s.pause_s, s.turn_deg, s.radius_m) {
             (Some(to), Some(v), None, None, None) => {
                 let Some(to) = finite2(to) else {
-                    return bad("`to` must be two finite numbers");
+                    return bad("`to` must be two finite numbers within ±100 km");
                 };
                 if !speed_ok(v) {
                     return bad(&format!("speed must be in (0, {MAX_SPEED}] m/s, got {v}"));

@@ -8,8 +8,10 @@
 //! differences; one-sided at the ends), so positions pass exactly through
 //! the data and velocities are continuous; velocities are the spline's
 //! derivative. Nothing is extrapolated: an object exists only between its
-//! first and last sample. A step longer than 1.5× the file's median step is
-//! a gap, and the track is split there.
+//! first and last sample. A step longer than 1.5× the file's median step, or
+//! longer than [`MAX_STEP_S`], is a gap, and the track is split there; a
+//! piece longer than [`MAX_SEGMENT_S`] is split too, so that no input of a
+//! few lines becomes an episode of billions of frames.
 //!
 //! The wearer's heading is that of their velocity smoothed by a centred
 //! moving average over ±[`HEADING_HALF_WINDOW_S`]; while the smoothed speed
@@ -28,6 +30,17 @@ pub const MIN_USER_PATH_M: f64 = 4.0;
 pub const HEADING_HALF_WINDOW_S: f64 = 0.5;
 pub const HEADING_MIN_SPEED: f64 = 0.2;
 const GAP_FACTOR: f64 = 1.5;
+/// A step between two samples of one pedestrian longer than this is always
+/// a gap, s (ETH/UCY sample at 0.4 s, CITR at 0.033 s).
+pub const MAX_STEP_S: f64 = 5.0;
+/// Longest gap-free piece of a track, s (scenes have the same cap); a
+/// longer one continues as a new piece.
+pub const MAX_SEGMENT_S: f64 = 3600.0;
+/// Largest |coordinate| of a position, m: beyond it the ego-frame
+/// arithmetic loses its metres (and at 1e308 overflows).
+pub const MAX_COORD_M: f64 = 1e6;
+/// Largest time stamp, s (about 30 years).
+pub const MAX_TIME_S: f64 = 1e9;
 
 /// One gap-free piece of one pedestrian's track, uniformly sampled.
 #[derive(Clone, Debug, PartialEq)]
@@ -98,8 +111,7 @@ fn invalid(file: &str, line: usize, msg: impl Into<String>) -> SceneError {
 impl TrajectorySet {
     pub fn load(path: &FsPath) -> Result<TrajectorySet, SceneError> {
         let file = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).map_err(|e| SceneError::Io { file: file.clone(), msg: e.to_string() })?;
+        let text = crate::input::read_text(path, "trajectory file", crate::input::MAX_CSV_BYTES)?;
         let name = path.file_stem().map_or_else(|| file.clone(), |s| s.to_string_lossy().into_owned());
         Self::parse(&file, &name, &text)
     }
@@ -139,8 +151,15 @@ impl TrajectorySet {
                 .parse()
                 .map_err(|_| invalid(file, line, format!("id `{}` is not a non-negative integer", &rec[1])))?;
             let p = DVec2::new(num(2, "x_m")?, num(3, "y_m")?);
-            if t < 0.0 {
-                return Err(invalid(file, line, "t_s is negative"));
+            if !(0.0..=MAX_TIME_S).contains(&t) {
+                return Err(invalid(file, line, format!("t_s is {t:e}: must be in [0, {MAX_TIME_S:e}] s")));
+            }
+            if p.abs().max_element() > MAX_COORD_M {
+                return Err(invalid(
+                    file,
+                    line,
+                    format!("a position of ({:e}, {:e}) m is beyond ±{MAX_COORD_M:e} m", p.x, p.y),
+                ));
             }
             rows.push((id, t, p, line));
         }
@@ -160,10 +179,22 @@ impl TrajectorySet {
         }
         steps.sort_by(f64::total_cmp);
         let median_step = steps.get(steps.len() / 2).copied().unwrap_or(1.0 / DEVICE_FPS);
+        if median_step > MAX_STEP_S {
+            return Err(invalid(
+                file,
+                1,
+                format!(
+                    "the median step between samples is {median_step} s, longer than {MAX_STEP_S} s: not a trajectory"
+                ),
+            ));
+        }
 
         let mut segments: Vec<TrackSegment> = Vec::new();
         for (k, &(id, t, p, _)) in rows.iter().enumerate() {
-            let continues = k > 0 && rows[k - 1].0 == id && t - rows[k - 1].1 <= GAP_FACTOR * median_step;
+            let continues = k > 0
+                && rows[k - 1].0 == id
+                && t - rows[k - 1].1 <= (GAP_FACTOR * median_step).min(MAX_STEP_S)
+                && segments.last().is_some_and(|s| s.t_end() + median_step - s.t0 <= MAX_SEGMENT_S);
             if continues {
                 segments.last_mut().expect("continues implies a segment").points.push(p);
             } else {

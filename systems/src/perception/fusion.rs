@@ -109,8 +109,9 @@ pub fn fuse_image(
             cols[n] = c as u32;
             zs[n] = z;
             // The test of deproject_each: depth 0 is invalid, and a depth
-            // outside the range is skipped.
-            n += (d != 0 && !(z < lo) && !(z > hi)) as usize;
+            // outside the range is skipped (z, from a u16 and a finite
+            // scale, is never NaN).
+            n += (d != 0 && z >= lo && z <= hi) as usize;
         }
         let yn = (v as f32 - cam.cy) / cam.fy;
         let row: Vec3A = m.y_axis * yn + m.z_axis;

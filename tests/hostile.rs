@@ -1,0 +1,323 @@
+//! Hostile input: each case runs the release binary on input an adversarial
+//! user would hand it and checks the exit code, that the message names the
+//! file (and line where there is one), that nothing panics or aborts, that
+//! the run ends within a time bound, and that outputs already there are not
+//! touched by a failed run. The first tests reproduce the reliability
+//! issue's numbered defects; the last ones are generated (truncations and
+//! byte flips of every text format, seeded).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What one run did.
+struct Run {
+    code: Option<i32>,
+    stderr: String,
+    took: Duration,
+}
+
+/// Runs pedrisk with `args`, stdout to `stdout` (null if None), killing it
+/// after `limit`.
+fn run_with(args: &[&str], stdout: Option<Stdio>, limit: Duration) -> Run {
+    let t0 = Instant::now();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pedrisk"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(stdout.unwrap_or_else(Stdio::null))
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("pedrisk starts");
+    let mut stderr = child.stderr.take().expect("piped");
+    let reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut stderr, &mut s).ok();
+        s
+    });
+    let code = loop {
+        if let Some(status) = child.try_wait().expect("wait") {
+            break status.code();
+        }
+        if t0.elapsed() > limit {
+            child.kill().ok();
+            child.wait().ok();
+            panic!("{args:?} still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    Run { code, stderr: reader.join().unwrap_or_default(), took: t0.elapsed() }
+}
+
+fn run(args: &[&str]) -> Run {
+    run_with(args, None, Duration::from_secs(60))
+}
+
+/// No panic (101), no abort (134) or signal (None), no Rust backtrace.
+fn assert_clean(args: &[&str], r: &Run) {
+    assert!(
+        matches!(r.code, Some(0..=3)),
+        "{args:?}: exit {:?} (a panic, an abort or a signal), stderr: {}",
+        r.code,
+        r.stderr
+    );
+    assert!(!r.stderr.contains("panicked") && !r.stderr.contains("RUST_BACKTRACE"), "{args:?}: {}", r.stderr);
+}
+
+/// Exit 2 with `needle` in the message.
+fn expect_input_error(args: &[&str], needle: &str) -> Run {
+    let r = run(args);
+    assert_clean(args, &r);
+    assert_eq!(r.code, Some(2), "{args:?}: stderr {}", r.stderr);
+    assert!(r.stderr.contains(needle), "{args:?}: expected `{needle}` in: {}", r.stderr);
+    r
+}
+
+fn write(dir: &Path, name: &str, text: &[u8]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Every file below `dir` with its bytes, to show that a failed run left
+/// them alone.
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let bytes = std::fs::read(&p).unwrap();
+                out.push((p, bytes));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+const WALK: &str = "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,0.5,0\n0.8,1,1,0\n1.2,1,1.5,0\n1.6,1,2,0\n2,1,2.5,0\n2.4,1,3,0\n\
+2.8,1,3.5,0\n3.2,1,4,0\n3.6,1,4.5,0\n4,1,5,0\n0,2,8,0.2\n0.4,2,7.5,0.2\n0.8,2,7,0.2\n1.2,2,6.5,0.2\n1.6,2,6,0.2\n";
+
+const SCENE: &str = "name = \"hostile\"\nintent = \"one walker coming head on\"\nduration_s = 4\n\
+[user]\nstart = [0, 0]\npath = [{ to = [10, 0], speed = 1.2 }]\n\
+[[objects]]\nid = 1\nkind = \"person\"\nstart = [8, 0.3]\npath = [{ to = [0, 0.3], speed = 1.4 }]\n";
+
+// ---- 1. output collisions -------------------------------------------------
+
+#[test]
+fn d1_two_inputs_of_one_name_are_refused_and_outputs_are_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let fa = write(&a, "walk.csv", WALK.as_bytes());
+    let fb = write(&b, "walk.csv", WALK.replace("0.2\n", "0.4\n").as_bytes());
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    write(&out, "table.json", b"{\"kept\": true}\n");
+    let before = snapshot(&out);
+    let r = expect_input_error(&["evaluate", "--trajectories", s(&fa), s(&fb), "--out", s(&out)], "would collide");
+    assert!(r.stderr.contains(s(&fa)) && r.stderr.contains(s(&fb)), "names both inputs: {}", r.stderr);
+    assert_eq!(snapshot(&out), before, "a failed run leaves the output directory as it was");
+    let sa = write(&a, "scene.toml", SCENE.as_bytes());
+    let sb = write(&b, "scene.toml", SCENE.replace("speed = 1.4", "speed = 1.1").as_bytes());
+    let r = expect_input_error(&["evaluate", "--scene-file", s(&sa), "--scene-file", s(&sb)], "would collide");
+    assert!(r.stderr.contains(s(&sa)) && r.stderr.contains(s(&sb)), "{}", r.stderr);
+    expect_input_error(&["evaluate", "--scene", "crowd", "--scene", "crowd"], "would collide");
+}
+
+// ---- 2. stdout that cannot be written -------------------------------------
+
+#[test]
+fn d2_closed_or_full_stdout_is_handled_once() {
+    let cases: &[&[&str]] = &[&["scenes"], &["config", "--print-defaults"], &["evaluate", "--scene", "side_left"]];
+    for args in cases {
+        // A full disk: exit 1 with a message.
+        let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+        let r = run_with(args, Some(Stdio::from(full)), Duration::from_secs(60));
+        assert_clean(args, &r);
+        assert_eq!(r.code, Some(1), "{args:?} into /dev/full: {}", r.stderr);
+        assert!(r.stderr.contains("stdout"), "{}", r.stderr);
+        // A reader that has gone: quietly, with SIGPIPE's conventional 141.
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let r = run_with(args, Some(Stdio::from(writer)), Duration::from_secs(60));
+        assert_eq!(r.code, Some(141), "{args:?} into a closed pipe: {}", r.stderr);
+        assert!(r.stderr.is_empty(), "quietly: {}", r.stderr);
+    }
+}
+
+// ---- 3. a few lines that span a billion seconds ---------------------------
+
+#[test]
+fn d3_trajectory_spans_and_gaps_are_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = write(dir.path(), "span.csv", b"t_s,id,x_m,y_m\n0,1,0,0\n1e9,1,1,0\n0,2,5,0\n1e9,2,6,0\n");
+    let r = expect_input_error(&["evaluate", "--trajectories", s(&f)], "span.csv:1:");
+    assert!(r.took < Duration::from_secs(10), "{:?}", r.took);
+    let r = expect_input_error(
+        &["simulate", "--trajectories", s(&f), "--wearer", "1", "--out", s(&dir.path().join("sim"))],
+        "span.csv",
+    );
+    assert!(r.took < Duration::from_secs(10), "{:?}", r.took);
+    // A long gap inside a well-sampled walk splits it; the run stays small.
+    let mut text = WALK.to_string();
+    text.push_str("100000,1,6,0\n100000.4,1,6.5,0\n");
+    let f = write(dir.path(), "gap.csv", text.as_bytes());
+    let r = run(&["evaluate", "--trajectories", s(&f)]);
+    assert_clean(&["gap"], &r);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(r.took < Duration::from_secs(10), "{:?}", r.took);
+    let f = write(dir.path(), "late.csv", b"t_s,id,x_m,y_m\n0,1,0,0\n1e12,1,1,0\n");
+    expect_input_error(&["evaluate", "--trajectories", s(&f)], "late.csv:3:");
+}
+
+// ---- 5. unbounded reads ---------------------------------------------------
+
+#[test]
+fn d5_devices_fifos_and_huge_files_are_refused_before_reading() {
+    for args in [
+        vec!["config", "--check", "/dev/zero"],
+        vec!["evaluate", "--config", "/dev/zero"],
+        vec!["evaluate", "--scene-file", "/dev/zero"],
+        vec!["evaluate", "--trajectories", "/dev/zero"],
+    ] {
+        let r = expect_input_error(&args, "/dev/zero: is not a regular file");
+        assert!(r.took < Duration::from_secs(5), "{args:?}: {:?}", r.took);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.toml");
+    std::fs::File::create(&big).unwrap().set_len(64 << 20).unwrap();
+    expect_input_error(&["config", "--check", s(&big)], "limit for a config file");
+    expect_input_error(&["evaluate", "--scene-file", s(&big)], "limit for a scene file");
+    let fifo = dir.path().join("fifo.csv");
+    let ok = Command::new("mkfifo").arg(&fifo).status().is_ok_and(|s| s.success());
+    if ok {
+        expect_input_error(&["evaluate", "--trajectories", s(&fifo)], "not a regular file");
+        expect_input_error(&["track", s(&fifo), "--out", s(&dir.path().join("t.csv"))], "not a regular file");
+    }
+}
+
+// ---- 6. numbers that overflow ---------------------------------------------
+
+#[test]
+fn d6_huge_numbers_are_refused_where_they_enter() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = write(dir.path(), "huge.csv", b"t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,0,1e308\n");
+    expect_input_error(&["evaluate", "--trajectories", s(&f)], "huge.csv:3:");
+    let sc = write(dir.path(), "far.toml", SCENE.replace("start = [8, 0.3]", "start = [1e308, 4]").as_bytes());
+    expect_input_error(&["evaluate", "--scene-file", s(&sc)], "far.toml:");
+    let d = write(dir.path(), "dets.csv", b"t_s,x_m,y_m\n0,1,1\n0.1,1e308,1\n");
+    let out = dir.path().join("tracks.csv");
+    expect_input_error(&["track", s(&d), "--out", s(&out)], "dets.csv:3:");
+    assert!(!out.exists(), "no output for refused input");
+}
+
+// ---- 7. empty work --------------------------------------------------------
+
+#[test]
+fn d7_no_work_is_an_error_not_a_perfect_score() {
+    let dir = tempfile::tempdir().unwrap();
+    let one = write(dir.path(), "one.csv", b"t_s,id,x_m,y_m\n0,1,0,0\n");
+    expect_input_error(&["evaluate", "--trajectories", s(&one)], "no wearer");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    expect_input_error(&["evaluate", "--trajectories", s(&empty)], "no trajectory files");
+    // A new --out directory is made, table and all.
+    let walk = write(dir.path(), "walk.csv", WALK.as_bytes());
+    let out = dir.path().join("new/deeper");
+    let r = run(&["evaluate", "--trajectories", s(&walk), "--out", s(&out)]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(out.join("table.json").is_file());
+}
+
+// ---- 11. messages ---------------------------------------------------------
+
+#[test]
+fn d11_messages_say_what_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    // No `FILE:0:` for an I/O error.
+    let r = expect_input_error(&["evaluate", "--config", s(&dir.path().join("missing.toml"))], "missing.toml: ");
+    assert!(!r.stderr.contains(":0:"), "{}", r.stderr);
+    // A UTF-8 byte-order mark is accepted by every CSV reader.
+    let d = write(dir.path(), "bom.csv", "\u{feff}t_s,x_m,y_m\n0,1,1\n0.1,1,1.1\n".as_bytes());
+    let r = run(&["track", s(&d), "--out", s(&dir.path().join("t.csv"))]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let w = write(dir.path(), "bomwalk.csv", format!("\u{feff}{WALK}").as_bytes());
+    let r = run(&["evaluate", "--trajectories", s(&w)]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+}
+
+// ---- generated cases ------------------------------------------------------
+
+/// A small deterministic generator (xorshift), so the cases are the same
+/// on every run.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+/// Truncations at `cuts` offsets and `flips` single-byte corruptions of
+/// `valid`, each run by `args(path)`: a clean exit 0, or exit 2 naming the
+/// file. Returns how many cases ran.
+fn mutate(name: &str, valid: &[u8], cuts: usize, flips: usize, seed: u64, args: &dyn Fn(&str) -> Vec<String>) -> usize {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = Rng(seed);
+    let mut inputs: Vec<Vec<u8>> = (0..cuts).map(|k| valid[..k * valid.len() / cuts].to_vec()).collect();
+    const NASTY: &[u8] = b"\0\xff,\n\"=[]{}-9e.nan";
+    for _ in 0..flips {
+        let mut v = valid.to_vec();
+        let i = rng.below(v.len());
+        v[i] = if rng.below(2) == 0 { NASTY[rng.below(NASTY.len())] } else { rng.next() as u8 };
+        inputs.push(v);
+    }
+    for (k, input) in inputs.iter().enumerate() {
+        let f = write(dir.path(), name, input);
+        let a = args(s(&f));
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        let r = run_with(&a, None, Duration::from_secs(30));
+        assert_clean(&a, &r);
+        assert!(matches!(r.code, Some(0 | 2)), "case {k} of {name}: exit {:?}: {}", r.code, r.stderr);
+        if r.code == Some(2) {
+            assert!(r.stderr.contains(name), "case {k} of {name}: the message names the file: {}", r.stderr);
+        }
+    }
+    inputs.len()
+}
+
+#[test]
+fn generated_truncations_and_flips_of_every_text_format() {
+    let mut n = 0;
+    n +=
+        mutate("walk.csv", WALK.as_bytes(), 30, 30, 1, &|f| vec!["evaluate".into(), "--trajectories".into(), f.into()]);
+    n += mutate("scene.toml", SCENE.as_bytes(), 25, 30, 2, &|f| {
+        vec!["evaluate".into(), "--scene-file".into(), f.into()]
+    });
+    let config = "[risk]\nthreshold = 0.05\n[distance]\nthreshold_m = 4.0\n[perception]\npixel_stride = 3\n";
+    n += mutate("pedrisk.toml", config.as_bytes(), 15, 20, 3, &|f| vec!["config".into(), "--check".into(), f.into()]);
+    let dets = "t_s,x_m,y_m\n0,2,0\n0,3,1\n0.1,2.1,0\n0.1,3,1.1\n0.2,2.2,0\n0.2,3,1.2\n0.3,2.3,0\n";
+    let out = tempfile::tempdir().unwrap();
+    let t = out.path().join("tracks.csv");
+    let t = t.to_str().unwrap().to_string();
+    n += mutate("dets.csv", dets.as_bytes(), 15, 20, 4, &|f| vec!["track".into(), f.into(), "--out".into(), t.clone()]);
+    assert!(n >= 150, "{n} generated cases");
+    eprintln!("{n} generated hostile cases");
+}
