@@ -269,9 +269,9 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
             if ok { Ok(()) } else { Err(EngineError::Output("memory check failed (above)".into())) }
         }),
         Command::Live(args) => crate::live::live(&args).and_then(|text| emit(&text)),
-        Command::Replay(args) => crate::replay::replay(&args).and_then(|(text, all_ok)| {
+        Command::Replay(args) => crate::replay::replay(&args).and_then(|(text, error)| {
             emit(&text)?;
-            if all_ok { Ok(()) } else { Err(EngineError::Usage("some recordings failed (listed above)".into())) }
+            error.map_or(Ok(()), Err)
         }),
         Command::Scenes => {
             let mut list = String::new();

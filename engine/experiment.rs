@@ -157,7 +157,8 @@ pub enum EpisodeSource {
 }
 
 impl EpisodeSource {
-    fn name(&self) -> String {
+    /// The episode's name: its run files go to `<out>/<name>/`.
+    pub fn name(&self) -> String {
         match self {
             EpisodeSource::Truth(e) => e.name.clone(),
             EpisodeSource::Simulated { scene, .. } => scene.name.clone(),

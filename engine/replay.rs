@@ -49,12 +49,33 @@ pub struct ReplayArgs {
     pub realtime: bool,
 }
 
-pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
+/// Runs `replay`; returns what it prints and, when some recordings failed,
+/// the error to exit with (an output error when any failure was one).
+pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), EngineError> {
     let config = Config::load_or_default(args.config.as_deref())?;
     if args.live.is_some() && args.recordings.len() != 1 {
         return Err(EngineError::Usage("--live serves one recording at a time".into()));
     }
     let segmentation = if args.masks { Segmentation::Masks } else { Segmentation::Clusters };
+    // Each recording's run files go to <out>/<name>/: two recordings of one
+    // name (a/bag and b/bag) would write into each other.
+    let mut names: std::collections::BTreeMap<String, &std::path::PathBuf> = std::collections::BTreeMap::new();
+    for path in &args.recordings {
+        let name = EpisodeSource::Recorded { path: path.clone(), segmentation }.name();
+        if let Some(first) = names.insert(name.clone(), path) {
+            return Err(EngineError::Usage(format!(
+                "{} and {} are both named `{name}`: their run files would collide; replay them into different --out directories",
+                first.display(),
+                path.display()
+            )));
+        }
+    }
+    if let Some(out) = &args.out
+        && out.exists()
+        && !out.is_dir()
+    {
+        return Err(EngineError::Output(format!("{}: exists and is not a directory", out.display())));
+    }
     let opts = RunOptions {
         out: args.out.clone(),
         experiment: if args.masks { 2 } else { 3 },
@@ -83,6 +104,7 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
     );
     let mut ok = Vec::new();
     let mut failed = 0;
+    let mut output_failed = false;
     for (path, r) in args.recordings.iter().zip(results) {
         match r {
             Ok(r) => {
@@ -123,6 +145,7 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
             }
             Err(e) => {
                 failed += 1;
+                output_failed |= e.exit_code() == 1;
                 text.push_str(&format!("{:<28} FAILED: {e}\n", path.display()));
             }
         }
@@ -146,5 +169,12 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, bool), EngineError> {
     if failed > 0 {
         text.push_str(&format!("\n{failed} of {} recordings failed\n", args.recordings.len()));
     }
-    Ok((text, failed == 0))
+    let error = (failed > 0).then(|| {
+        if output_failed {
+            EngineError::Output("some recordings could not be written (listed above)".into())
+        } else {
+            EngineError::Usage("some recordings failed (listed above)".into())
+        }
+    });
+    Ok((text, error))
 }

@@ -21,6 +21,23 @@ if [ -d "$data/pedestrians" ]; then
 else
   echo "note: no shared data at $data: trajectory runs left out" >&2
 fi
-(cd "$out" && find . -type f | LC_ALL=C sort | xargs sha256sum) > "$out/hashes.txt"
+# report.json holds the run's own timings (timing_us_per_frame, wall_s),
+# which differ on every run: those two keys are left out of its hash.
+python3 - "$out" > "$out/hashes.txt" <<'PY'
+import hashlib, json, os, sys
+root = sys.argv[1]
+files = sorted(
+    os.path.relpath(os.path.join(d, f), root)
+    for d, _, fs in os.walk(root) for f in fs if f != "hashes.txt"
+)
+for rel in files:
+    data = open(os.path.join(root, rel), "rb").read()
+    if rel.endswith("report.json"):
+        doc = json.loads(data)
+        for key in ("timing_us_per_frame", "wall_s"):
+            doc.pop(key, None)
+        data = json.dumps(doc, sort_keys=True).encode()
+    print(hashlib.sha256(data).hexdigest(), "./" + rel)
+PY
 cat "$out/hashes.txt"
 echo "total $(sha256sum < "$out/hashes.txt" | cut -d' ' -f1)"

@@ -240,6 +240,56 @@ fn d7_no_work_is_an_error_not_a_perfect_score() {
     assert!(out.join("table.json").is_file());
 }
 
+#[test]
+fn d1_two_recordings_of_one_name_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a/bag"), dir.path().join("b/bag"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let out = dir.path().join("out");
+    let r = expect_input_error(&["replay", s(&a), s(&b), "--out", s(&out)], "would collide");
+    assert!(r.stderr.contains(s(&a)) && r.stderr.contains(s(&b)), "{}", r.stderr);
+    assert!(!out.exists(), "nothing written");
+}
+
+// ---- 4. what is at the output path -----------------------------------------
+
+#[test]
+fn d4_cues_replace_only_regular_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = write(dir.path(), "precious.txt", b"keep me\n");
+    let link = dir.path().join("link.wav");
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    for path in [s(&link), "/dev/null"] {
+        let r = run(&["cues", "side_left", "--wav", path]);
+        assert_clean(&["cues"], &r);
+        assert_eq!(r.code, Some(1), "{path}: {}", r.stderr);
+        assert!(r.stderr.contains("not a regular file"), "{}", r.stderr);
+    }
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link is still a link");
+    assert_eq!(std::fs::read(&target).unwrap(), b"keep me\n");
+    assert!(!dir.path().join("link.wav.tmp").exists(), "no temporary left behind");
+    let ok = dir.path().join("cues.wav");
+    let r = run(&["cues", "side_left", "--wav", s(&ok)]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(ok.is_file() && !dir.path().join("cues.wav.tmp").exists());
+}
+
+// ---- 9. exit codes ---------------------------------------------------------
+
+#[test]
+fn d9_an_output_that_cannot_be_written_exits_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("bag");
+    std::fs::create_dir_all(&bag).unwrap();
+    let file = write(dir.path(), "not_a_dir", b"kept\n");
+    let r = run(&["replay", s(&bag), "--out", s(&file)]);
+    assert_clean(&["replay"], &r);
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(r.stderr.contains("not_a_dir"), "{}", r.stderr);
+    assert_eq!(std::fs::read(&file).unwrap(), b"kept\n");
+}
+
 // ---- 11. messages ---------------------------------------------------------
 
 #[test]

@@ -209,8 +209,34 @@ pub fn render_wav(
     let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let spec =
         hound::WavSpec { channels: 2, sample_rate, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
+    // Only a regular file is replaced: a device, a FIFO or a symlink named
+    // as the output is refused, not turned into a file.
+    if let Ok(meta) = std::fs::symlink_metadata(path)
+        && !meta.is_file()
+    {
+        return Err(format!("{}: exists and is not a regular file; not replaced", path.display()));
+    }
     let tmp = path.with_extension("wav.tmp");
-    let mut w = hound::WavWriter::create(&tmp, spec).map_err(|e| err(&e))?;
+    let result = write_wav(&tmp, spec, commands, beep_ms, interaural_delay_us, sample_rate)
+        .map_err(|e| err(&e))
+        .and_then(|summary| std::fs::rename(&tmp, path).map(|()| summary).map_err(|e| err(&e)));
+    if result.is_err() {
+        // A failed write leaves nothing behind.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// The body of [`render_wav`], into `tmp`.
+fn write_wav(
+    tmp: &std::path::Path,
+    spec: hound::WavSpec,
+    commands: &[(f64, CueCommand)],
+    beep_ms: f32,
+    interaural_delay_us: f32,
+    sample_rate: u32,
+) -> Result<WavSummary, hound::Error> {
+    let mut w = hound::WavWriter::create(tmp, spec)?;
     let shared = CueShared::new(interaural_delay_us);
     let mut synth = CueSynth::new(sample_rate, beep_ms);
     let mut buf = vec![0.0f32; 2 * sample_rate as usize];
@@ -230,12 +256,11 @@ pub fn render_wav(
         synth.fill(&shared, out);
         for s in out.iter() {
             peak = peak.max(s.abs());
-            w.write_sample((s.clamp(-1.0, 1.0) * i16::MAX as f32) as i16).map_err(|e| err(&e))?;
+            w.write_sample((s.clamp(-1.0, 1.0) * i16::MAX as f32) as i16)?;
         }
         written = written.max(end);
     }
-    w.finalize().map_err(|e| err(&e))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(&e))?;
+    w.finalize()?;
     Ok(WavSummary { seconds: written as f64 / sample_rate as f64, peak })
 }
 
