@@ -94,9 +94,9 @@ fn main() {
             ..Default::default()
         };
         let t = Instant::now();
-        let (text, ok) = replay(&args).unwrap();
+        let (text, error) = replay(&args).unwrap();
         replay_s.push(t.elapsed().as_secs_f64());
-        assert!(ok, "{text}");
+        assert!(error.is_none(), "{text}");
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("long_walk/report.json")).unwrap()).unwrap();
         stages = report["timing_us_per_frame"]
