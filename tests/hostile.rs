@@ -302,6 +302,12 @@ fn d11_messages_say_what_is_wrong() {
     let d = write(dir.path(), "bom.csv", "\u{feff}t_s,x_m,y_m\n0,1,1\n0.1,1,1.1\n".as_bytes());
     let r = run(&["track", s(&d), "--out", s(&dir.path().join("t.csv"))]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
+    // A third coordinate is an error, not dropped.
+    let sc = write(dir.path(), "three.toml", SCENE.replace("start = [8, 0.3]", "start = [4, 4, 4]").as_bytes());
+    expect_input_error(&["evaluate", "--scene-file", s(&sc)], "two numbers [x, y]");
+    // An id past u32 says so.
+    let big = write(dir.path(), "bigid.csv", b"t_s,id,x_m,y_m\n0,4294967296,0,0\n");
+    expect_input_error(&["evaluate", "--trajectories", s(&big)], "larger than the largest id");
     let w = write(dir.path(), "bomwalk.csv", format!("\u{feff}{WALK}").as_bytes());
     let r = run(&["evaluate", "--trajectories", s(&w)]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);

@@ -162,10 +162,25 @@ struct GroundFile {
     material: Option<Material>,
 }
 
+/// A point `[x, y]` in a scene file: exactly two numbers (serde's reader
+/// for `[f64; 2]` dropped a third one silently).
+#[derive(Clone, Copy, Debug)]
+struct Pair([f64; 2]);
+
+impl<'de> Deserialize<'de> for Pair {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        match v[..] {
+            [x, y] => Ok(Pair([x, y])),
+            _ => Err(serde::de::Error::invalid_length(v.len(), &"two numbers [x, y]")),
+        }
+    }
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct UserFile {
-    start: [f64; 2],
+    start: Pair,
     heading_deg: Option<f64>,
     #[serde(default)]
     path: Vec<Spanned<SegmentFile>>,
@@ -180,7 +195,7 @@ struct ObjectFile {
     #[serde(default = "default_radius")]
     radius_m: f64,
     height_m: Option<f64>,
-    start: [f64; 2],
+    start: Pair,
     heading_deg: Option<f64>,
     #[serde(default)]
     appear_s: f64,
@@ -201,7 +216,7 @@ fn default_radius() -> f64 {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SegmentFile {
-    to: Option<[f64; 2]>,
+    to: Option<Pair>,
     speed: Option<f64>,
     pause_s: Option<f64>,
     turn_deg: Option<f64>,
@@ -213,12 +228,12 @@ struct SegmentFile {
 struct ObstacleFile {
     id: u32,
     kind: Spanned<String>,
-    at: Option<[f64; 2]>,
+    at: Option<Pair>,
     radius_m: Option<f64>,
-    from: Option<[f64; 2]>,
-    to: Option<[f64; 2]>,
-    center: Option<[f64; 2]>,
-    size: Option<[f64; 2]>,
+    from: Option<Pair>,
+    to: Option<Pair>,
+    center: Option<Pair>,
+    size: Option<Pair>,
     #[serde(default)]
     yaw_deg: f64,
     height_m: Option<f64>,
@@ -253,8 +268,8 @@ impl Ctx<'_> {
 pub const MAX_SCENE_COORD_M: f64 = 1e5;
 
 /// A point with finite coordinates within ±[`MAX_SCENE_COORD_M`].
-fn finite2(a: [f64; 2]) -> Option<DVec2> {
-    let v = DVec2::from(a);
+fn finite2(a: Pair) -> Option<DVec2> {
+    let v = DVec2::from(a.0);
     (v.is_finite() && v.abs().max_element() <= MAX_SCENE_COORD_M).then_some(v)
 }
 

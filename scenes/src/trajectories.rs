@@ -146,10 +146,12 @@ impl TrajectorySet {
                 }
             };
             let t = num(0, "t_s")?;
-            let id: u32 = rec[1]
+            let id: u64 = rec[1]
                 .trim()
                 .parse()
                 .map_err(|_| invalid(file, line, format!("id `{}` is not a non-negative integer", &rec[1])))?;
+            let id = u32::try_from(id)
+                .map_err(|_| invalid(file, line, format!("id {id} is larger than the largest id, {}", u32::MAX)))?;
             let p = DVec2::new(num(2, "x_m")?, num(3, "y_m")?);
             if !(0.0..=MAX_TIME_S).contains(&t) {
                 return Err(invalid(file, line, format!("t_s is {t:e}: must be in [0, {MAX_TIME_S:e}] s")));
