@@ -275,6 +275,30 @@ fn d4_cues_replace_only_regular_files() {
     assert!(ok.is_file() && !dir.path().join("cues.wav.tmp").exists());
 }
 
+// ---- 8. outputs written whole ------------------------------------------------
+
+#[test]
+fn d8_track_output_is_renamed_into_place_and_only_over_a_regular_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = write(dir.path(), "dets.csv", b"t_s,x_m,y_m\n0,2,0\n0.1,2.1,0\n0.2,2.2,0\n0.3,2.3,0\n");
+    let out = dir.path().join("tracks.csv");
+    let r = run(&["track", s(&d), "--out", s(&out)]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.starts_with("t_s,id,") && text.ends_with('\n'), "{text}");
+    assert!(!dir.path().join("tracks.csv.tmp").exists(), "no temporary left");
+    let link = dir.path().join("link.csv");
+    std::os::unix::fs::symlink(&d, &link).unwrap();
+    let r = run(&["track", s(&d), "--out", s(&link)]);
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+    // Refused input writes nothing over what is there.
+    let bad = write(dir.path(), "bad.csv", b"t_s,x_m,y_m\n0,2\n");
+    let before = std::fs::read(&out).unwrap();
+    expect_input_error(&["track", s(&bad), "--out", s(&out)], "bad.csv:2:");
+    assert_eq!(std::fs::read(&out).unwrap(), before);
+}
+
 // ---- 9. exit codes ---------------------------------------------------------
 
 #[test]
