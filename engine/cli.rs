@@ -444,6 +444,21 @@ pub(crate) fn busiest_frame(sim: &pedrisk_scenes::sim::Simulator) -> usize {
     counts.iter().position(|&c| c == best).unwrap_or(0)
 }
 
+/// Refuses two inputs whose runs share a name: their run files go to
+/// `<out>/<name>/` and would write over each other (and the last would win
+/// in the table). `inputs` are (run name, the input as the user named it).
+pub fn refuse_colliding_names(inputs: impl IntoIterator<Item = (String, String)>) -> Result<(), EngineError> {
+    let mut seen = std::collections::BTreeMap::new();
+    for (name, input) in inputs {
+        if let Some(first) = seen.insert(name.clone(), input.clone()) {
+            return Err(EngineError::Usage(format!(
+                "{first} and {input} are both named `{name}`: their runs would collide; rename one"
+            )));
+        }
+    }
+    Ok(())
+}
+
 pub fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
     let mut files = Vec::new();
     for p in paths {
@@ -465,19 +480,10 @@ pub fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> 
             return Err(EngineError::Usage(format!("{}: no such file or directory", p.display())));
         }
     }
-    // Runs are named by file stem: two inputs of one name would write over
-    // each other's episodes (and the last would win in the table).
-    let mut seen: std::collections::BTreeMap<String, &PathBuf> = std::collections::BTreeMap::new();
-    for f in &files {
-        let stem = f.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-        if let Some(first) = seen.insert(stem.clone(), f) {
-            return Err(EngineError::Usage(format!(
-                "{} and {} are both named `{stem}`: their runs would collide; rename one",
-                first.display(),
-                f.display()
-            )));
-        }
-    }
+    // Runs are named by file stem.
+    refuse_colliding_names(files.iter().map(|f| {
+        (f.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned()), f.display().to_string())
+    }))?;
     if files.is_empty() && !paths.is_empty() {
         return Err(EngineError::Usage(format!(
             "no trajectory files (*.csv) in {}",
@@ -548,21 +554,11 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     };
     let files = trajectory_files(&args.trajectories)?;
     let sets: Vec<TrajectorySet> = files.iter().map(|f| TrajectorySet::load(f)).collect::<Result<_, _>>()?;
-    // Episodes are written under the scene's name: two scenes of one name
-    // would write over each other.
-    let mut names = std::collections::BTreeMap::new();
-    for (i, scene) in scenes.iter().enumerate() {
-        if let Some(first) = names.insert(scene.name.as_str(), i) {
-            let what =
-                |k: usize| args.scene_files.get(k).map_or_else(|| "--scene".to_string(), |p| p.display().to_string());
-            return Err(EngineError::Usage(format!(
-                "two scenes are named `{}` ({} and {}): their runs would collide",
-                scene.name,
-                what(first),
-                what(i)
-            )));
-        }
-    }
+    refuse_colliding_names(scenes.iter().enumerate().map(|(i, scene)| {
+        let input =
+            args.scene_files.get(i).map_or_else(|| format!("--scene {}", scene.name), |p| p.display().to_string());
+        (scene.name.clone(), input)
+    }))?;
     // No work is not a perfect score.
     for (set, file) in sets.iter().zip(&files) {
         if set.users.is_empty() {

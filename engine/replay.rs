@@ -59,17 +59,9 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
     let segmentation = if args.masks { Segmentation::Masks } else { Segmentation::Clusters };
     // Each recording's run files go to <out>/<name>/: two recordings of one
     // name (a/bag and b/bag) would write into each other.
-    let mut names: std::collections::BTreeMap<String, &std::path::PathBuf> = std::collections::BTreeMap::new();
-    for path in &args.recordings {
-        let name = EpisodeSource::Recorded { path: path.clone(), segmentation }.name();
-        if let Some(first) = names.insert(name.clone(), path) {
-            return Err(EngineError::Usage(format!(
-                "{} and {} are both named `{name}`: their run files would collide; replay them into different --out directories",
-                first.display(),
-                path.display()
-            )));
-        }
-    }
+    crate::cli::refuse_colliding_names(args.recordings.iter().map(|path| {
+        (EpisodeSource::Recorded { path: path.clone(), segmentation }.name(), path.display().to_string())
+    }))?;
     if let Some(out) = &args.out
         && out.exists()
         && !out.is_dir()
