@@ -38,7 +38,7 @@ fn risk_model(c: &mut Criterion) {
 }
 
 fn assess_stage(c: &mut Criterion) {
-    let mut app = pedrisk::engine_app(&pedrisk::Config::default());
+    let mut app = pedrisk::engine_app(&pedrisk::Config::default(), None);
     for (i, st) in objects(50).into_iter().enumerate() {
         app.world_mut().spawn((TrackId(i as u32), st));
     }

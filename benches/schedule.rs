@@ -1,5 +1,5 @@
 //! The whole per-frame schedule as firmware runs it (the embedding API,
-//! `pedrisk_plugins::host::Engine`): 30 rendered frames of the crowd scene
+//! `pedrisk_core::host::Engine`): 30 rendered frames of the crowd scene
 //! (`realsense` noise) in memory, stepped in a loop with the clock running
 //! on, from depth frames to cue commands. With the single-threaded and the
 //! multi-threaded executor, Kalman tracking alone and with the particle
@@ -12,9 +12,10 @@
 mod common;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use pedrisk_components::FilteredVariant;
 use pedrisk_components::perception::Segmentation;
-use pedrisk_components::{FilteredVariant, Variant};
-use pedrisk_plugins::host::{Engine, Parallelism, PedriskPlugin};
+use pedrisk_core::host::{Engine, Parallelism, PedriskPlugin};
+use pedrisk_core::{PerceptionSettings, PipelineSettings};
 use pedrisk_plugins::sim_source::camera_models;
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::perception::stage::PerceptionParams;
@@ -33,13 +34,10 @@ fn rendered() -> Frames {
 fn engine(data: &Frames, parallelism: Parallelism, stabilise: bool) -> (Engine, impl FnMut(&mut Engine)) {
     let sim = &data.sim;
     let imu_camera = sim.config.rig.cameras.iter().position(|c| c.imu);
-    let mut engine =
-        Engine::new(PedriskPlugin { cameras: camera_models(sim), imu_camera, frame_rate_hz: 15.0 }, parallelism);
     let params = PerceptionParams { stabilise, ..PerceptionParams::default() };
-    engine.app_mut().insert_resource(params).insert_resource(Segmentation::Clusters);
-    if stabilise {
-        engine.app_mut().insert_resource(FilteredVariant(Variant::Jpdaf));
-    }
+    let perception = PerceptionSettings { segmentation: Segmentation::Clusters, params };
+    let pipeline = PipelineSettings { perception: Some(perception), parallelism, ..PipelineSettings::default() };
+    let engine = Engine::new(PedriskPlugin { cameras: camera_models(sim), imu_camera, frame_rate_hz: 15.0, pipeline });
     let frames: Vec<SimFrame> = data.frames.clone();
     let first_t = frames[0].t_s;
     let period = frames.len() as f64 / 15.0;

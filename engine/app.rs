@@ -3,38 +3,19 @@
 //! frame.
 
 use bevy_app::App;
+use pedrisk_components::perception::Segmentation;
 use pedrisk_components::{FrameClock, StreamEnd};
-use pedrisk_plugins::host::{Parallelism, set_parallelism};
-use pedrisk_systems::{CorePlugin, warn::CueMethod};
+use pedrisk_core::PipelinePlugin;
 
-use crate::config::{Config, ExecutorKind};
+use crate::config::Config;
 
-/// The engine with its core stages and no source or sink.
-pub fn engine_app(config: &Config) -> App {
+/// The engine with the configured stages (perception when `segmentation`
+/// is given, for depth sources) and no source or sink: the one assembly
+/// path ([`PipelinePlugin`]) with the parameters of `config`.
+pub fn engine_app(config: &Config, segmentation: Option<Segmentation>) -> App {
     let mut app = App::new();
-    app.add_plugins(CorePlugin);
-    insert_params(&mut app, config);
-    set_executor(&mut app, config);
+    app.add_plugins(PipelinePlugin(config.pipeline(segmentation)));
     app
-}
-
-/// The configured parameters of the core stages as resources.
-pub fn insert_params(app: &mut App, config: &Config) {
-    app.insert_resource(config.distance)
-        .insert_resource(config.ttc)
-        .insert_resource(config.risk)
-        .insert_resource(config.hysteresis)
-        .insert_resource(config.metrics)
-        .insert_resource(CueMethod(config.warn.cue_method))
-        .insert_resource(config.cue);
-}
-
-fn set_executor(app: &mut App, config: &Config) {
-    let parallelism = match config.engine.executor {
-        ExecutorKind::Single => Parallelism::Single,
-        ExecutorKind::Multi => Parallelism::Multi { threads: config.engine.compute_threads },
-    };
-    set_parallelism(app, parallelism);
 }
 
 /// Steps the schedule once per frame until the source reports the end of

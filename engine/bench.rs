@@ -13,8 +13,7 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 use pedrisk_components::perception::Segmentation;
-use pedrisk_components::{FilteredVariant, Variant};
-use pedrisk_plugins::host::{Engine, Parallelism, PedriskPlugin};
+use pedrisk_core::host::{Engine, Parallelism, PedriskPlugin};
 use pedrisk_plugins::ros2::decode::{stamp_ns, stamp_s};
 use pedrisk_plugins::sim_source::camera_models;
 use pedrisk_scenes::sim::render::NoiseProfile;
@@ -145,22 +144,15 @@ pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
     if frames == 0 || frames > 10_000_000 {
         return Err(EngineError::Usage(format!("--frames must be in 1..=10000000, got {frames}")));
     }
-    let parallelism = match args.executor {
+    let mut pipeline = config.pipeline(Some(Segmentation::Clusters));
+    pipeline.parallelism = match args.executor {
         ExecutorArg::Single => Parallelism::Single,
         ExecutorArg::Multi => Parallelism::Multi { threads: args.threads },
     };
     let imu_camera = sim.config.rig.cameras.iter().position(|c| c.imu);
     let mut engine =
-        Engine::new(PedriskPlugin { cameras: camera_models(&sim), imu_camera, frame_rate_hz: fps }, parallelism);
-    {
-        let app = engine.app_mut();
-        crate::app::insert_params(app, &config);
-        app.insert_resource(config.perception).insert_resource(Segmentation::Clusters);
-        if config.perception.stabilise {
-            app.insert_resource(FilteredVariant(Variant::Jpdaf));
-        }
-        app.insert_resource(StageTiming::with_histograms());
-    }
+        Engine::new(PedriskPlugin { cameras: camera_models(&sim), imu_camera, frame_rate_hz: fps, pipeline });
+    engine.app_mut().insert_resource(StageTiming::with_histograms());
 
     let scene_frames = sim.frames().max(1);
     let lap_s = scene_frames as f64 / fps;

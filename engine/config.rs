@@ -2,7 +2,9 @@
 //! Unknown keys and absurd values are errors that name the file and line.
 
 use pedrisk_components::device::RealSenseConfig;
+use pedrisk_components::perception::Segmentation;
 use pedrisk_components::{CueProfile, DistanceParams, HysteresisParams, Method, MetricParams, RiskParams, TtcParams};
+use pedrisk_core::{Parallelism, PerceptionSettings, PipelineSettings};
 use serde::{Deserialize, Serialize};
 
 use pedrisk_scenes::sim::SimConfig;
@@ -236,6 +238,26 @@ fn in_range(v: f64, lo: f64, hi: f64) -> bool {
 }
 
 impl Config {
+    /// The pipeline's settings from this config, with perception on
+    /// `segmentation` for depth sources (none for sources of object states).
+    pub fn pipeline(&self, segmentation: Option<Segmentation>) -> PipelineSettings {
+        let parallelism = match self.engine.executor {
+            ExecutorKind::Single => Parallelism::Single,
+            ExecutorKind::Multi => Parallelism::Multi { threads: self.engine.compute_threads },
+        };
+        PipelineSettings {
+            distance: self.distance,
+            ttc: self.ttc,
+            risk: self.risk,
+            hysteresis: self.hysteresis,
+            metrics: self.metrics,
+            cue_method: self.warn.cue_method,
+            cue: self.cue,
+            perception: segmentation.map(|segmentation| PerceptionSettings { segmentation, params: self.perception }),
+            parallelism,
+        }
+    }
+
     /// Reads and validates a config file.
     /// The file's config, or the defaults when there is none.
     pub fn load_or_default(path: Option<&std::path::Path>) -> Result<Config, EngineError> {

@@ -20,7 +20,6 @@ use pedrisk_scenes::sim::Simulator;
 use pedrisk_scenes::sim::render::NoiseProfile;
 use pedrisk_scenes::{Episode, Scene};
 use pedrisk_systems::metrics::{MotAccumulator, MotScores};
-use pedrisk_systems::perception::stage::PerceptionPlugin;
 use pedrisk_systems::timing::StageTiming;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -178,16 +177,6 @@ pub fn experiment_setup(experiment: u32) -> (Segmentation, NoiseProfile) {
     (seg, noise)
 }
 
-/// The perception stages with the configured parameters. Hysteresis on
-/// stabilised tracks is the table's third block (Hyst+JPDAF).
-fn add_perception(app: &mut bevy_app::App, config: &Config, segmentation: Segmentation) {
-    app.insert_resource(segmentation).insert_resource(config.perception);
-    if config.perception.stabilise {
-        app.insert_resource(FilteredVariant(Variant::Jpdaf));
-    }
-    app.add_plugins(PerceptionPlugin);
-}
-
 /// A RealSense `.bag` recording as the source: librealsense's playback
 /// device, as the centre (IMU) camera of the rig.
 #[cfg(feature = "realsense")]
@@ -198,7 +187,7 @@ fn add_bag_source(app: &mut bevy_app::App, config: &Config, path: &Path) -> Resu
     let source =
         RealSenseRig::open_bag(path, &config.realsense, &rig, camera).map_err(|e| EngineError::Usage(e.to_string()))?;
     app.insert_resource(RealSenseSource::new(source));
-    app.add_plugins(RealSenseSourcePlugin);
+    app.add_plugins(RealSenseSourcePlugin::default());
     Ok(())
 }
 
@@ -218,7 +207,12 @@ pub fn run_episode(
     out_dir: Option<&Path>,
 ) -> Result<EpisodeResult, EngineError> {
     let started = Instant::now();
-    let mut app = engine_app(config);
+    let segmentation = match &source {
+        EpisodeSource::Simulated { experiment, .. } => Some(experiment_setup(*experiment).0),
+        EpisodeSource::Recorded { segmentation, .. } => Some(*segmentation),
+        EpisodeSource::Truth(_) | EpisodeSource::States { .. } => None,
+    };
+    let mut app = engine_app(config, segmentation);
     let source_kind = match &source {
         EpisodeSource::Recorded { .. } => SourceKind::Recorded,
         _ => SourceKind::Other,
@@ -232,15 +226,14 @@ pub fn run_episode(
             meta
         }
         EpisodeSource::Simulated { scene, experiment } => {
-            let (seg, profile) = experiment_setup(experiment);
+            let (_, profile) = experiment_setup(experiment);
             let mut sim_config = config.sim.clone();
             sim_config.depth.profile = profile;
             let sim = Simulator::new(scene, sim_config, opts.noise.seed).map_err(EngineError::Usage)?;
             let meta =
                 (sim.scene.name.clone(), sim.scene.intent.clone(), sim.episode.object_ids().len(), sim.frames() as u64);
             app.insert_resource(SimSource::new(sim, &config.metrics));
-            app.add_plugins(SimSourcePlugin);
-            add_perception(&mut app, config, seg);
+            app.add_plugins(SimSourcePlugin::default());
             meta
         }
         EpisodeSource::States { name, frames, variant } => {
@@ -252,13 +245,12 @@ pub fn run_episode(
             app.add_plugins(StatesSourcePlugin);
             (name, "recorded object states".to_string(), ids.len(), n)
         }
-        EpisodeSource::Recorded { ref path, segmentation } if path.extension().is_some_and(|e| e == "bag") => {
+        EpisodeSource::Recorded { ref path, .. } if path.extension().is_some_and(|e| e == "bag") => {
             let name = source.name();
             add_bag_source(&mut app, config, path)?;
-            add_perception(&mut app, config, segmentation);
             (name, format!("RealSense playback of {}", path.display()), 0, 0)
         }
-        EpisodeSource::Recorded { ref path, segmentation } => {
+        EpisodeSource::Recorded { ref path, .. } => {
             let rig = &config.sim.rig;
             let topics = ReplayTopics {
                 cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
@@ -270,8 +262,7 @@ pub fn run_episode(
             let objects = replay.objects();
             let expected = replay.expected_frames();
             app.insert_resource(replay);
-            app.add_plugins(ReplaySourcePlugin);
-            add_perception(&mut app, config, segmentation);
+            app.add_plugins(ReplaySourcePlugin::default());
             (name, format!("replay of {}", path.display()), objects, expected)
         }
     };

@@ -47,7 +47,6 @@ pub fn rig_cameras(config: &Config) -> Vec<(String, Affine3A, bool)> {
 #[cfg(feature = "realsense")]
 pub fn live(args: &LiveArgs) -> Result<String, EngineError> {
     use pedrisk_plugins::realsense_source::{RealSenseError, RealSenseRig, RealSenseSource, RealSenseSourcePlugin};
-    use pedrisk_systems::perception::stage::PerceptionPlugin;
 
     let config = Config::load_or_default(args.config.as_deref())?;
     let rig = rig_cameras(&config);
@@ -58,10 +57,9 @@ pub fn live(args: &LiveArgs) -> Result<String, EngineError> {
     if !missing.is_empty() {
         eprintln!("live: degraded: camera(s) {} not attached; running on the others", missing.join(", "));
     }
-    let mut app = crate::app::engine_app(&config);
+    let mut app = crate::app::engine_app(&config, Some(pedrisk_components::perception::Segmentation::Clusters));
     app.insert_resource(RealSenseSource::new(source));
-    app.insert_resource(config.perception);
-    app.add_plugins((RealSenseSourcePlugin, PerceptionPlugin));
+    app.add_plugins(RealSenseSourcePlugin::default());
     if let Some(dir) = &args.out {
         app.insert_resource(pedrisk_plugins::RunFiles::create(dir).map_err(EngineError::Output)?);
         app.add_plugins(pedrisk_plugins::RunFilesPlugin);

@@ -8,7 +8,7 @@
 //! engine crate needs no feature at all (`--no-default-features`).
 
 use pedrisk_components::{CueKind, Method};
-use pedrisk_plugins::host::{Engine, Parallelism, PedriskPlugin};
+use pedrisk_core::host::{Engine, PedriskPlugin};
 use pedrisk_plugins::sim_source::camera_models;
 use pedrisk_scenes::catalogue::builtin_scene;
 use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
@@ -27,7 +27,7 @@ fn main() {
     // Once at start-up: the rig (camera models with their poses on the vest).
     let cameras = camera_models(&driver);
     let imu_camera = driver.config.rig.cameras.iter().position(|c| c.imu);
-    let mut engine = Engine::new(PedriskPlugin { cameras, imu_camera, frame_rate_hz: 15.0 }, Parallelism::Single);
+    let mut engine = Engine::new(PedriskPlugin::new(cameras, imu_camera, 15.0));
 
     let mut frame = SimFrame::default();
     let mut last_cue = CueKind::Silence;

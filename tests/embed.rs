@@ -5,7 +5,8 @@
 use pedrisk::Config;
 use pedrisk::experiment::{EpisodeSource, RunOptions, run_episode};
 use pedrisk_components::Method;
-use pedrisk_plugins::host::{Engine, Parallelism, PedriskPlugin};
+use pedrisk_core::PipelineSettings;
+use pedrisk_core::host::{Engine, Parallelism, PedriskPlugin};
 use pedrisk_plugins::ros2::decode::{stamp_ns, stamp_s};
 use pedrisk_plugins::sim_source::camera_models;
 use pedrisk_scenes::catalogue::builtin_scene;
@@ -15,8 +16,9 @@ use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
 fn host_run(scene: &str, parallelism: Parallelism) -> (u64, u64, u32) {
     let mut sim = Simulator::new(builtin_scene(scene).unwrap().unwrap(), SimConfig::default(), 0).unwrap();
     let imu_camera = sim.config.rig.cameras.iter().position(|c| c.imu);
-    let plugin = PedriskPlugin { cameras: camera_models(&sim), imu_camera, frame_rate_hz: 15.0 };
-    let mut engine = Engine::new(plugin, parallelism);
+    let pipeline = PipelineSettings { parallelism, ..PipelineSettings::default() };
+    let plugin = PedriskPlugin { cameras: camera_models(&sim), imu_camera, frame_rate_hz: 15.0, pipeline };
+    let mut engine = Engine::new(plugin);
     let (mut frame, mut warned, mut onsets) = (SimFrame::default(), 0, 0);
     let mut before: Vec<u32> = Vec::new();
     for f in 0..sim.frames() {

@@ -6,9 +6,9 @@ mod common;
 use bevy_app::App;
 use glam::{Affine3A, DVec3, Mat3A, Vec3A};
 use pedrisk::cli::{EvaluateArgs, evaluate};
+use pedrisk_components::perception::Segmentation;
 use pedrisk_components::perception::{Degraded, DepthCameraModel, DepthFrames, DepthImageIn, ImuSamples};
 use pedrisk_components::{FrameClock, ObjectState, TrackId};
-use pedrisk_systems::perception::stage::PerceptionPlugin;
 use serde_json::Value;
 
 fn run(experiment: u32, threads: usize, out: &std::path::Path) -> String {
@@ -60,9 +60,7 @@ fn full_pipeline_and_mask_experiments_score_and_are_deterministic() {
 
 /// A perception-only app fed by hand, for the degraded cases.
 fn perception_app() -> App {
-    let mut app = pedrisk::engine_app(&pedrisk::Config::default());
-    app.add_plugins(PerceptionPlugin);
-    app
+    pedrisk::engine_app(&pedrisk::Config::default(), Some(Segmentation::Clusters))
 }
 
 fn camera(depth: Vec<u16>) -> DepthImageIn {
@@ -117,12 +115,11 @@ fn holes_become_static_tracks_and_clusters_are_entities() {
     use pedrisk_scenes::sim::Simulator;
     use pedrisk_systems::perception::stage::PerceptionState;
     let config = pedrisk::Config::default();
-    let mut app = pedrisk::engine_app(&config);
+    let mut app = pedrisk::engine_app(&config, Some(Segmentation::Clusters));
     let sim = Simulator::new(builtin_scene("drop_off").unwrap().unwrap(), config.sim.clone(), 0).unwrap();
     let episode = sim.episode.clone();
     app.insert_resource(SimSource::new(sim, &config.metrics));
-    app.insert_resource(config.perception);
-    app.add_plugins((SimSourcePlugin, PerceptionPlugin));
+    app.add_plugins(SimSourcePlugin::default());
     // 2.5 s: the attitude has levelled and the missing slab (obstacle 80,
     // 60 × 60 cm, its near edge 1.6 m ahead at first) is in view.
     let frames = 38;

@@ -1,7 +1,7 @@
 //! pedrisk sources and sinks: the parts with I/O.
 //!
-//! * [`host`]: the embedding API for device firmware ([`host::Engine`],
-//!   [`host::PedriskPlugin`]): push depth and IMU, step, read warnings and cues.
+//! The embedding API for device firmware lives in `pedrisk-core`
+//! (`pedrisk_core::host`), which depends on none of this crate.
 //! * [`cue_audio`]: cue commands into stereo sound (shared by the WAV
 //!   renderer and `audio_out`, the cpal output of feature `audio`).
 //! * `realsense_source` (feature `realsense`): D4xx cameras and `.bag` playback.
@@ -30,7 +30,6 @@ pub mod cue_audio;
 pub mod depth_stats;
 #[cfg(feature = "foxglove")]
 pub mod foxglove_sink;
-pub mod host;
 pub mod preview;
 #[cfg(feature = "realsense")]
 pub mod realsense_source;

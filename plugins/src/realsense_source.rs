@@ -22,12 +22,11 @@ use std::ffi::CString;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use glam::{Affine3A, DVec3, Mat3A};
+use pedrisk_components::FrameClock;
 use pedrisk_components::perception::{DepthCameraModel, DepthFrames, ImuSamples};
-use pedrisk_components::{FrameClock, StreamEnd};
-use pedrisk_systems::PedriskSet;
+use pedrisk_core::{FrameSource, FrameSourcePlugin, SensorFrame};
 use realsense_rust::config::Config as RsConfig;
 use realsense_rust::context::Context;
 use realsense_rust::frame::{AccelFrame, CompositeFrame, DepthFrame, FrameEx, GyroFrame};
@@ -466,23 +465,16 @@ impl RealSenseSource {
 }
 
 /// Ingests one frame set per schedule step from [`RealSenseSource`].
-pub struct RealSenseSourcePlugin;
+pub type RealSenseSourcePlugin = FrameSourcePlugin<RealSenseSource>;
 
-impl Plugin for RealSenseSourcePlugin {
-    fn build(&self, app: &mut App) {
-        app.init_resource::<DepthFrames>().init_resource::<ImuSamples>();
-        app.add_systems(Update, ingest_realsense_frame.in_set(PedriskSet::Ingest));
+impl FrameSource for RealSenseSource {
+    fn next_frame(&mut self, out: SensorFrame<'_>) {
+        ingest_realsense_frame(self, out);
     }
 }
 
-pub fn ingest_realsense_frame(
-    mut source: ResMut<RealSenseSource>,
-    mut frames: ResMut<DepthFrames>,
-    mut imu: ResMut<ImuSamples>,
-    mut clock: ResMut<FrameClock>,
-    mut end: ResMut<StreamEnd>,
-) {
-    let source = &mut *source;
+fn ingest_realsense_frame(source: &mut RealSenseSource, out: SensorFrame<'_>) {
+    let SensorFrame { frames, imu, clock, end, .. } = out;
     // A poisoned lock means a panic in librealsense's wrapper: end the stream.
     let Ok(rig) = source.rig.get_mut() else {
         end.0 = true;
@@ -490,7 +482,7 @@ pub fn ingest_realsense_frame(
         return;
     };
     if !rig.playback {
-        if !rig.next_frame(&mut frames, &mut imu, &mut clock) {
+        if !rig.next_frame(frames, imu, clock) {
             end.0 = true;
             frames.cameras.iter_mut().for_each(|c| c.present = false);
         }
@@ -508,8 +500,8 @@ pub fn ingest_realsense_frame(
         frames.cameras.iter_mut().for_each(|c| c.present = false);
         return;
     };
-    std::mem::swap(&mut *frames, &mut next.0);
-    std::mem::swap(&mut *imu, &mut next.1);
+    std::mem::swap(frames, &mut next.0);
+    std::mem::swap(imu, &mut next.1);
     *clock = next.2;
     // The buffers just swapped out take the frame after this one.
     if rig.next_frame(&mut next.0, &mut next.1, &mut next.2) {

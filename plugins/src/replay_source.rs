@@ -18,12 +18,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
-use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use glam::{DVec2, DVec3};
-use pedrisk_components::perception::{DepthFrames, DepthImageIn, ImuSamples};
-use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, StreamEnd, TruthObject};
-use pedrisk_systems::PedriskSet;
+use pedrisk_components::perception::DepthImageIn;
+use pedrisk_components::{FrameClock, MetricParams, TruthObject};
+use pedrisk_core::{FrameSource, FrameSourcePlugin, SensorFrame};
 use pedrisk_systems::metrics::ideal_warning;
 
 use crate::bag_reader::{BagMessage, mcap_file, read_messages, read_summary, read_topic_indexed, topics as bag_topics};
@@ -360,24 +359,17 @@ impl ReplaySource {
     }
 }
 
-pub struct ReplaySourcePlugin;
+/// A rosbag2 recording as the pipeline's frame source.
+pub type ReplaySourcePlugin = FrameSourcePlugin<ReplaySource>;
 
-impl Plugin for ReplaySourcePlugin {
-    fn build(&self, app: &mut App) {
-        app.init_resource::<DepthFrames>().init_resource::<ImuSamples>();
-        app.add_systems(Update, ingest_replay_frame.in_set(PedriskSet::Ingest));
+impl FrameSource for ReplaySource {
+    fn next_frame(&mut self, out: SensorFrame<'_>) {
+        ingest_replay_frame(self, out);
     }
 }
 
-pub fn ingest_replay_frame(
-    mut source: ResMut<ReplaySource>,
-    mut frames: ResMut<DepthFrames>,
-    mut imu: ResMut<ImuSamples>,
-    mut clock: ResMut<FrameClock>,
-    mut end: ResMut<StreamEnd>,
-    mut truth: ResMut<GroundTruthFrame>,
-) {
-    let src = &mut *source;
+fn ingest_replay_frame(src: &mut ReplaySource, out: SensorFrame<'_>) {
+    let SensorFrame { frames, imu, clock, end, truth } = out;
     let recv = |src: &ReplaySource| match src.rx.lock() {
         Ok(rx) => rx.recv().ok(),
         Err(_) => None,

@@ -3,12 +3,11 @@
 //! camera models and, for the mask experiments, instance labels; the IMU
 //! samples), with the scene's ground truth and ideal warnings for scoring.
 
-use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
-use pedrisk_components::perception::{DepthCameraModel, DepthFrames, ImuSamples};
-use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, StreamEnd};
+use pedrisk_components::MetricParams;
+use pedrisk_components::perception::DepthCameraModel;
+use pedrisk_core::{FrameSource, FrameSourcePlugin, SensorFrame};
 use pedrisk_scenes::sim::{SimFrame, Simulator, affine_pose};
-use pedrisk_systems::PedriskSet;
 
 use crate::ros2::decode::{CameraInfo, camera_model, stamp_ns, stamp_s};
 use crate::ros2::msgs::Transform;
@@ -49,46 +48,36 @@ impl SimSource {
     }
 }
 
-pub struct SimSourcePlugin;
+/// The simulator as the pipeline's frame source.
+pub type SimSourcePlugin = FrameSourcePlugin<SimSource>;
 
-impl Plugin for SimSourcePlugin {
-    fn build(&self, app: &mut App) {
-        app.init_resource::<DepthFrames>().init_resource::<ImuSamples>();
-        app.add_systems(Update, ingest_simulated_frame.in_set(PedriskSet::Ingest));
+impl FrameSource for SimSource {
+    fn next_frame(&mut self, out: SensorFrame<'_>) {
+        let src = self;
+        let SensorFrame { frames, imu, clock, end, truth } = out;
+        let f = src.next;
+        if f >= src.sim.frames() {
+            end.0 = true;
+            return;
+        }
+        src.next += 1;
+        end.0 = src.next >= src.sim.frames();
+        src.sim.render_frame(f, &mut src.frame);
+        let rig = &src.sim.config.rig;
+        let n_cam = src.frame.depth.len();
+        frames.cameras.resize_with(n_cam, Default::default);
+        frames.imu_camera = rig.cameras.iter().position(|c| c.imu);
+        for c in 0..n_cam {
+            let cam = &mut frames.cameras[c];
+            cam.model = Some(src.models[c]);
+            // Swap rather than copy: the simulator refills its buffers next frame.
+            std::mem::swap(&mut cam.depth, &mut src.frame.depth[c]);
+            std::mem::swap(&mut cam.labels, &mut src.frame.labels[c]);
+            cam.present = true;
+        }
+        imu.samples.clear();
+        // Times through ns stamps, as a recording of this run carries them.
+        imu.samples.extend(src.frame.imu.iter().map(|s| (stamp_s(stamp_ns(s.t_s)), s.gyro, s.accel)));
+        publish_frame(&src.sim.episode, &src.ideal, f, clock, truth);
     }
-}
-
-pub fn ingest_simulated_frame(
-    mut source: ResMut<SimSource>,
-    mut frames: ResMut<DepthFrames>,
-    mut imu: ResMut<ImuSamples>,
-    mut clock: ResMut<FrameClock>,
-    mut end: ResMut<StreamEnd>,
-    mut truth: ResMut<GroundTruthFrame>,
-) {
-    let src = &mut *source;
-    let f = src.next;
-    if f >= src.sim.frames() {
-        end.0 = true;
-        return;
-    }
-    src.next += 1;
-    end.0 = src.next >= src.sim.frames();
-    src.sim.render_frame(f, &mut src.frame);
-    let rig = &src.sim.config.rig;
-    let n_cam = src.frame.depth.len();
-    frames.cameras.resize_with(n_cam, Default::default);
-    frames.imu_camera = rig.cameras.iter().position(|c| c.imu);
-    for c in 0..n_cam {
-        let cam = &mut frames.cameras[c];
-        cam.model = Some(src.models[c]);
-        // Swap rather than copy: the simulator refills its buffers next frame.
-        std::mem::swap(&mut cam.depth, &mut src.frame.depth[c]);
-        std::mem::swap(&mut cam.labels, &mut src.frame.labels[c]);
-        cam.present = true;
-    }
-    imu.samples.clear();
-    // Times through ns stamps, as a recording of this run carries them.
-    imu.samples.extend(src.frame.imu.iter().map(|s| (stamp_s(stamp_ns(s.t_s)), s.gyro, s.accel)));
-    publish_frame(&src.sim.episode, &src.ideal, f, &mut clock, &mut truth);
 }

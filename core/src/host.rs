@@ -10,10 +10,10 @@
 //!    track, in id order), [`Engine::cue`] (the [`CueCommand`] for the
 //!    audio output), [`Engine::most_relevant`] and [`Engine::degraded`].
 //!
-//! Parameters are plain resources: insert `RiskParams`, `CueProfile`,
-//! `PerceptionParams`, … before the first step to change them. The executor
-//! and the compute pool are chosen explicitly ([`Parallelism`]), never
-//! behind the host's back.
+//! Parameters and the executor come with the plugin
+//! ([`PedriskPlugin::pipeline`], a [`PipelineSettings`]), through the same
+//! [`PipelinePlugin`] every other caller uses; the compute pool is chosen
+//! explicitly ([`Parallelism`]), never behind the host's back.
 //!
 //! Memory is bounded: the depth buffers are sized by the camera models, the
 //! warning list by the tracker's track count, and nothing grows with run
@@ -21,26 +21,15 @@
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
-use bevy_ecs::schedule::{MultiThreadedExecutor, SingleThreadedExecutor};
 use glam::{DVec2, DVec3};
-use pedrisk_components::perception::{Degraded, DepthCameraModel, DepthFrames, DepthImageIn, ImuSamples};
+use pedrisk_components::perception::{Degraded, DepthCameraModel, DepthFrames, DepthImageIn};
 use pedrisk_components::{CueCommand, FrameClock, Method, MostRelevant, ObjectState, TrackId, Warning};
+use pedrisk_systems::PedriskSet;
 use pedrisk_systems::assess::TrackAssessments;
-use pedrisk_systems::perception::stage::PerceptionPlugin;
-use pedrisk_systems::{CorePlugin, PedriskSet};
 
-/// Which bevy executor runs the per-frame schedule, and how many threads
-/// the compute pool has for the multi-threaded one.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Parallelism {
-    /// Every system on the calling thread: lowest overhead, deterministic
-    /// order, the default for firmware.
-    Single,
-    /// bevy's multi-threaded executor over a compute pool of this many
-    /// threads. The pool is process-wide: the first engine to start fixes
-    /// its size.
-    Multi { threads: usize },
-}
+pub use crate::pipeline::Parallelism;
+use crate::pipeline::{PipelinePlugin, PipelineSettings};
+use crate::source::{FrameSource, FrameSourcePlugin, SensorFrame};
 
 /// What the host writes before each step.
 #[derive(Resource, Default)]
@@ -55,9 +44,11 @@ pub struct HostInput {
 /// One track's state and warnings after a step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrackWarning {
+    /// The track's id (stable while the track lives).
     pub id: u32,
-    /// Ground-plane position and velocity in the ego frame (x forward, y left), m and m/s.
+    /// Ground-plane position in the ego frame (x forward, y left), m.
     pub position: DVec2,
+    /// Ground-plane velocity in the ego frame, m/s.
     pub velocity: DVec2,
     /// The warning the wearer gets from each method, after hysteresis, by `Method::index`.
     pub warned: [bool; 3],
@@ -68,16 +59,30 @@ pub struct TrackWarning {
 /// The warnings of the last step, in track-id order (buffer reused).
 #[derive(Resource, Default, Debug)]
 pub struct HostOutput {
+    /// One entry per confirmed track.
     pub warnings: Vec<TrackWarning>,
 }
 
-/// The core stages, perception and the host's input and output, for a rig
-/// of cameras described by their models (`ego_from_camera` included).
+/// The pipeline, with perception, fed by the host's input and read back
+/// through [`HostOutput`], for a rig of cameras described by their models
+/// (`ego_from_camera` included).
 pub struct PedriskPlugin {
+    /// One model per camera, in the order the host writes their images.
     pub cameras: Vec<DepthCameraModel>,
     /// The camera whose optical frame the IMU shares.
     pub imu_camera: Option<usize>,
+    /// The cameras' frame rate, Hz (the first frame's period).
     pub frame_rate_hz: f64,
+    /// Parameters and executor. Depth needs perception: settings without
+    /// it get the default perception (clusters).
+    pub pipeline: PipelineSettings,
+}
+
+impl PedriskPlugin {
+    /// Default parameters, single-threaded.
+    pub fn new(cameras: Vec<DepthCameraModel>, imu_camera: Option<usize>, frame_rate_hz: f64) -> Self {
+        Self { cameras, imu_camera, frame_rate_hz, pipeline: PipelineSettings::default() }
+    }
 }
 
 impl Plugin for PedriskPlugin {
@@ -101,38 +106,39 @@ impl Plugin for PedriskPlugin {
         } else {
             1.0 / 15.0
         };
-        app.add_plugins((CorePlugin, PerceptionPlugin));
+        let mut pipeline = self.pipeline;
+        pipeline.perception = Some(pipeline.perception.unwrap_or_default());
+        app.add_plugins(PipelinePlugin(pipeline));
         app.insert_resource(HostInput { frames, imu: Vec::with_capacity(64), t_ns: 0, index: 0, dt_s: dt });
         app.init_resource::<HostOutput>();
-        app.add_systems(Update, ingest_host_input.in_set(PedriskSet::Ingest));
+        app.add_plugins(FrameSourcePlugin::<HostInput>::default());
         app.add_systems(Update, collect_warnings.in_set(PedriskSet::Sink));
     }
 }
 
-/// Hands the host's buffers to the pipeline by swapping, so no image is copied.
-pub fn ingest_host_input(
-    mut input: ResMut<HostInput>,
-    mut frames: ResMut<DepthFrames>,
-    mut imu: ResMut<ImuSamples>,
-    mut clock: ResMut<FrameClock>,
-) {
-    let input = &mut *input;
-    // The pipeline's buffers come back to the host for the next frame.
-    std::mem::swap(&mut *frames, &mut input.frames);
-    if input.frames.cameras.len() != frames.cameras.len() {
-        input.frames.cameras.clone_from(&frames.cameras);
+impl FrameSource for HostInput {
+    /// Hands the host's buffers to the pipeline by swapping, so no image is copied.
+    fn next_frame(&mut self, frame: SensorFrame<'_>) {
+        let input = self;
+        let frames = frame.frames;
+        // The pipeline's buffers come back to the host for the next frame.
+        std::mem::swap(frames, &mut input.frames);
+        if input.frames.cameras.len() != frames.cameras.len() {
+            input.frames.cameras.clone_from(&frames.cameras);
+        }
+        input.frames.imu_camera = frames.imu_camera;
+        for (back, now) in input.frames.cameras.iter_mut().zip(&frames.cameras) {
+            back.model = now.model;
+            back.present = false;
+        }
+        frame.imu.samples.clear();
+        frame.imu.samples.extend_from_slice(&input.imu);
+        input.imu.clear();
+        *frame.clock = FrameClock { index: input.index, t_ns: input.t_ns, dt_s: input.dt_s };
     }
-    input.frames.imu_camera = frames.imu_camera;
-    for (back, now) in input.frames.cameras.iter_mut().zip(&frames.cameras) {
-        back.model = now.model;
-        back.present = false;
-    }
-    imu.samples.clear();
-    imu.samples.extend_from_slice(&input.imu);
-    input.imu.clear();
-    *clock = FrameClock { index: input.index, t_ns: input.t_ns, dt_s: input.dt_s };
 }
 
+/// Copies every track's state, warnings and method values into [`HostOutput`].
 pub fn collect_warnings(
     mut out: ResMut<HostOutput>,
     tracks: Query<(&TrackId, &ObjectState, &Warning, TrackAssessments)>,
@@ -154,12 +160,32 @@ pub fn collect_warnings(
 /// degraded frame, not an error).
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum HostError {
+    /// A camera index beyond the rig.
     #[error("camera {camera} out of range: the rig has {cameras}")]
-    NoSuchCamera { camera: usize, cameras: usize },
+    NoSuchCamera {
+        /// The index asked for.
+        camera: usize,
+        /// Cameras in the rig.
+        cameras: usize,
+    },
+    /// A depth image whose size is not the camera model's.
     #[error("camera {camera}: depth image of {got} pixels, the model says {want}")]
-    WrongSize { camera: usize, got: usize, want: usize },
+    WrongSize {
+        /// The camera.
+        camera: usize,
+        /// Pixels given.
+        got: usize,
+        /// Pixels the model has (width × height).
+        want: usize,
+    },
+    /// A step whose sensor time is not after the last one's.
     #[error("frame time {t_ns} ns is not after the previous frame's {last_ns} ns")]
-    TimeNotIncreasing { t_ns: u64, last_ns: u64 },
+    TimeNotIncreasing {
+        /// This step's time.
+        t_ns: u64,
+        /// The last step's time.
+        last_ns: u64,
+    },
 }
 
 /// An `App` holding [`PedriskPlugin`], stepped by the host.
@@ -169,10 +195,10 @@ pub struct Engine {
 }
 
 impl Engine {
-    pub fn new(plugin: PedriskPlugin, parallelism: Parallelism) -> Self {
+    /// The app with `plugin` (whose settings choose the executor).
+    pub fn new(plugin: PedriskPlugin) -> Self {
         let mut app = App::new();
         app.add_plugins(plugin);
-        set_parallelism(&mut app, parallelism);
         Self { app, stepped: false }
     }
 
@@ -181,6 +207,7 @@ impl Engine {
         &mut self.app
     }
 
+    /// The app's world, to read any resource or component.
     pub fn world(&self) -> &World {
         self.app.world()
     }
@@ -253,6 +280,7 @@ impl Engine {
         *self.app.world().resource::<CueCommand>()
     }
 
+    /// The object the cue is about (by `[warn] cue_method`).
     pub fn most_relevant(&self) -> MostRelevant {
         *self.app.world().resource::<MostRelevant>()
     }
@@ -261,31 +289,6 @@ impl Engine {
     pub fn degraded(&self) -> Degraded {
         *self.app.world().resource::<Degraded>()
     }
-}
-
-/// Sets the executor of the per-frame schedule (and the process-wide
-/// compute pool for the multi-threaded one).
-pub fn set_parallelism(app: &mut App, parallelism: Parallelism) {
-    match parallelism {
-        Parallelism::Single => {
-            app.edit_schedule(Update, |s| {
-                s.set_executor(SingleThreadedExecutor::new());
-            });
-        }
-        Parallelism::Multi { threads } => {
-            bevy_tasks::ComputeTaskPool::get_or_init(|| {
-                let b = bevy_tasks::TaskPoolBuilder::new();
-                if threads > 0 { b.num_threads(threads).build() } else { b.build() }
-            });
-            app.edit_schedule(Update, |s| {
-                s.set_executor(MultiThreadedExecutor::new());
-            });
-        }
-    }
-    // The outer schedule only runs Update: no threads for it.
-    app.edit_schedule(bevy_app::Main, |s| {
-        s.set_executor(SingleThreadedExecutor::new());
-    });
 }
 
 #[cfg(test)]
@@ -309,10 +312,7 @@ mod tests {
     }
 
     fn engine() -> Engine {
-        Engine::new(
-            PedriskPlugin { cameras: vec![camera()], imu_camera: Some(0), frame_rate_hz: 15.0 },
-            Parallelism::Single,
-        )
+        Engine::new(PedriskPlugin::new(vec![camera()], Some(0), 15.0))
     }
 
     #[test]
