@@ -20,7 +20,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use pedrisk::replay::{ReplayArgs, replay};
+use pedrisk::commands::replay::{ReplayArgs, replay};
 use pedrisk_plugins::bag_reader::read_messages;
 use pedrisk_plugins::ros2::decode::{self, ImageU16};
 
@@ -90,7 +90,7 @@ fn main() {
             recordings: vec![bag.clone()],
             single_pass: true,
             out: Some(dir.clone()),
-            threads: Some(1),
+            run: pedrisk::batch::RunSetup { threads: Some(1), config: None },
             ..Default::default()
         };
         let t = Instant::now();

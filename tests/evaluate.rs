@@ -4,13 +4,17 @@
 mod common;
 
 use common::{pedrisk, read_csv};
-use pedrisk::cli::{EvaluateArgs, evaluate};
+use pedrisk::commands::evaluate::{EvaluateArgs, evaluate};
 use serde_json::Value;
 
 #[test]
 fn builtin_scenes_score_and_write_documented_files() {
     let out = tempfile::tempdir().unwrap();
-    let args = EvaluateArgs { out: Some(out.path().to_path_buf()), threads: Some(2), ..Default::default() };
+    let args = EvaluateArgs {
+        out: Some(out.path().to_path_buf()),
+        run: pedrisk::batch::RunSetup { threads: Some(2), config: None },
+        ..Default::default()
+    };
     let text = evaluate(&args).unwrap();
     assert!(text.contains("Scene Object States"), "{text}");
 
@@ -89,7 +93,7 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
         let out = tempfile::tempdir().unwrap();
         let args = EvaluateArgs {
             out: Some(out.path().to_path_buf()),
-            threads: Some(threads),
+            run: pedrisk::batch::RunSetup { threads: Some(threads), config: None },
             noise_sigma: 0.1,
             id_swap: 0.05,
             seed: 42,
@@ -131,7 +135,11 @@ fn noise_degrades_and_multi_threaded_executor_agrees() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("multi.toml");
     std::fs::write(&cfg, "[engine]\nexecutor = \"multi\"\ncompute_threads = 2\n").unwrap();
-    let multi = evaluate(&EvaluateArgs { config: Some(cfg), ..Default::default() }).unwrap();
+    let multi = evaluate(&EvaluateArgs {
+        run: pedrisk::batch::RunSetup { config: Some(cfg), threads: None },
+        ..Default::default()
+    })
+    .unwrap();
     assert_eq!(clean, multi);
 }
 

@@ -5,7 +5,7 @@ mod common;
 
 use bevy_app::App;
 use glam::{Affine3A, DVec3, Mat3A, Vec3A};
-use pedrisk::cli::{EvaluateArgs, evaluate};
+use pedrisk::commands::evaluate::{EvaluateArgs, evaluate};
 use pedrisk_components::perception::Segmentation;
 use pedrisk_components::perception::{Degraded, DepthCameraModel, DepthFrames, DepthImageIn, ImuSamples};
 use pedrisk_components::{FrameClock, ObjectState, TrackId};
@@ -16,7 +16,7 @@ fn run(experiment: u32, threads: usize, out: &std::path::Path) -> String {
         experiment,
         scenes: vec!["side_left".into(), "pole_in_path".into(), "converging".into()],
         out: Some(out.to_path_buf()),
-        threads: Some(threads),
+        run: pedrisk::batch::RunSetup { threads: Some(threads), config: None },
         seed: 5,
         ..Default::default()
     };

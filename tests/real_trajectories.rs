@@ -3,7 +3,7 @@
 
 mod common;
 
-use pedrisk::cli::{EvaluateArgs, evaluate};
+use pedrisk::commands::evaluate::{EvaluateArgs, evaluate};
 use pedrisk_scenes::TrajectorySet;
 
 #[test]

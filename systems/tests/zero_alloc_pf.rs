@@ -8,23 +8,10 @@
 
 mod common;
 
-use glam::DVec2;
 use pedrisk_systems::pf::{ParticleParams, ParticleTracker};
 
 #[global_allocator]
 static GLOBAL: common::Counting = common::Counting;
-
-/// Five walkers at frame `f`, with a small deterministic wobble.
-fn detections(f: u32, out: &mut Vec<DVec2>) {
-    out.clear();
-    let t = f as f64 / 15.0;
-    let wobble = |k: f64| 0.03 * (t * 7.0 + k).sin();
-    out.push(DVec2::new(6.0 - 0.5 * t % 4.0, 1.0 + wobble(0.0)));
-    out.push(DVec2::new(6.3 - 0.5 * t % 4.0, 1.4 + wobble(1.0)));
-    out.push(DVec2::new(4.0 + wobble(2.0), -2.0 + 0.3 * (t * 0.5).sin()));
-    out.push(DVec2::new(8.0, 3.0 + wobble(3.0)));
-    out.push(DVec2::new(3.0 + 0.2 * (t * 0.3).cos(), -4.0));
-}
 
 #[test]
 fn particle_filter_and_jpda_allocate_nothing_after_warm_up() {
@@ -33,13 +20,13 @@ fn particle_filter_and_jpda_allocate_nothing_after_warm_up() {
     // Warm-up includes the first wrap of the two walkers at 8 s (frame 120):
     // a death and a birth, after which the buffers have their sizes.
     for f in 0..150 {
-        detections(f, &mut z);
+        common::walkers(f, &mut z);
         pf.step(1.0 / 15.0, &z);
     }
     let before = common::allocations();
     let mut confirmed = 0;
     for f in 150..450 {
-        detections(f, &mut z);
+        common::walkers(f, &mut z);
         pf.step(1.0 / 15.0, &z);
         confirmed += pf.confirmed().count();
     }

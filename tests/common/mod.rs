@@ -10,7 +10,7 @@ pub fn pedrisk(args: &[&str]) -> Output {
 /// The shared real data, or None (with a printed notice) when it is absent
 /// outside CI. Under CI it must be there.
 pub fn shared_data() -> Option<PathBuf> {
-    let dir = pedrisk::cli::shared_data_dir(env!("CARGO_MANIFEST_DIR").as_ref());
+    let dir = pedrisk::inputs::shared_data_dir(env!("CARGO_MANIFEST_DIR").as_ref());
     if dir.join("pedestrians").is_dir() {
         return Some(dir);
     }

@@ -28,3 +28,19 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
+
+/// Five walkers at frame `f`, with a small deterministic wobble (two of
+/// them close enough to share gates; those two wrap around every 8 s, so
+/// tracks die and are born).
+#[allow(dead_code, reason = "each test binary uses part of this module")]
+pub fn walkers(f: u32, out: &mut Vec<glam::DVec2>) {
+    use glam::DVec2;
+    out.clear();
+    let t = f as f64 / 15.0;
+    let wobble = |k: f64| 0.03 * (t * 7.0 + k).sin();
+    out.push(DVec2::new(6.0 - 0.5 * t % 4.0, 1.0 + wobble(0.0)));
+    out.push(DVec2::new(6.3 - 0.5 * t % 4.0, 1.4 + wobble(1.0)));
+    out.push(DVec2::new(4.0 + wobble(2.0), -2.0 + 0.3 * (t * 0.5).sin()));
+    out.push(DVec2::new(8.0, 3.0 + wobble(3.0)));
+    out.push(DVec2::new(3.0 + 0.2 * (t * 0.3).cos(), -4.0));
+}

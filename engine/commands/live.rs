@@ -8,10 +8,11 @@
 //!   degraded, and the cue stage announces a degraded sensor).
 //! * No sound card: a message, and the pipeline runs silent.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
+use bevy_app::App;
 use clap::Args;
-use glam::Affine3A;
+use pedrisk_components::perception::Segmentation;
 
 use crate::config::Config;
 use crate::error::EngineError;
@@ -32,24 +33,25 @@ pub struct LiveArgs {
     pub out: Option<PathBuf>,
 }
 
-/// Each rig camera's name, `ego_from_camera` (portrait optical frame) and
-/// whether it has the IMU, from `[sim.rig]`.
-pub fn rig_cameras(config: &Config) -> Vec<(String, Affine3A, bool)> {
-    config
-        .sim
-        .rig
-        .cameras
-        .iter()
-        .map(|c| (c.name.clone(), pedrisk_scenes::sim::rig::ego_from_camera(c), c.imu))
-        .collect()
+/// The live run's app without its source: the configured pipeline on
+/// clusters (through the one assembly path, so stabilised warnings are
+/// labelled `jpdaf` as in `evaluate`) and, with `out`, the run files.
+pub fn live_app(config: &Config, out: Option<&Path>) -> Result<App, EngineError> {
+    let mut app = crate::app::engine_app(config, Some(Segmentation::Clusters));
+    if let Some(dir) = out {
+        app.insert_resource(pedrisk_plugins::RunFiles::create(dir).map_err(EngineError::Output)?);
+        app.add_plugins(pedrisk_plugins::RunFilesPlugin);
+    }
+    Ok(app)
 }
 
+/// Runs `live` and returns what it prints.
 #[cfg(feature = "realsense")]
 pub fn live(args: &LiveArgs) -> Result<String, EngineError> {
     use pedrisk_plugins::realsense_source::{RealSenseError, RealSenseRig, RealSenseSource, RealSenseSourcePlugin};
 
     let config = Config::load_or_default(args.config.as_deref())?;
-    let rig = rig_cameras(&config);
+    let rig = config.rig_cameras();
     let (source, missing) = RealSenseRig::open_devices(&config.realsense, &rig).map_err(|e| match e {
         RealSenseError::NoDevices { .. } => EngineError::Device(e.to_string()),
         other => EngineError::Device(other.to_string()),
@@ -57,14 +59,10 @@ pub fn live(args: &LiveArgs) -> Result<String, EngineError> {
     if !missing.is_empty() {
         eprintln!("live: degraded: camera(s) {} not attached; running on the others", missing.join(", "));
     }
-    let mut app = crate::app::engine_app(&config, Some(pedrisk_components::perception::Segmentation::Clusters));
+    let mut app = live_app(&config, args.out.as_deref())?;
     app.insert_resource(RealSenseSource::new(source));
     app.add_plugins(RealSenseSourcePlugin::default());
-    if let Some(dir) = &args.out {
-        app.insert_resource(pedrisk_plugins::RunFiles::create(dir).map_err(EngineError::Output)?);
-        app.add_plugins(pedrisk_plugins::RunFilesPlugin);
-    }
-    let _audio = if args.no_audio { None } else { crate::cues::open_audio(&mut app, &config) };
+    let _audio = if args.no_audio { None } else { super::cues::open_audio(&mut app, &config) };
     let frames = crate::app::run_headless(&mut app, args.frames.unwrap_or(u64::MAX), false);
     if args.out.is_some() {
         app.world_mut().resource_mut::<pedrisk_plugins::RunFiles>().finish().map_err(EngineError::Output)?;
@@ -72,6 +70,7 @@ pub fn live(args: &LiveArgs) -> Result<String, EngineError> {
     Ok(format!("live: {frames} frames\n"))
 }
 
+/// Without the `realsense` feature: a message saying how to build it.
 #[cfg(not(feature = "realsense"))]
 pub fn live(_: &LiveArgs) -> Result<String, EngineError> {
     Err(EngineError::Device(
@@ -79,4 +78,31 @@ pub fn live(_: &LiveArgs) -> Result<String, EngineError> {
          cargo build --release --features realsense"
             .into(),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pedrisk_components::{ObjectState, TrackId};
+
+    /// `live --out` once wrote stabilised warnings as "hysteresis": its own
+    /// copy of the assembly left the variant out.
+    #[test]
+    fn live_out_labels_stabilised_warnings_jpdaf() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut config = Config::default();
+        config.perception.stabilise = true;
+        let mut app = live_app(&config, Some(dir.path())).unwrap();
+        // A track the sink writes each frame (no source: perception finds nothing more).
+        let state = ObjectState::new(2.0, 0.0, -1.0, 0.0);
+        app.world_mut().spawn((TrackId(7), state));
+        for _ in 0..3 {
+            app.update();
+        }
+        app.world_mut().resource_mut::<pedrisk_plugins::RunFiles>().finish().unwrap();
+        let warnings = std::fs::read_to_string(dir.path().join("warnings.csv")).unwrap();
+        let variants: std::collections::BTreeSet<&str> =
+            warnings.lines().skip(1).filter_map(|l| l.split(',').nth(3)).collect();
+        assert_eq!(variants, ["jpdaf", "plain"].into_iter().collect(), "{warnings}");
+    }
 }

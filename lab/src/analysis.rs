@@ -52,10 +52,8 @@ pub struct NoiseArgs {
     /// Directory for noise_<kind>.csv, noise_<kind>_runs.csv and the plots.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub run: crate::batch::RunSetup,
 }
 
 /// A dataset of the noise sweep: named episodes built on demand.
@@ -97,7 +95,7 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
     if args.reps == 0 || args.reps > 10_000 || args.levels < 2 || args.levels > 1000 {
         return Err(EngineError::Usage("--reps must be 1–10000 and --levels 2–1000".into()));
     }
-    let config = Config::load_or_default(args.config.as_deref())?;
+    let config = Config::load_or_default(args.run.config.as_deref())?;
     let (max, unit, label, what_noise) = match args.kind {
         NoiseKind::Position => (0.5, "position", "position noise σ (m)", "position noise"),
         NoiseKind::Idswap => (0.2, "idswap", "id-swap probability per object and frame", "id swaps"),
@@ -110,13 +108,14 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
     }];
     if !args.no_real {
         let paths = if args.trajectories.is_empty() {
-            let d = crate::cli::shared_data_dir(env!("CARGO_MANIFEST_DIR").as_ref()).join("pedestrians");
+            let d = crate::inputs::shared_data_dir(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+                .join("pedestrians");
             if d.is_dir() { vec![d] } else { Vec::new() }
         } else {
             args.trajectories.clone()
         };
         if !paths.is_empty() {
-            let sets: Vec<TrajectorySet> = crate::cli::trajectory_files(&paths)?
+            let sets: Vec<TrajectorySet> = crate::inputs::trajectory_files(&paths)?
                 .iter()
                 .map(|f| TrajectorySet::load(f))
                 .collect::<Result<_, _>>()?;
@@ -130,9 +129,9 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
         }
     }
     let levels: Vec<f64> = (0..args.levels).map(|i| max * i as f64 / (args.levels - 1) as f64).collect();
-    let workers = crate::cli::worker_pool(args.threads)?;
+    let workers = crate::batch::worker_pool(args.run.threads)?;
     let stop = interrupt_flag();
-    let bar = crate::cli::progress_bar(
+    let bar = crate::batch::progress_bar(
         (levels.len() * datasets.len()) as u64,
         "noise level {pos}/{len} [{bar:30}] {eta} left",
     );
@@ -257,10 +256,8 @@ pub struct CorrelateArgs {
     /// Directory for correlate_samples.csv, spearman.csv and the heatmap.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub run: crate::batch::RunSetup,
 }
 
 /// Ranks with ties averaged (1-based), as scipy's `rankdata`.
@@ -309,14 +306,14 @@ pub fn correlate(args: &CorrelateArgs) -> Result<String, EngineError> {
     if variant == Variant::Jpdaf {
         return Err(EngineError::Usage("correlate runs on experiment 1: --variant plain or hysteresis".into()));
     }
-    let base = Config::load_or_default(args.config.as_deref())?;
+    let base = Config::load_or_default(args.run.config.as_deref())?;
     let genes: Vec<Gene> = risk_genes();
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let samples: Vec<Vec<f64>> =
         (0..args.samples).map(|_| genes.iter().map(|_| rng.random::<f64>()).collect()).collect();
-    let workers = crate::cli::worker_pool(args.threads)?;
+    let workers = crate::batch::worker_pool(args.run.threads)?;
     let stop = interrupt_flag();
-    let bar = crate::cli::progress_bar(args.samples as u64, "sample {pos}/{len} [{bar:30}] {eta} left");
+    let bar = crate::batch::progress_bar(args.samples as u64, "sample {pos}/{len} [{bar:30}] {eta} left");
     let scored: Vec<(Vec<f64>, f64)> = workers.install(|| -> Result<_, EngineError> {
         let scenes = capture(&base, 1, &catalogue::builtin_scenes()?, false)?;
         let out: Vec<Option<(Vec<f64>, f64)>> = samples

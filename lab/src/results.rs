@@ -15,6 +15,7 @@ use pedrisk_components::{Method, Variant};
 use serde_json::json;
 
 use crate::analysis::{CorrelateArgs, NoiseArgs, NoiseKind, correlate, noise};
+use crate::batch::RunSetup;
 use crate::config::Config;
 use crate::error::EngineError;
 use crate::optimize::{
@@ -37,10 +38,8 @@ pub struct TableArgs {
     pub generations: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub run: crate::batch::RunSetup,
 }
 
 /// One cell: test-split IoU with defaults and tuned, training IoU tuned, the tuned values.
@@ -75,13 +74,13 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
     if args.population < 4 || args.population > 10_000 || args.generations > 10_000 {
         return Err(EngineError::Usage("--population must be 4–10000 and --generations at most 10000".into()));
     }
-    let base = Config::load_or_default(args.config.as_deref())?;
+    let base = Config::load_or_default(args.run.config.as_deref())?;
     let ga = GaSettings { population: args.population, generations: args.generations, seed: args.seed };
-    let workers = crate::cli::worker_pool(args.threads)?;
+    let workers = crate::batch::worker_pool(args.run.threads)?;
     let stop = interrupt_flag();
     let cells_per = |e: u32| if e == 1 { 6 } else { 9 };
     let total: u64 = args.experiments.iter().map(|&e| cells_per(e) * (args.generations as u64 + 1)).sum();
-    let bar = crate::cli::progress_bar(total, "{msg:>28} [{bar:30}] {percent}% {eta} left");
+    let bar = crate::batch::progress_bar(total, "{msg:>28} [{bar:30}] {percent}% {eta} left");
     let mut cells = Vec::new();
     workers.install(|| -> Result<(), EngineError> {
         let (train_scenes, test_scenes) = split_scenes()?;
@@ -243,8 +242,7 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
         population: if q { 4 } else { args.population },
         generations: if q { 1 } else { args.generations },
         seed: 0,
-        config: None,
-        threads: args.threads,
+        run: RunSetup { config: None, threads: args.threads },
     };
     eprintln!("results: Table I with tuned parameters");
     let md = table(&t)?;
@@ -261,8 +259,7 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
             no_real: false,
             real_sample: if q { 10 } else { args.real_sample },
             out: out.clone(),
-            config: None,
-            threads: args.threads,
+            run: RunSetup { config: None, threads: args.threads },
         })?);
     }
     if !stop.load(Ordering::Relaxed) {
@@ -272,8 +269,7 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
             seed: 0,
             variant: VariantArg::Plain,
             out: out.clone(),
-            config: None,
-            threads: args.threads,
+            run: RunSetup { config: None, threads: args.threads },
         })?);
     }
     let section = results_section(out, &md);

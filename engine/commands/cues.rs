@@ -54,7 +54,7 @@ pub fn cues(args: &CuesArgs) -> Result<String, EngineError> {
         Some(ModeArg::Onset) => config.cue.mode = CueMode::Onset,
         None => {}
     }
-    let scene = crate::cli::load_scene(&args.scene)?;
+    let scene = crate::inputs::load_scene(&args.scene)?;
     let source = if args.experiment == 1 {
         EpisodeSource::Truth(Episode::from_scene(&scene))
     } else {

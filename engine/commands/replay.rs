@@ -29,12 +29,8 @@ pub struct ReplayArgs {
     /// Write truth/states/warnings CSV and report.json per recording into DIR/<name>/.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Config file (pedrisk.toml): `[sim.rig]` names the cameras and their topics, `[perception]` the pipeline.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Recordings replayed at once (default: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub run: pedrisk_lab::batch::RunSetup,
     /// One pass per file: skip the stabilised second run (no Hyst+JPDAF block), for speed.
     #[arg(long)]
     pub single_pass: bool,
@@ -52,14 +48,14 @@ pub struct ReplayArgs {
 /// Runs `replay`; returns what it prints and, when some recordings failed,
 /// the error to exit with (an output error when any failure was one).
 pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), EngineError> {
-    let config = Config::load_or_default(args.config.as_deref())?;
+    let config = Config::load_or_default(args.run.config.as_deref())?;
     if args.live.is_some() && args.recordings.len() != 1 {
         return Err(EngineError::Usage("--live serves one recording at a time".into()));
     }
     let segmentation = if args.masks { Segmentation::Masks } else { Segmentation::Clusters };
     // Each recording's run files go to <out>/<name>/: two recordings of one
     // name (a/bag and b/bag) would write into each other.
-    crate::cli::refuse_colliding_names(args.recordings.iter().map(|path| {
+    crate::inputs::refuse_colliding_names(args.recordings.iter().map(|path| {
         (EpisodeSource::Recorded { path: path.clone(), segmentation }.name(), path.display().to_string())
     }))?;
     if let Some(out) = &args.out
@@ -79,7 +75,7 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
         progress: Some(indicatif::MultiProgress::new()),
         ..Default::default()
     };
-    let workers = crate::cli::worker_pool(args.threads)?;
+    let workers = crate::batch::worker_pool(args.run.threads)?;
     let fps = config.sim.rig.fps as f64;
     let results: Vec<_> = workers.install(|| {
         args.recordings

@@ -182,7 +182,7 @@ pub fn experiment_setup(experiment: u32) -> (Segmentation, NoiseProfile) {
 #[cfg(feature = "realsense")]
 fn add_bag_source(app: &mut bevy_app::App, config: &Config, path: &Path) -> Result<(), EngineError> {
     use pedrisk_plugins::realsense_source::{RealSenseRig, RealSenseSource, RealSenseSourcePlugin};
-    let rig = crate::live::rig_cameras(config);
+    let rig = config.rig_cameras();
     let camera = rig.iter().position(|c| c.2).unwrap_or(0);
     let source =
         RealSenseRig::open_bag(path, &config.realsense, &rig, camera).map_err(|e| EngineError::Usage(e.to_string()))?;
@@ -271,7 +271,7 @@ pub fn run_episode(
     if let Some(multi) = &opts.progress {
         let pass = if config.perception.stabilise { " (stabilised)" } else { "" };
         let bar =
-            multi.add(crate::cli::progress_bar(n_frames, "{prefix:>28} [{bar:30}] {pos}/{len} frames, {eta} left"));
+            multi.add(crate::batch::progress_bar(n_frames, "{prefix:>28} [{bar:30}] {pos}/{len} frames, {eta} left"));
         bar.set_prefix(format!("{name}{pass}"));
         app.insert_resource(FrameProgress(bar));
         app.add_systems(bevy_app::Update, tick_progress.in_set(pedrisk_systems::PedriskSet::Sink));

@@ -91,11 +91,8 @@ pub struct OptimizeArgs {
     /// The tuned parameters, as a pedrisk.toml fragment for `evaluate --config`.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
-    /// Starting config (defaults otherwise); its other sections are kept.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub run: crate::batch::RunSetup,
 }
 
 /// One tunable parameter.
@@ -450,8 +447,8 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
     if args.population < 4 || args.population > 10_000 || args.generations > 10_000 {
         return Err(EngineError::Usage("--population must be 4–10000 and --generations at most 10000".into()));
     }
-    let base = Config::load_or_default(args.config.as_deref())?;
-    let workers = crate::cli::worker_pool(args.threads)?;
+    let base = Config::load_or_default(args.run.config.as_deref())?;
+    let workers = crate::batch::worker_pool(args.run.threads)?;
     let jpdaf = variant == Variant::Jpdaf;
     workers.install(|| {
         let (train_scenes, test_scenes) = split_scenes()?;
@@ -464,7 +461,8 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
         let train = capture(&base, args.experiment, &train_scenes, jpdaf)?;
         let test = capture(&base, args.experiment, &test_scenes, jpdaf)?;
         let ga = GaSettings { population: args.population, generations: args.generations, seed: args.seed };
-        let bar = crate::cli::progress_bar(args.generations as u64 + 1, "generation {pos}/{len} [{bar:30}] {eta} left");
+        let bar =
+            crate::batch::progress_bar(args.generations as u64 + 1, "generation {pos}/{len} [{bar:30}] {eta} left");
         let t = tune(&base, method, variant, &train, ga, &bar)?;
         bar.finish_and_clear();
         let test_default = score(&base, &test, method, variant)?;

@@ -238,6 +238,17 @@ fn in_range(v: f64, lo: f64, hi: f64) -> bool {
 }
 
 impl Config {
+    /// Each rig camera's name, `ego_from_camera` (portrait optical frame)
+    /// and whether it has the IMU, from `[sim.rig]`.
+    pub fn rig_cameras(&self) -> Vec<(String, glam::Affine3A, bool)> {
+        self.sim
+            .rig
+            .cameras
+            .iter()
+            .map(|c| (c.name.clone(), pedrisk_scenes::sim::rig::ego_from_camera(c), c.imu))
+            .collect()
+    }
+
     /// The pipeline's settings from this config, with perception on
     /// `segmentation` for depth sources (none for sources of object states).
     pub fn pipeline(&self, segmentation: Option<Segmentation>) -> PipelineSettings {

@@ -14,8 +14,9 @@ use pedrisk_systems::perception::fusion::{FuseScratch, VoxelGrid, deproject_into
 use pedrisk_systems::perception::ground::{PointClass, classify, fit_ground};
 use serde_json::json;
 
-use crate::cli::{SimOptions, busiest_frame, load_scene};
+use crate::commands::simulate::{SimOptions, busiest_frame};
 use crate::error::EngineError;
+use crate::inputs::load_scene;
 
 #[derive(Args, Debug)]
 pub struct PerceiveArgs {

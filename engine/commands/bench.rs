@@ -44,8 +44,8 @@ pub struct BenchArgs {
     #[arg(long, conflicts_with = "frames")]
     pub minutes: Option<f64>,
     /// Depth noise of the simulated cameras.
-    #[arg(long, value_enum, default_value_t = crate::cli::NoiseArg::Realsense)]
-    pub noise: crate::cli::NoiseArg,
+    #[arg(long, value_enum, default_value_t = crate::commands::simulate::NoiseArg::Realsense)]
+    pub noise: crate::commands::simulate::NoiseArg,
     /// Re-track with the particle filter + JPDA (the Stabilise stage on).
     #[arg(long)]
     pub stabilise: bool,
@@ -123,8 +123,8 @@ pub fn rss_mb() -> (f64, f64) {
 pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
     let mut config = Config::load_or_default(args.config.as_deref())?;
     config.sim.depth.profile = match args.noise {
-        crate::cli::NoiseArg::Clean => NoiseProfile::Clean,
-        crate::cli::NoiseArg::Realsense => NoiseProfile::Realsense,
+        crate::commands::simulate::NoiseArg::Clean => NoiseProfile::Clean,
+        crate::commands::simulate::NoiseArg::Realsense => NoiseProfile::Realsense,
     };
     if args.stabilise {
         config.perception.stabilise = true;
@@ -132,7 +132,7 @@ pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
     if args.particle {
         config.perception.tracking = TrackerKind::Particle;
     }
-    let scene = crate::cli::load_scene(&args.scene)?;
+    let scene = crate::inputs::load_scene(&args.scene)?;
     let mut sim = Simulator::new(scene, config.sim.clone(), args.seed).map_err(EngineError::Usage)?;
     let fps = sim.config.rig.fps as f64;
     let frames = match (args.frames, args.minutes) {
@@ -161,7 +161,7 @@ pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
     let mut step_hist = pedrisk_systems::timing::LatencyHistogram::default();
     let mut rss_warm = 0.0;
     let started = Instant::now();
-    let bar = crate::cli::progress_bar(frames, "{prefix} [{bar:30}] {pos}/{len} frames, {eta} left");
+    let bar = crate::batch::progress_bar(frames, "{prefix} [{bar:30}] {pos}/{len} frames, {eta} left");
     bar.set_prefix("bench");
     for n in 0..frames {
         let f = (n % scene_frames as u64) as usize;

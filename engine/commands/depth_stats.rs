@@ -1,0 +1,95 @@
+//! `pedrisk depth-stats`: real depth images (16-bit PNG, mm) against the
+//! simulator's `realsense` noise profile.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::error::EngineError;
+
+#[derive(Args, Debug)]
+pub struct DepthStatsArgs {
+    /// Depth PNGs (16-bit greyscale, millimetres, 0 = invalid).
+    #[arg(required = true)]
+    pub images: Vec<PathBuf>,
+    /// The camera's intrinsics and baseline (camera_info.json as in ../shared/data/realsense).
+    #[arg(long, value_name = "FILE")]
+    pub camera_info: PathBuf,
+    /// Seed of the simulated reference.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// Runs `depth-stats` and returns what it prints (a markdown table).
+pub fn depth_stats(args: &DepthStatsArgs) -> Result<String, EngineError> {
+    use pedrisk_plugins::depth_stats::{
+        BINS, DepthSummary, load_camera_info, load_depth_png, simulated_reference, summarize, temporal_sigma,
+    };
+    use pedrisk_scenes::sim::render::DepthNoise;
+    let cam = load_camera_info(&args.camera_info).map_err(EngineError::Usage)?;
+    let mut rows: Vec<(String, DepthSummary)> = Vec::new();
+    let mut images = Vec::new();
+    for p in &args.images {
+        let img = load_depth_png(p).map_err(EngineError::Usage)?;
+        if (img.width as u32, img.height as u32) != (cam.intrinsics.width, cam.intrinsics.height) {
+            return Err(EngineError::Usage(format!(
+                "{}: {}x{} does not match the camera info's {}x{}",
+                p.display(),
+                img.width,
+                img.height,
+                cam.intrinsics.width,
+                cam.intrinsics.height
+            )));
+        }
+        let name = p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+        rows.push((name, summarize(&img, &cam.intrinsics)));
+        images.push(img);
+    }
+    let sim0 = simulated_reference(&cam, args.seed, 0);
+    rows.push(("simulated `realsense` profile".into(), summarize(&sim0, &cam.intrinsics)));
+    let noise = DepthNoise { baseline_m: cam.baseline_m, ..DepthNoise::realsense() };
+    let mut t = String::from("| depth image | valid pixels |");
+    for (lo, hi) in BINS {
+        t.push_str(&format!(" {lo}–{hi} m |"));
+    }
+    t.push_str("\n|---|---|");
+    t.push_str(&"---|".repeat(BINS.len()));
+    t.push('\n');
+    for (name, s) in &rows {
+        t.push_str(&format!("| {name} | {:.1} % |", s.valid_ratio * 100.0));
+        for b in &s.bins {
+            if b.patches == 0 {
+                t.push_str(" – |");
+            } else {
+                t.push_str(&format!(" {:.1} / {:.1} mm ({}) |", b.p25_rms_m * 1e3, b.median_rms_m * 1e3, b.patches));
+            }
+        }
+        t.push('\n');
+    }
+    t.push_str("| formula σ_z at bin centre | |");
+    for (lo, hi) in BINS {
+        t.push_str(&format!(
+            " {:.1} mm |",
+            noise.sigma_z((0.5 * (lo + hi)) as f32, cam.intrinsics.fx.max(cam.intrinsics.fy)) * 1e3
+        ));
+    }
+    t.push_str(
+        "\n\nPlane residual per range bin: 25th percentile / median RMS of 16×16-pixel patches (patch count).\n",
+    );
+    let sigma_row = |name: &str, v: &[Option<f64>]| {
+        let cells: String =
+            v.iter().map(|x| x.map_or(" – |".to_string(), |s| format!(" {:.1} mm |", s * 1e3))).collect();
+        format!("| {name} |{cells}\n")
+    };
+    t.push_str("\n| per-pixel temporal σ (two frames) |");
+    for (lo, hi) in BINS {
+        t.push_str(&format!(" {lo}–{hi} m |"));
+    }
+    t.push_str(&format!("\n|---|{}\n", "---|".repeat(BINS.len())));
+    if images.len() >= 2 {
+        t.push_str(&sigma_row("real frames 0 → 1", &temporal_sigma(&images[0], &images[1])));
+    }
+    t.push_str(&sigma_row("simulated, frames 0 → 1", &temporal_sigma(&sim0, &simulated_reference(&cam, args.seed, 1))));
+    t.push_str("\nσ = 1.4826 · median |Δdepth| / √2 over pixels valid in both frames.\n");
+    Ok(t)
+}

@@ -1,0 +1,238 @@
+//! `pedrisk evaluate`: scenes or real trajectories through the warning
+//! methods, IoU in the layout of the paper's Table I.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use pedrisk_plugins::{StateNoise, VelocitySource};
+use pedrisk_scenes::{Episode, Scene, TrajectorySet, catalogue};
+
+use crate::batch::worker_pool;
+use crate::config::Config;
+use crate::error::EngineError;
+use crate::experiment::{EpisodeSource, RunOptions, pool, pool_tracking, pool_tracking_stabilised, run_batch};
+use crate::inputs::{refuse_colliding_names, trajectory_files};
+use crate::report::{self, TableRow};
+
+#[derive(Args, Debug)]
+pub struct EvaluateArgs {
+    /// Experiment: 1 ground-truth object states; 2 simulated with mask clustering; 3 simulated through the full pipeline; 4 and 5 the same on `realsense`-noise depth (noisy simulation, not camera data).
+    #[arg(long, default_value_t = 1)]
+    pub experiment: u32,
+    /// Only these built-in scenes (repeatable); default: all.
+    #[arg(long = "scene", value_name = "NAME")]
+    pub scenes: Vec<String>,
+    /// Scene files to evaluate (repeatable) instead of the built-in catalogue.
+    #[arg(long = "scene-file", value_name = "FILE")]
+    pub scene_files: Vec<PathBuf>,
+    /// Real trajectory CSV files or directories of them (`t_s,id,x_m,y_m`); each pedestrian who walks ≥ 4 m is the wearer in turn.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    pub trajectories: Vec<PathBuf>,
+    /// With --trajectories, evaluate the built-in scenes as well.
+    #[arg(long)]
+    pub builtin: bool,
+    /// σ of Gaussian noise added to each position coordinate, m.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise_sigma: f64,
+    /// Probability per object and frame of an id swap.
+    #[arg(long, default_value_t = 0.0)]
+    pub id_swap: f64,
+    /// Seed of every random draw.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Velocities given to the methods: `auto` (from noisy positions when noise is on), `differenced` or `truth`.
+    #[arg(long, value_enum, default_value_t = VelocityArg::Auto)]
+    pub velocity: VelocityArg,
+    #[command(flatten)]
+    pub run: pedrisk_lab::batch::RunSetup,
+    /// Write truth.csv, states.csv, warnings.csv and report.json per episode, and table.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Also print IoU per episode.
+    #[arg(long)]
+    pub per_scene: bool,
+    /// Also write <out>/<episode>/foxglove.mcap (needs --out): cloud, ground, clusters, tracks, warnings in Foxglove schemas.
+    #[arg(long, requires = "out")]
+    pub foxglove: bool,
+}
+
+impl Default for EvaluateArgs {
+    /// What `pedrisk evaluate` with no flags does.
+    fn default() -> Self {
+        Self {
+            experiment: 1,
+            scenes: Vec::new(),
+            scene_files: Vec::new(),
+            trajectories: Vec::new(),
+            builtin: false,
+            noise_sigma: 0.0,
+            id_swap: 0.0,
+            seed: 0,
+            velocity: VelocityArg::Auto,
+            run: Default::default(),
+            out: None,
+            per_scene: false,
+            foxglove: false,
+        }
+    }
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum VelocityArg {
+    #[default]
+    Auto,
+    Differenced,
+    Truth,
+}
+
+/// Runs `evaluate` and returns what it prints.
+pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
+    if !(1..=5).contains(&args.experiment) {
+        return Err(EngineError::Usage(format!("--experiment must be 1 to 5, got {}", args.experiment)));
+    }
+    if args.experiment > 1 && !args.trajectories.is_empty() {
+        return Err(EngineError::Usage(
+            "--trajectories runs experiment 1 (object states); experiments 2–5 render scenes through the simulator"
+                .into(),
+        ));
+    }
+    if !(args.noise_sigma.is_finite() && (0.0..=10.0).contains(&args.noise_sigma)) {
+        return Err(EngineError::Usage(format!("--noise-sigma must be in [0, 10] m, got {}", args.noise_sigma)));
+    }
+    if !(args.id_swap.is_finite() && (0.0..=1.0).contains(&args.id_swap)) {
+        return Err(EngineError::Usage(format!("--id-swap must be a probability in [0, 1], got {}", args.id_swap)));
+    }
+    let config = Config::load_or_default(args.run.config.as_deref())?;
+    let opts = RunOptions {
+        noise: StateNoise {
+            position_sigma_m: args.noise_sigma,
+            id_swap_p: args.id_swap,
+            seed: args.seed,
+            velocity: match args.velocity {
+                VelocityArg::Auto => VelocitySource::Auto,
+                VelocityArg::Differenced => VelocitySource::Differenced,
+                VelocityArg::Truth => VelocitySource::Truth,
+            },
+        },
+        out: args.out.clone(),
+        experiment: args.experiment,
+        foxglove: args.foxglove,
+        // Experiments 2–5 take minutes; experiment 1 a fraction of a second.
+        progress: (args.experiment >= 2).then(indicatif::MultiProgress::new),
+        ..Default::default()
+    };
+
+    let use_builtin = args.trajectories.is_empty() || args.builtin;
+    let scenes: Vec<Scene> = if !args.scene_files.is_empty() {
+        args.scene_files.iter().map(|p| Scene::load(p)).collect::<Result<_, _>>()?
+    } else if use_builtin {
+        if args.scenes.is_empty() {
+            catalogue::builtin_scenes()?
+        } else {
+            args.scenes
+                .iter()
+                .map(|n| {
+                    catalogue::builtin_scene(n).unwrap_or_else(|| {
+                        Err(pedrisk_scenes::SceneError::Io {
+                            file: n.clone(),
+                            msg: "no built-in scene of that name (see `pedrisk scenes`)".into(),
+                        })
+                    })
+                })
+                .collect::<Result<_, _>>()?
+        }
+    } else {
+        Vec::new()
+    };
+    let files = trajectory_files(&args.trajectories)?;
+    let sets: Vec<TrajectorySet> = files.iter().map(|f| TrajectorySet::load(f)).collect::<Result<_, _>>()?;
+    refuse_colliding_names(scenes.iter().enumerate().map(|(i, scene)| {
+        let input =
+            args.scene_files.get(i).map_or_else(|| format!("--scene {}", scene.name), |p| p.display().to_string());
+        (scene.name.clone(), input)
+    }))?;
+    // No work is not a perfect score.
+    for (set, file) in sets.iter().zip(&files) {
+        if set.users.is_empty() {
+            return Err(EngineError::Usage(format!(
+                "{}: no pedestrian walks {} m or more, so there is no wearer to evaluate",
+                file.display(),
+                pedrisk_scenes::trajectories::MIN_USER_PATH_M
+            )));
+        }
+    }
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).map_err(|e| EngineError::Output(format!("{}: {e}", out.display())))?;
+    }
+
+    let workers = worker_pool(args.run.threads)?;
+
+    let mut rows = Vec::new();
+    let mut all = Vec::new();
+    let mut text = String::new();
+    workers.install(|| -> Result<(), EngineError> {
+        if !scenes.is_empty() {
+            let e = args.experiment;
+            let make = |i: usize| {
+                Ok(if e == 1 {
+                    EpisodeSource::Truth(Episode::from_scene(&scenes[i]))
+                } else {
+                    EpisodeSource::Simulated { scene: scenes[i].clone(), experiment: e }
+                })
+            };
+            let results = run_batch(&config, scenes.len(), make, &opts)?;
+            let name = report::EXPERIMENT_NAMES[e as usize - 1];
+            let label = if args.scene_files.is_empty() {
+                format!("{e} {name} ({} scenes)", results.len())
+            } else {
+                format!("{e} {name}, scene files ({})", results.len())
+            };
+            rows.push(TableRow {
+                label,
+                scores: pool(&results),
+                tracking: pool_tracking(&results),
+                tracking_stabilised: pool_tracking_stabilised(&results),
+                paper: Some(e as usize - 1),
+            });
+            all.extend(results);
+        }
+        for set in &sets {
+            let results = run_batch(&config, set.users.len(), |k| Ok(EpisodeSource::Truth(set.episode(k))), &opts)?;
+            rows.push(TableRow {
+                label: format!("1 {} ({} wearers)", set.name, results.len()),
+                scores: pool(&results),
+                tracking: pool_tracking(&results),
+                tracking_stabilised: pool_tracking_stabilised(&results),
+                paper: None,
+            });
+            all.extend(results);
+        }
+        Ok(())
+    })?;
+    if sets.len() > 1 {
+        let real: Vec<_> = all.iter().filter(|r| r.name.contains('/')).cloned().collect();
+        rows.push(TableRow {
+            label: format!("1 real trajectories, pooled ({} wearers)", real.len()),
+            scores: pool(&real),
+            tracking: pool_tracking(&real),
+            tracking_stabilised: pool_tracking_stabilised(&real),
+            paper: None,
+        });
+    }
+    if args.noise_sigma > 0.0 || args.id_swap > 0.0 {
+        text.push_str(&format!(
+            "noise: σ = {} m, id-swap p = {}, seed {}\n",
+            args.noise_sigma, args.id_swap, args.seed
+        ));
+    }
+    text.push_str(&report::format_table(&rows));
+    text.push_str(&report::format_tracking(&rows));
+    if args.per_scene {
+        text.push('\n');
+        text.push_str(&report::format_episodes(&all));
+    }
+    if let Some(out) = &args.out {
+        report::write_table_json(&out.join("table.json"), &rows, &all, &config, &opts)?;
+    }
+    Ok(text)
+}

@@ -1,0 +1,154 @@
+//! `pedrisk simulate`: a scene (or a real pedestrian's surroundings)
+//! rendered through the simulated vest into a rosbag2 MCAP bag with ground
+//! truth, and the options every simulator-driven command shares.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use pedrisk_scenes::TrajectorySet;
+
+use crate::config::Config;
+use crate::error::EngineError;
+use crate::inputs::load_scene;
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// A built-in scene name (see `pedrisk scenes`) or a scene file; or use --trajectories.
+    #[arg(required_unless_present = "trajectories")]
+    pub scene: Option<String>,
+    /// A real trajectory CSV whose pedestrians become the simulated people.
+    #[arg(long, value_name = "FILE", conflicts_with = "scene", requires = "wearer")]
+    pub trajectories: Option<PathBuf>,
+    /// With --trajectories: the id of the pedestrian who wears the vest (one who walks at least 4 m).
+    #[arg(long, value_name = "ID")]
+    pub wearer: Option<u32>,
+    /// The bag folder to write (metadata.yaml and one .mcap file).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub sim: SimOptions,
+    /// Also write DIR/preview.png: the three depth images and a top view.
+    #[arg(long)]
+    pub preview: bool,
+    /// The frame the preview shows (default: the first with the most objects in view).
+    #[arg(long)]
+    pub preview_frame: Option<usize>,
+    /// Leave out the ground-truth instance masks.
+    #[arg(long)]
+    pub no_masks: bool,
+    /// Chunk compression of the MCAP file.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
+    pub compression: CompressionArg,
+}
+
+/// What every command that runs the simulator takes.
+#[derive(Args, Debug, Default)]
+pub struct SimOptions {
+    /// Depth noise profile; overrides `[sim.depth] profile`.
+    #[arg(long, value_enum)]
+    pub noise: Option<NoiseArg>,
+    /// Seed of the depth and IMU noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Config file (pedrisk.toml), for `[sim]` and `[perception]`.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+impl SimOptions {
+    /// The config file (or the defaults) with `--noise` applied.
+    pub fn load_config(&self) -> Result<Config, EngineError> {
+        use pedrisk_scenes::sim::render::NoiseProfile;
+        let mut config = Config::load_or_default(self.config.as_deref())?;
+        if let Some(n) = self.noise {
+            config.sim.depth.profile = match n {
+                NoiseArg::Clean => NoiseProfile::Clean,
+                NoiseArg::Realsense => NoiseProfile::Realsense,
+            };
+        }
+        Ok(config)
+    }
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoiseArg {
+    Clean,
+    Realsense,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CompressionArg {
+    Zstd,
+    Lz4,
+    None,
+}
+
+/// Runs `simulate` and returns what it prints.
+pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
+    use pedrisk_plugins::sim_record::{self, ChunkCompression, RecordOptions};
+    use pedrisk_scenes::sim::Simulator;
+    let config = args.sim.load_config()?;
+    let scene = match (&args.scene, &args.trajectories) {
+        (Some(s), _) => load_scene(s)?,
+        (None, Some(file)) => {
+            let set = TrajectorySet::load(file)?;
+            let id = args.wearer.unwrap_or_default();
+            let k = set.user_index(id).ok_or_else(|| {
+                EngineError::Usage(format!(
+                    "{}: pedestrian {id} is not a possible wearer (absent, or walks less than 4 m)",
+                    file.display()
+                ))
+            })?;
+            set.scene(k)
+        }
+        (None, None) => {
+            return Err(EngineError::Usage("simulate: give a scene or --trajectories FILE --wearer ID".into()));
+        }
+    };
+    let name = scene.name.clone();
+    let started = std::time::Instant::now();
+    let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.sim.seed).map_err(EngineError::Usage)?;
+    let opts = RecordOptions {
+        compression: match args.compression {
+            CompressionArg::Zstd => ChunkCompression::Zstd,
+            CompressionArg::Lz4 => ChunkCompression::Lz4,
+            CompressionArg::None => ChunkCompression::None,
+        },
+        masks: !args.no_masks,
+    };
+    let rec = sim_record::record(&mut sim, &args.out, opts).map_err(EngineError::Output)?;
+    let wall = started.elapsed().as_secs_f64();
+    let size = std::fs::metadata(&rec.mcap).map(|m| m.len()).unwrap_or(0);
+    let seconds = rec.duration_ns as f64 * 1e-9 + 1.0 / config.sim.rig.fps as f64;
+    let mut text = format!(
+        "{name}: {} frames × {} cameras, {} IMU samples, {:.1} s of data in {:.1} s ({:.1}× real time)\n{} ({:.1} MB)\n",
+        rec.frames,
+        config.sim.rig.cameras.len(),
+        rec.imu_samples,
+        seconds,
+        wall,
+        seconds / wall.max(1e-9),
+        rec.mcap.display(),
+        size as f64 / 1e6
+    );
+    if args.preview {
+        let mut sim = Simulator::new(scene, config.sim, args.sim.seed).map_err(EngineError::Usage)?;
+        let frame = args.preview_frame.unwrap_or_else(|| busiest_frame(&sim));
+        let path = args.out.join("preview.png");
+        pedrisk_plugins::preview::write_preview(&mut sim, frame, &path).map_err(EngineError::Output)?;
+        text.push_str(&format!("{}\n", path.display()));
+    }
+    Ok(text)
+}
+
+/// The first frame with the most objects inside the rig's view and range.
+pub(crate) fn busiest_frame(sim: &pedrisk_scenes::sim::Simulator) -> usize {
+    let half_fov = (85f64).to_radians();
+    let range = sim.config.rig.max_depth_m as f64;
+    let in_view = |f: &pedrisk_scenes::EgoFrame| {
+        f.objects.iter().filter(|o| o.p.length() < range && o.p.y.atan2(o.p.x).abs() < half_fov).count()
+    };
+    let counts: Vec<usize> = sim.episode.frames.iter().map(in_view).collect();
+    let best = counts.iter().copied().max().unwrap_or(0);
+    counts.iter().position(|&c| c == best).unwrap_or(0)
+}
