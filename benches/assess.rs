@@ -1,6 +1,12 @@
 //! The Assess stage: the risk model alone (50 objects × 30 prediction
 //! steps, the budget case) and the three method systems together
 //! through bevy_ecs on one thread.
+#![allow(missing_docs, reason = "criterion_group! generates undocumented functions")]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 use std::hint::black_box;
 

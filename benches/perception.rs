@@ -3,6 +3,12 @@
 //! and Cluster systems as one schedule (the 4 ms budget) and with
 //! the Track system too (5 ms). Every bench prepares its own input, so any
 //! one can be run alone (`cargo bench --bench perception -- cluster`).
+#![allow(missing_docs, reason = "criterion_group! generates undocumented functions")]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::SingleThreadedExecutor;

@@ -16,6 +16,12 @@
 //!     cargo bench --bench replay
 //!
 //! The recording is simulated once into target/bench-data/ and reused.
+#![allow(missing_docs, reason = "criterion_group! generates undocumented functions")]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -8,6 +8,12 @@
 //! bevy's compute pool is process-wide, so its size comes from the
 //! environment: `PEDRISK_POOL_THREADS=1 cargo bench --bench schedule` and
 //! `=2` give the two pool sizes (scripts/bench_table.py runs both).
+#![allow(missing_docs, reason = "criterion_group! generates undocumented functions")]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

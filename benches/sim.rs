@@ -1,6 +1,12 @@
 //! Rendering speed of the sensor simulator: one frame of the three
 //! 480×848 cameras with 20 walkers in view (target: ≥ 60 frames/s on this
 //! 2-core machine), clean and with the `realsense` noise profile.
+#![allow(missing_docs, reason = "criterion_group! generates undocumented functions")]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use pedrisk_scenes::Scene;

@@ -5,6 +5,12 @@
 //! the 5 clutter tracks included). Then the steady state of a run with
 //! clutter all along, where some clutter tracks live (more than 10
 //! tracks), and the Kalman tracker on the same detections for scale.
+#![allow(missing_docs, reason = "criterion_group! generates undocumented functions")]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use glam::DVec2;

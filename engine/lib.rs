@@ -9,6 +9,10 @@
 //! the simulator), `pedrisk-plugins` (sources and sinks with I/O) and
 //! `pedrisk-lab` (configuration, experiments, tuning, analyses, reports and
 //! plots), whose modules are re-exported here under their own names.
+#![allow(
+    missing_docs,
+    reason = "not every public item is documented yet; pedrisk-core, the firmware API, is (the lint is on there)"
+)]
 
 pub mod cli;
 pub mod commands;

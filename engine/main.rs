@@ -1,3 +1,5 @@
+//! The `pedrisk` binary: parses the command line and reports an error once.
+
 use clap::Parser;
 
 fn main() {

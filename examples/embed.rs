@@ -6,6 +6,11 @@
 //! example runs anywhere: `cargo run --release --example embed [SCENE]`.
 //! On the device it would be the camera driver's frame callback, and the
 //! engine crate needs no feature at all (`--no-default-features`).
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 use pedrisk_components::{CueKind, Method};
 use pedrisk_core::host::{Engine, PedriskPlugin};

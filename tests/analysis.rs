@@ -1,5 +1,10 @@
 //! The analysis commands: noise sweeps, the correlation matrix, and
 //! stopping cleanly on Ctrl-C.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

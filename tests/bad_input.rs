@@ -1,5 +1,10 @@
 //! Bad input gets a clear error naming the file and line, exit code 2, and
 //! no panic.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

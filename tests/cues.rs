@@ -1,5 +1,10 @@
 //! Audio cues rendered to WAV (`pedrisk cues`) and read back: panning law,
 //! repetition rate against risk, the onset-only profile, and silence.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

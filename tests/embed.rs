@@ -1,6 +1,11 @@
 //! The embedding API (`pedrisk_plugins::host`) against the engine's own run:
 //! a host pushing the simulator's frames through `Engine` gets the same
 //! warnings as `run_episode` with the simulator source.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 use pedrisk::Config;
 use pedrisk::experiment::{EpisodeSource, RunOptions, run_episode};

@@ -1,5 +1,10 @@
 //! `pedrisk evaluate` on the built-in scenes: IoU of each method, the files
 //! it writes, and determinism across thread counts.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

@@ -1,5 +1,10 @@
 //! Experiments 2–5: built-in scenes rendered by the simulator through the
 //! perception pipeline (or the ground-truth masks), scored like experiment 1.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

@@ -5,6 +5,11 @@
 //! touched by a failed run. The first tests reproduce the reliability
 //! issue's numbered defects; the last ones are generated (truncations and
 //! byte flips of every text format, seeded).
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

@@ -1,6 +1,11 @@
 //! Tuning: captured object states score exactly like the direct run, the
 //! GA is deterministic and never worse than the defaults on the training
 //! split, and its fragment is a config `evaluate` accepts.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

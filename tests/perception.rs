@@ -1,6 +1,11 @@
 //! Perception building blocks on simulator output: fusion of the three
 //! cameras and the ground plane under the `realsense` profile, and a step
 //! down reported as a hole.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

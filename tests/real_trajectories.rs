@@ -1,5 +1,10 @@
 //! Experiment 1 on real human motion (../shared/data/pedestrians). Skipped
 //! with a notice when the data is absent, except under CI.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

@@ -2,6 +2,11 @@
 //! playback device, through pedrisk's RealSense source, gives the bag's
 //! depth frames pixel for pixel as the PNGs beside it hold them, and
 //! `pedrisk replay x.bag` runs the pipeline on them.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

@@ -1,6 +1,11 @@
 //! The real D435 frames in ../shared/data/realsense against the
 //! simulator's `realsense` profile. Skipped with a notice when the data is
 //! absent, except under CI.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

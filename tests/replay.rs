@@ -1,5 +1,10 @@
 //! Recorded data: `pedrisk simulate` → MCAP → `pedrisk replay` against the
 //! direct run, and damaged recordings.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

@@ -1,6 +1,11 @@
 //! `pedrisk simulate`: the bag it writes reads back (mcap crate + our CDR
 //! reader), matches a direct render, is byte-identical for the same seed,
 //! and bad input is a clear error.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

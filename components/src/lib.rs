@@ -5,6 +5,10 @@
 //! and drain them. Units are SI; positions and velocities of tracked objects
 //! live in the 2D ego frame (x forward along the wearer's heading, y left,
 //! origin at the wearer), relative to the wearer, as the device sees them.
+#![allow(
+    missing_docs,
+    reason = "not every public item is documented yet; pedrisk-core, the firmware API, is (the lint is on there)"
+)]
 
 pub mod assess;
 pub mod cue;

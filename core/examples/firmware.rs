@@ -4,6 +4,11 @@
 //! steps the engine and prints each change of the cue.
 //!
 //! `cargo run --release -p pedrisk-core --example firmware`
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 use glam::{Affine3A, DVec3, Mat3A, Vec3};
 use pedrisk_components::CueKind;

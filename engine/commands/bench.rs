@@ -120,6 +120,7 @@ pub fn rss_mb() -> (f64, f64) {
     (field("VmRSS:"), field("VmHWM:"))
 }
 
+#[allow(clippy::expect_used, reason = "invariants: histograms on; figures serialize")]
 pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
     let mut config = Config::load_or_default(args.config.as_deref())?;
     config.sim.depth.profile = match args.noise {

@@ -45,6 +45,7 @@ fn median_ms(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2] * 1e3
 }
 
+#[allow(clippy::expect_used, reason = "invariants: json values serialize")]
 pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
     let config = args.sim.load_config()?;
     let scene = load_scene(&args.scene)?;

@@ -454,9 +454,11 @@ impl Config {
     }
 
     /// The defaults as an annotated TOML file.
+    #[allow(clippy::expect_used, reason = "invariants: defaults serialize")]
     pub fn defaults_toml() -> String {
         let value = toml::Value::try_from(Config::default()).expect("defaults serialize");
         let mut out = String::from("# pedrisk.toml: every parameter with its default.\n");
+        #[allow(clippy::expect_used, reason = "invariants: partitioned on tables; a table; sections are tables")]
         fn emit(out: &mut String, section: &str, table: &toml::Table) {
             let (leaves, subs): (Vec<_>, Vec<_>) = table.iter().partition(|(_, v)| !v.is_table());
             if !leaves.is_empty() {

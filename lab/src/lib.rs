@@ -15,6 +15,10 @@
 //!
 //! The CLI (`pedrisk`) is a thin layer over this crate; firmware needs none
 //! of it (`pedrisk-core`).
+#![allow(
+    missing_docs,
+    reason = "not every public item is documented yet; pedrisk-core, the firmware API, is (the lint is on there)"
+)]
 
 pub mod analysis;
 pub mod app;

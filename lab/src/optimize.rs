@@ -283,6 +283,7 @@ pub struct GaSettings {
 }
 
 /// The GA over `genes`, maximising `fitness`; stops early when `stop` is set.
+#[allow(clippy::expect_used, reason = "invariants: one score per fresh child; non-empty population")]
 pub fn genetic_search(
     base: &Config,
     genes: &[Gene],
@@ -424,6 +425,7 @@ pub fn tune(
 }
 
 /// The tuned values as a pedrisk.toml fragment.
+#[allow(clippy::expect_used, reason = "invariants: genes are section.field")]
 pub fn toml_fragment(values: &[(&'static str, f64)], integer: impl Fn(&str) -> bool) -> String {
     let mut sections: std::collections::BTreeMap<&str, Vec<String>> = std::collections::BTreeMap::new();
     for (key, v) in values {

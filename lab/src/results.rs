@@ -67,6 +67,7 @@ fn paper(experiment: u32, method: Method, variant: Variant) -> f64 {
     PAPER_TABLE[experiment as usize - 1][v * 3 + m]
 }
 
+#[allow(clippy::expect_used, reason = "invariants: json")]
 pub fn table(args: &TableArgs) -> Result<String, EngineError> {
     if args.experiments.is_empty() || args.experiments.iter().any(|e| !(1..=5).contains(e)) {
         return Err(EngineError::Usage(format!("--experiments must be among 1–5, got {:?}", args.experiments)));

@@ -237,6 +237,7 @@ mod tests {
                         continue;
                     }
                     // SAFETY: the buffer outlives the call and holds BUF·2 f32.
+                    #[allow(unsafe_code, reason = "cpal's custom host takes its buffer as raw parts")]
                     let mut data =
                         unsafe { Data::from_parts(buffer.as_mut_ptr().cast(), buffer.len(), SampleFormat::F32) };
                     let t = StreamInstant::new(0, 0);

@@ -152,6 +152,7 @@ pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, String> {
 /// [`read_summary`] from any seekable reader. Every record is checked
 /// before the `mcap` crate parses it: its parser trusts the length prefixes
 /// of strings and allocates them up front (a fuzzed file asked for 4 GiB).
+#[allow(clippy::expect_used, reason = "invariants: 8 bytes")]
 pub fn read_summary_from(
     name: &str,
     mut f: impl std::io::Read + std::io::Seek,
@@ -242,6 +243,7 @@ pub fn read_summary_from(
 /// Whether every length-prefixed string, byte field and map of a record
 /// lies inside the record, for the records whose parsing allocates by a
 /// length prefix. Layouts are the MCAP spec's.
+#[allow(clippy::expect_used, reason = "invariants: 4 bytes")]
 fn record_fits(opcode: u8, body: &[u8]) -> bool {
     use mcap::records::op;
 

@@ -21,6 +21,10 @@
 //!
 //! Hardware and heavy formats (RealSense, audio, MCAP, Foxglove) are cargo
 //! features, so that a firmware build (`--no-default-features`) takes none.
+#![allow(
+    missing_docs,
+    reason = "not every public item is documented yet; pedrisk-core, the firmware API, is (the lint is on there)"
+)]
 
 #[cfg(feature = "audio")]
 pub mod audio_out;

@@ -435,6 +435,7 @@ fn copy_depth(d: &DepthFrame, out: &mut Vec<u16>) -> Result<(), String> {
     }
     // SAFETY: librealsense owns `get_data_size()` bytes behind the frame
     // for as long as `d` lives; we read exactly those.
+    #[allow(unsafe_code, reason = "librealsense hands its frame data out as a raw pointer")]
     let bytes = unsafe { std::slice::from_raw_parts(d.get_data() as *const _ as *const u8, d.get_data_size()) };
     out.clear();
     out.reserve(w * h);

@@ -115,6 +115,7 @@ impl Reader {
 
 /// Reads `file` on a thread; frames arrive on the returned channel, then an
 /// `Err` if the file was damaged, then the channel closes.
+#[allow(clippy::expect_used, reason = "invariants: checked above")]
 fn spawn_reader(
     file: PathBuf,
     topics: ReplayTopics,

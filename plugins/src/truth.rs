@@ -92,6 +92,7 @@ fn fnv1a(s: &str) -> u64 {
 }
 
 impl NoiseModel {
+    #[allow(clippy::expect_used, reason = "invariants: σ ≥ 0 is valid")]
     pub fn new(noise: StateNoise, episode: &Episode) -> Self {
         let max_id = episode.object_ids().last().copied().unwrap_or(0);
         Self {

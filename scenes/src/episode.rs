@@ -105,6 +105,7 @@ impl Episode {
     }
 
     /// Distance series per object id (None where absent), in id order.
+    #[allow(clippy::expect_used, reason = "invariants: id collected above")]
     pub fn distances(&self) -> Vec<(u32, Vec<Option<f64>>)> {
         let ids = self.object_ids();
         let mut out: Vec<(u32, Vec<Option<f64>>)> = ids.iter().map(|&id| (id, vec![None; self.frames.len()])).collect();

@@ -116,6 +116,7 @@ impl TrajectorySet {
         Self::parse(&file, &name, &text)
     }
 
+    #[allow(clippy::expect_used, reason = "invariants: continues implies a segment")]
     pub fn parse(file: &str, name: &str, text: &str) -> Result<TrajectorySet, SceneError> {
         let mut reader = csv::ReaderBuilder::new().has_headers(true).flexible(true).from_reader(text.as_bytes());
         let header = reader.headers().map_err(|e| invalid(file, 1, e.to_string()))?.clone();
@@ -240,6 +241,7 @@ impl TrajectorySet {
     }
 }
 
+#[allow(clippy::expect_used, reason = "invariants: non-empty")]
 fn smoothed_velocities(seg: &TrackSegment, times: &[f64]) -> Vec<DVec2> {
     let v: Vec<DVec2> = times.iter().map(|&t| seg.sample(t).1).collect();
     let half = (HEADING_HALF_WINDOW_S * DEVICE_FPS).round() as usize;

@@ -5,6 +5,10 @@
 //! and call them. [`CorePlugin`] puts the systems into the [`PedriskSet`]s,
 //! chained in data-flow order; sources and sinks (in `pedrisk-plugins`) add
 //! their own systems to the first and last sets.
+#![allow(
+    missing_docs,
+    reason = "not every public item is documented yet; pedrisk-core, the firmware API, is (the lint is on there)"
+)]
 
 pub mod assess;
 pub mod assign;

@@ -3,6 +3,11 @@
 //! cue command) run frame after frame on 50 moving tracks without a single heap
 //! allocation, counted by a global allocator that counts. The executor is
 //! bevy's single-threaded one, as on the device.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

@@ -5,6 +5,11 @@
 //! tracks die and are born in it), counted by a global allocator. Births and
 //! deletions reuse the sets of deleted tracks. (Murty's m-best, used only
 //! for clusters of more than `exact_events` joint events, still allocates.)
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

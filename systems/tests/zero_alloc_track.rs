@@ -3,6 +3,11 @@
 //! dying and being born as two of them wrap around every 8 s, and the
 //! frame turning by the vest's yaw, run without a heap allocation, counted
 //! by a global allocator.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples fail loudly on a broken invariant"
+)]
 
 mod common;
 

@@ -134,18 +134,22 @@ impl<'a> CdrReader<'a> {
     pub fn bool(&mut self) -> Result<bool, CdrError> {
         Ok(self.u8()? != 0)
     }
+    #[allow(clippy::expect_used, reason = "invariants: 2 bytes")]
     pub fn u16(&mut self) -> Result<u16, CdrError> {
         self.align(2);
         Ok(u16::from_le_bytes(self.take(2)?.try_into().expect("2 bytes")))
     }
+    #[allow(clippy::expect_used, reason = "invariants: 4 bytes")]
     pub fn u32(&mut self) -> Result<u32, CdrError> {
         self.align(4);
         Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
+    #[allow(clippy::expect_used, reason = "invariants: 4 bytes")]
     pub fn i32(&mut self) -> Result<i32, CdrError> {
         self.align(4);
         Ok(i32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
+    #[allow(clippy::expect_used, reason = "invariants: 8 bytes")]
     pub fn f64(&mut self) -> Result<f64, CdrError> {
         self.align(8);
         Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))

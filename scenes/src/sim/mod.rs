@@ -134,6 +134,7 @@ fn yawed_box(center: DVec2, half: DVec2, yaw: f64, z0: f64, z1: f64) -> Shape {
 }
 
 impl Simulator {
+    #[allow(clippy::expect_used, reason = "invariants: validated: one IMU camera")]
     pub fn new(scene: Scene, config: SimConfig, seed: u64) -> Result<Simulator, String> {
         config.validate()?;
         let n_inst = scene.objects.len() + scene.obstacles.len();
