@@ -21,7 +21,10 @@ use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{ClusterParams, ClusterScratch, cluster_points};
 use pedrisk_systems::perception::fusion::{FuseScratch, VoxelGrid, deproject_into, fuse_image, voxel_downsample};
 use pedrisk_systems::perception::ground::{PointClass, classify, fit_ground};
-use pedrisk_systems::perception::stage::{PerceptionParams, PerceptionState, detect, fuse, segment, track};
+use pedrisk_systems::perception::stage::{
+    ClusterSet, ConfirmedTracks, FuseBuffers, GroundEstimate, PerceptionParams, TrackStage, VestMotion, detect, fuse,
+    segment, start_filters, track,
+};
 
 mod common;
 use common::rendered_crowd as rendered;
@@ -88,7 +91,13 @@ fn stages(c: &mut Criterion) {
 fn world_with(sim: &Simulator) -> World {
     let mut world = World::new();
     world.insert_resource(PerceptionParams::default());
-    world.init_resource::<PerceptionState>();
+    world.init_resource::<VestMotion>();
+    world.init_resource::<GroundEstimate>();
+    world.init_resource::<FuseBuffers>();
+    world.init_resource::<ClusterSet>();
+    world.init_resource::<TrackStage>();
+    world.init_resource::<ConfirmedTracks>();
+    world.init_resource::<pedrisk_systems::perception::stage::Stabiliser>();
     world.init_resource::<SceneCloud>();
     world.init_resource::<Detections>();
     world.init_resource::<Degraded>();
@@ -148,11 +157,13 @@ fn run_frames(c: &mut Criterion, name: &str, mut schedule: Schedule) {
 fn schedules(c: &mut Criterion) {
     let mut perception = Schedule::default();
     perception.set_executor(SingleThreadedExecutor::new());
-    perception.add_systems((fuse, segment, detect).chain());
+    perception.add_systems((start_filters.run_if(resource_changed::<PerceptionParams>), fuse, segment, detect).chain());
     run_frames(c, "perception/frame_fuse_segment_cluster", perception);
     let mut with_tracking = Schedule::default();
     with_tracking.set_executor(SingleThreadedExecutor::new());
-    with_tracking.add_systems((fuse, segment, detect, track).chain());
+    with_tracking.add_systems(
+        (start_filters.run_if(resource_changed::<PerceptionParams>), fuse, segment, detect, track).chain(),
+    );
     run_frames(c, "perception/frame_with_tracking", with_tracking);
 }
 

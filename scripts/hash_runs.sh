@@ -10,7 +10,13 @@
 # without it they are left out, and the script says so.
 set -euo pipefail
 bin="${1:-target/release/pedrisk}"
-out="${2:-$(mktemp -d)}"
+if [ -n "${2:-}" ]; then
+  out="$2"
+else
+  # The trajectory runs write about 11 GB: a temporary output goes when done.
+  out="$(mktemp -d)"
+  trap 'rm -rf "$out"' EXIT
+fi
 data="${PEDRISK_DATA:-$(dirname "$0")/../../shared/data}"
 mkdir -p "$out"
 for e in 1 2 3 4 5; do

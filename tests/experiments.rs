@@ -118,7 +118,7 @@ fn holes_become_static_tracks_and_clusters_are_entities() {
     use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
     use pedrisk_scenes::catalogue::builtin_scene;
     use pedrisk_scenes::sim::Simulator;
-    use pedrisk_systems::perception::stage::PerceptionState;
+    use pedrisk_systems::perception::stage::ClusterSet;
     let config = pedrisk::Config::default();
     let mut app = pedrisk::engine_app(&config, Some(Segmentation::Clusters));
     let sim = Simulator::new(builtin_scene("drop_off").unwrap().unwrap(), config.sim.clone(), 0).unwrap();
@@ -132,7 +132,7 @@ fn holes_become_static_tracks_and_clusters_are_entities() {
     for f in 0..frames {
         app.update();
         let world = app.world_mut();
-        let state = world.resource::<PerceptionState>();
+        let state = world.resource::<ClusterSet>();
         let expected = state.clusters.len() + state.holes.len();
         let holes = state.holes.len();
         let mut q = world.query::<&DetectedCluster>();

@@ -55,7 +55,7 @@ fn bad_depth_files_are_errors() {
         r#"{"depth": {"width": 640, "height": 480, "fx": 0, "fy": 1, "cx": 1, "cy": 1, "stereo_baseline_mm": 50}}"#,
     )
     .unwrap();
-    assert!(load_camera_info(&j).unwrap_err().contains("positive"));
+    assert!(load_camera_info(&j).unwrap_err().0.contains("positive"));
     let out = common::pedrisk(&["depth-stats", p.to_str().unwrap(), "--camera-info", j.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
 }

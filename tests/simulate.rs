@@ -202,10 +202,10 @@ fn the_bag_reader_decodes_every_message_of_a_simulated_bag() {
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     let err = read_messages(&cut, |_| {}).unwrap_err();
-    assert!(err.contains("cut.mcap"), "{err}");
+    assert!(err.0.contains("cut.mcap"), "{err}");
     std::fs::write(&cut, b"").unwrap();
     assert!(read_messages(&cut, |_| {}).is_err());
     let empty = dir.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
-    assert!(read_messages(&empty, |_| {}).unwrap_err().contains("no .mcap"));
+    assert!(read_messages(&empty, |_| {}).unwrap_err().0.contains("no .mcap"));
 }

@@ -11,7 +11,9 @@ pub struct RealSenseConfig {
     pub serials: Vec<String>,
     /// Depth stream size as the sensor delivers it (landscape), px.
     pub width: u32,
+    /// Depth stream height, pixels (before the portrait roll).
     pub height: u32,
+    /// Depth stream frame rate, Hz.
     pub fps: u32,
     /// Roll of the sensor about its optical axis on the vest, degrees:
     /// 90 or −90 for a portrait mount, 0 for landscape.
@@ -27,7 +29,8 @@ impl Default for RealSenseConfig {
 }
 
 impl RealSenseConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Rejects stream settings the cameras cannot run; the error names the key.
+    pub fn validate(&self) -> Result<(), crate::ParamError> {
         let ok = (16..=4096).contains(&self.width)
             && (16..=4096).contains(&self.height)
             && (1..=300).contains(&self.fps)
@@ -38,7 +41,10 @@ impl RealSenseConfig {
         if ok {
             Ok(())
         } else {
-            Err("realsense.fps: width and height must be in 16..=4096, fps in 1..=300, lost_after_s in (0, 60]".into())
+            Err(crate::ParamError::new(
+                "realsense.fps",
+                "realsense.fps: width and height must be in 16..=4096, fps in 1..=300, lost_after_s in (0, 60]",
+            ))
         }
     }
 }

@@ -12,6 +12,7 @@ pub struct FrameClock {
 }
 
 impl FrameClock {
+    /// The frame's sensor time in seconds.
     pub fn t_s(&self) -> f64 {
         self.t_ns as f64 * 1e-9
     }

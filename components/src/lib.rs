@@ -5,25 +5,26 @@
 //! and drain them. Units are SI; positions and velocities of tracked objects
 //! live in the 2D ego frame (x forward along the wearer's heading, y left,
 //! origin at the wearer), relative to the wearer, as the device sees them.
-#![allow(
-    missing_docs,
-    reason = "not every public item is documented yet; pedrisk-core, the firmware API, is (the lint is on there)"
-)]
 
+/// Per-track method assessments (distance, TTC, risk) and the `Method` enum.
 pub mod assess;
 pub mod cue;
 pub mod device;
+/// The frame clock and the end of a stream.
 pub mod frame;
 pub mod params;
 pub mod perception;
+/// Tracked objects: their id and 2D state.
 pub mod track;
+/// Ground truth, the ideal warning's parameters and the warning scores.
 pub mod truth;
+/// Warnings per track, hysteresis counters, the output variant and the most relevant object.
 pub mod warn;
 
 pub use assess::{Assessment, DistanceAssessment, Method, MethodAssessment, RiskAssessment, TtcAssessment};
 pub use cue::{CueCommand, CueKind, CueMode, CueProfile};
 pub use frame::{FrameClock, StreamEnd};
-pub use params::{DistanceParams, HysteresisCounts, HysteresisParams, RiskParams, TtcParams};
+pub use params::{DistanceParams, HysteresisCounts, HysteresisParams, ParamError, RiskParams, TtcParams};
 pub use track::{ObjectState, TrackId};
 pub use truth::{Confusion, GroundTruthFrame, MetricParams, TruthObject, WarningScores};
 pub use warn::{FilteredVariant, HysteresisCounter, MostRelevant, Variant, Warning};

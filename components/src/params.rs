@@ -119,8 +119,11 @@ impl Default for HysteresisCounts {
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HysteresisParams {
+    /// N_on / N_off of the risk model's warnings.
     pub risk: HysteresisCounts,
+    /// N_on / N_off of the TTC warnings.
     pub ttc: HysteresisCounts,
+    /// N_on / N_off of the distance warnings.
     pub distance: HysteresisCounts,
 }
 
@@ -132,11 +135,30 @@ impl Default for HysteresisParams {
 }
 
 impl HysteresisParams {
+    /// The counts of method `m`.
     pub fn for_method(&self, m: Method) -> HysteresisCounts {
         match m {
             Method::Risk => self.risk,
             Method::Ttc => self.ttc,
             Method::Distance => self.distance,
         }
+    }
+}
+
+/// A parameter outside what the stages can work with.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{message}")]
+pub struct ParamError {
+    /// The dotted key it is about (`perception.ground.inlier_m`), or the
+    /// first of the keys when a rule relates several.
+    pub key: String,
+    /// What is wrong, starting with the key.
+    pub message: String,
+}
+
+impl ParamError {
+    /// The error of `key`, saying `message`.
+    pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { key: key.into(), message: message.into() }
     }
 }

@@ -10,14 +10,21 @@ use serde::{Deserialize, Serialize};
 /// from its optical frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DepthCameraModel {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Focal length along x, pixels.
     pub fx: f32,
+    /// Focal length along y, pixels.
     pub fy: f32,
+    /// Principal point x, pixels.
     pub cx: f32,
+    /// Principal point y, pixels.
     pub cy: f32,
     /// Metres per depth unit (0.001 for RealSense 16UC1).
     pub depth_scale: f32,
+    /// The camera's pose on the vest: optical frame to ego frame.
     pub ego_from_camera: Affine3A,
 }
 
@@ -40,16 +47,20 @@ impl DepthCameraModel {
 /// delivered nothing this frame.
 #[derive(Clone, Debug, Default)]
 pub struct DepthImageIn {
+    /// The camera's model; `None` until the source knows it.
     pub model: Option<DepthCameraModel>,
+    /// Row-major depth in depth units (0: no depth).
     pub depth: Vec<u16>,
     /// Ground-truth instance labels, where the source has them (simulator).
     pub labels: Vec<u16>,
+    /// Whether the camera gave an image this frame.
     pub present: bool,
 }
 
 /// The depth images of the current frame (buffers reused).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct DepthFrames {
+    /// One image per camera of the rig.
     pub cameras: Vec<DepthImageIn>,
     /// The camera whose optical frame the IMU shares, and `vest_from_imu`.
     pub imu_camera: Option<usize>,
@@ -58,6 +69,7 @@ pub struct DepthFrames {
 /// IMU samples since the last frame, in the IMU frame.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct ImuSamples {
+    /// (time s, gyro rad/s, accelerometer m/s²), in the IMU camera's optical frame.
     pub samples: Vec<(f64, DVec3, DVec3)>,
 }
 
@@ -75,7 +87,9 @@ pub enum Segmentation {
 /// The fused cloud of this frame in the levelled vest frame, and its object points.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct SceneCloud {
+    /// Every fused point (voxel centres when clustering).
     pub points: Vec<Vec3>,
+    /// The points above the ground band: objects and obstacles.
     pub objects: Vec<Vec3>,
     /// Points below the ground plane (holes, drop-offs).
     pub holes: Vec<Vec3>,
@@ -86,18 +100,23 @@ pub struct SceneCloud {
 /// Detections handed to tracking: ground-plane positions in the 2D ego frame.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct Detections {
+    /// One ground-plane position per cluster or hole region, m.
     pub positions: Vec<DVec2>,
 }
 
 /// What is wrong with the sensors now, for the cue stage to announce.
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Degraded {
+    /// Cameras without a usable image this frame.
     pub cameras_missing: u32,
+    /// No ground plane found this frame (the last one is used).
     pub no_ground: bool,
+    /// An IMU gap, or the attitude not yet level.
     pub imu_gap: bool,
 }
 
 impl Degraded {
+    /// Whether anything is degraded this frame.
     pub fn any(&self) -> bool {
         self.cameras_missing > 0 || self.no_ground || self.imu_gap
     }
@@ -108,12 +127,15 @@ impl Degraded {
 /// levelled vest frame.
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct DetectedCluster {
+    /// Centroid of the cluster's points.
     pub centroid: Vec3,
     /// The point whose ground projection is nearest the wearer.
     pub nearest_xy: Vec2,
     /// Bounding box.
     pub min: Vec3,
+    /// Bounding box, upper corner.
     pub max: Vec3,
+    /// Points in the cluster.
     pub points: u32,
     /// A region below the ground (hole, drop-off) rather than an object.
     pub hole: bool,

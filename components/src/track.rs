@@ -14,15 +14,19 @@ pub struct TrackId(pub u32);
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
 #[require(crate::DistanceAssessment, crate::TtcAssessment, crate::RiskAssessment, crate::Warning)]
 pub struct ObjectState {
+    /// Position, m.
     pub p: DVec2,
+    /// Velocity, m/s.
     pub v: DVec2,
 }
 
 impl ObjectState {
+    /// The state at (px, py) m moving at (vx, vy) m/s.
     pub fn new(px: f64, py: f64, vx: f64, vy: f64) -> Self {
         Self { p: DVec2::new(px, py), v: DVec2::new(vx, vy) }
     }
 
+    /// Whether position and velocity are finite.
     pub fn is_finite(&self) -> bool {
         self.p.is_finite() && self.v.is_finite()
     }

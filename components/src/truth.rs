@@ -8,15 +8,20 @@ use crate::{assess::Method, warn::Variant};
 /// its ideal warning W_i (computed beforehand from the full trajectory).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TruthObject {
+    /// The object's id in the scene or trajectory file.
     pub id: u32,
+    /// Position in the 2D ego frame, m.
     pub p: DVec2,
+    /// Whether the ideal warning is on for this object this frame.
     pub ideal: bool,
 }
 
 /// Ground truth of the current frame, where the source has it.
 #[derive(Resource, Clone, Debug, Default, PartialEq)]
 pub struct GroundTruthFrame {
+    /// Whether the source has ground truth for this frame.
     pub available: bool,
+    /// The objects of this frame.
     pub objects: Vec<TruthObject>,
 }
 
@@ -49,13 +54,17 @@ impl Default for MetricParams {
 /// TP / FP / FN counts over frames × objects (true negatives are ignored).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Confusion {
+    /// True positives: warned while the ideal warning is on.
     pub tp: u64,
+    /// False positives: warned while it is off (or on no object).
     pub fp: u64,
     #[serde(rename = "fn")]
+    /// False negatives: the ideal warning on, no warning.
     pub fn_: u64,
 }
 
 impl Confusion {
+    /// Counts one object-frame.
     pub fn add(&mut self, ideal: bool, warned: bool) {
         match (ideal, warned) {
             (true, true) => self.tp += 1,
@@ -65,6 +74,7 @@ impl Confusion {
         }
     }
 
+    /// Adds another run's counts.
     pub fn merge(&mut self, other: &Confusion) {
         self.tp += other.tp;
         self.fp += other.fp;
@@ -82,19 +92,24 @@ impl Confusion {
 /// Warning scores of a run, per method and variant, accumulated per frame.
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct WarningScores {
+    /// Counts by method and variant (`Method::index`, `Variant` order).
     pub counts: [[Confusion; 3]; 3],
+    /// Frames scored.
     pub frames: u64,
 }
 
 impl WarningScores {
+    /// The counts of method `m` in variant `v`.
     pub fn get(&self, m: Method, v: Variant) -> Confusion {
         self.counts[m.index()][v as usize]
     }
 
+    /// The counts of method `m` in variant `v`, to add to.
     pub fn get_mut(&mut self, m: Method, v: Variant) -> &mut Confusion {
         &mut self.counts[m.index()][v as usize]
     }
 
+    /// Adds another run's scores.
     pub fn merge(&mut self, other: &WarningScores) {
         for (a, b) in self.counts.iter_mut().flatten().zip(other.counts.iter().flatten()) {
             a.merge(b);

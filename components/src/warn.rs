@@ -16,8 +16,10 @@ pub enum Variant {
 }
 
 impl Variant {
+    /// Every variant, in table order.
     pub const ALL: [Variant; 3] = [Variant::Plain, Variant::Hysteresis, Variant::Jpdaf];
 
+    /// The variant's name in files.
     pub fn as_str(self) -> &'static str {
         match self {
             Variant::Plain => "plain",
@@ -26,6 +28,7 @@ impl Variant {
         }
     }
 
+    /// The variant named `s` (as `as_str` writes it).
     pub fn parse(s: &str) -> Option<Variant> {
         Self::ALL.into_iter().find(|v| v.as_str() == s)
     }
@@ -36,6 +39,7 @@ impl Variant {
 /// clear frames.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct HysteresisCounter {
+    /// Whether the filtered warning is on.
     pub on: bool,
     /// Consecutive raw frames disagreeing with `on` so far.
     pub run: u32,
@@ -44,15 +48,19 @@ pub struct HysteresisCounter {
 /// The warning state of one track, per method (indexed by `Method::index`).
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
 pub struct Warning {
+    /// Each method's warning this frame, before hysteresis.
     pub raw: [bool; 3],
+    /// Each method's hysteresis state.
     pub hysteresis: [HysteresisCounter; 3],
 }
 
 impl Warning {
+    /// Method `m`'s warning before hysteresis.
     pub fn raw(&self, m: Method) -> bool {
         self.raw[m.index()]
     }
 
+    /// Method `m`'s warning after hysteresis.
     pub fn filtered(&self, m: Method) -> bool {
         self.hysteresis[m.index()].on
     }
@@ -68,10 +76,15 @@ impl Warning {
 /// risk (by the method chosen for cues), if any.
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
 pub struct MostRelevant {
+    /// The track (entity and id), if any is warned.
     pub track: Option<(Entity, u32)>,
+    /// The method whose warning chose it.
     pub method: Option<Method>,
+    /// Its direction in the ego frame, rad (positive to the left).
     pub azimuth_rad: f64,
+    /// Its distance, m.
     pub distance_m: f64,
+    /// The choosing method's value (risk, TTC s or distance m).
     pub value: f64,
 }
 

@@ -19,4 +19,4 @@ pub mod pipeline;
 pub mod source;
 
 pub use pipeline::{Parallelism, PerceptionSettings, PipelinePlugin, PipelineSettings, set_parallelism};
-pub use source::{FrameSource, FrameSourcePlugin, SensorFrame};
+pub use source::{FrameSource, FrameSourcePlugin, SensorFrame, StateSource, StateSourcePlugin, StateStep};

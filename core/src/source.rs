@@ -8,13 +8,14 @@
 //! [`FrameSourcePlugin`], so that the ingest system, its buffers and its
 //! place in the schedule are written once.
 
+use std::collections::BTreeMap;
 use std::marker::PhantomData;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::component::Mutable;
 use bevy_ecs::prelude::*;
 use pedrisk_components::perception::{DepthFrames, ImuSamples};
-use pedrisk_components::{FrameClock, GroundTruthFrame, StreamEnd};
+use pedrisk_components::{FrameClock, GroundTruthFrame, ObjectState, StreamEnd, TrackId};
 use pedrisk_systems::PedriskSet;
 
 /// The pipeline's per-frame input buffers, lent to a source for one step.
@@ -70,4 +71,59 @@ pub fn ingest_frame<S: FrameSource>(
         end: &mut end,
         truth: &mut truth,
     });
+}
+
+/// The clock, the end of the stream and the ground truth, lent to a
+/// [`StateSource`] for one step.
+pub struct StateStep<'w> {
+    /// The frame's index, sensor time and period.
+    pub clock: &'w mut FrameClock,
+    /// Set to true with the last frame.
+    pub end: &'w mut StreamEnd,
+    /// The objects' true states, for scoring.
+    pub truth: &'w mut GroundTruthFrame,
+}
+
+/// A source of object states rather than depth (experiment 1's ground
+/// truth with noise, recorded states): its states become the track
+/// entities the assessment reads, and perception does not run.
+pub trait StateSource: Resource<Mutability = Mutable> {
+    /// Moves to the next frame, writing its clock, end and truth; false
+    /// when no frame was left.
+    fn advance(&mut self, step: StateStep<'_>) -> bool;
+    /// This frame's (track id, state) pairs, and the source's map from
+    /// track id to entity (tracks whose id is not reported end).
+    fn reported(&mut self) -> (&[(u32, ObjectState)], &mut BTreeMap<u32, Entity>);
+}
+
+/// Adds state source `S` (inserted by the caller as a resource) to the Ingest set.
+pub struct StateSourcePlugin<S>(PhantomData<fn() -> S>);
+
+impl<S> Default for StateSourcePlugin<S> {
+    fn default() -> Self {
+        Self(PhantomData)
+    }
+}
+
+impl<S: StateSource> Plugin for StateSourcePlugin<S> {
+    fn build(&self, app: &mut App) {
+        app.add_systems(Update, ingest_states::<S>.in_set(PedriskSet::Ingest));
+    }
+}
+
+/// The Ingest system of state source `S`.
+pub fn ingest_states<S: StateSource>(
+    mut commands: Commands,
+    mut source: ResMut<S>,
+    mut clock: ResMut<FrameClock>,
+    mut end: ResMut<StreamEnd>,
+    mut truth: ResMut<GroundTruthFrame>,
+    mut tracks: Query<&mut ObjectState, With<TrackId>>,
+) {
+    let src = &mut *source;
+    if !src.advance(StateStep { clock: &mut clock, end: &mut end, truth: &mut truth }) {
+        return;
+    }
+    let (reported, entities) = src.reported();
+    pedrisk_systems::track::sync_track_entities(&mut commands, entities, reported, &mut tracks);
 }

@@ -134,7 +134,7 @@ pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
         config.perception.tracking = TrackerKind::Particle;
     }
     let scene = crate::inputs::load_scene(&args.scene)?;
-    let mut sim = Simulator::new(scene, config.sim.clone(), args.seed).map_err(EngineError::Usage)?;
+    let mut sim = Simulator::new(scene, config.sim.clone(), args.seed)?;
     let fps = sim.config.rig.fps as f64;
     let frames = match (args.frames, args.minutes) {
         (Some(n), _) => n,

@@ -26,11 +26,11 @@ pub fn depth_stats(args: &DepthStatsArgs) -> Result<String, EngineError> {
         BINS, DepthSummary, load_camera_info, load_depth_png, simulated_reference, summarize, temporal_sigma,
     };
     use pedrisk_scenes::sim::render::DepthNoise;
-    let cam = load_camera_info(&args.camera_info).map_err(EngineError::Usage)?;
+    let cam = load_camera_info(&args.camera_info)?;
     let mut rows: Vec<(String, DepthSummary)> = Vec::new();
     let mut images = Vec::new();
     for p in &args.images {
-        let img = load_depth_png(p).map_err(EngineError::Usage)?;
+        let img = load_depth_png(p)?;
         if (img.width as u32, img.height as u32) != (cam.intrinsics.width, cam.intrinsics.height) {
             return Err(EngineError::Usage(format!(
                 "{}: {}x{} does not match the camera info's {}x{}",

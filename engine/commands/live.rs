@@ -39,7 +39,7 @@ pub struct LiveArgs {
 pub fn live_app(config: &Config, out: Option<&Path>) -> Result<App, EngineError> {
     let mut app = crate::app::engine_app(config, Some(Segmentation::Clusters));
     if let Some(dir) = out {
-        app.insert_resource(pedrisk_plugins::RunFiles::create(dir).map_err(EngineError::Output)?);
+        app.insert_resource(pedrisk_plugins::RunFiles::create(dir)?);
         app.add_plugins(pedrisk_plugins::RunFilesPlugin);
     }
     Ok(app)
@@ -65,7 +65,7 @@ pub fn live(args: &LiveArgs) -> Result<String, EngineError> {
     let _audio = if args.no_audio { None } else { super::cues::open_audio(&mut app, &config) };
     let frames = crate::app::run_headless(&mut app, args.frames.unwrap_or(u64::MAX), false);
     if args.out.is_some() {
-        app.world_mut().resource_mut::<pedrisk_plugins::RunFiles>().finish().map_err(EngineError::Output)?;
+        app.world_mut().resource_mut::<pedrisk_plugins::RunFiles>().finish()?;
     }
     Ok(format!("live: {frames} frames\n"))
 }

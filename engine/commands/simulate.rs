@@ -107,7 +107,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
     };
     let name = scene.name.clone();
     let started = std::time::Instant::now();
-    let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.sim.seed).map_err(EngineError::Usage)?;
+    let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.sim.seed)?;
     let opts = RecordOptions {
         compression: match args.compression {
             CompressionArg::Zstd => ChunkCompression::Zstd,
@@ -116,7 +116,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
         },
         masks: !args.no_masks,
     };
-    let rec = sim_record::record(&mut sim, &args.out, opts).map_err(EngineError::Output)?;
+    let rec = sim_record::record(&mut sim, &args.out, opts)?;
     let wall = started.elapsed().as_secs_f64();
     let size = std::fs::metadata(&rec.mcap).map(|m| m.len()).unwrap_or(0);
     let seconds = rec.duration_ns as f64 * 1e-9 + 1.0 / config.sim.rig.fps as f64;
@@ -132,10 +132,10 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
         size as f64 / 1e6
     );
     if args.preview {
-        let mut sim = Simulator::new(scene, config.sim, args.sim.seed).map_err(EngineError::Usage)?;
+        let mut sim = Simulator::new(scene, config.sim, args.sim.seed)?;
         let frame = args.preview_frame.unwrap_or_else(|| busiest_frame(&sim));
         let path = args.out.join("preview.png");
-        pedrisk_plugins::preview::write_preview(&mut sim, frame, &path).map_err(EngineError::Output)?;
+        pedrisk_plugins::preview::write_preview(&mut sim, frame, &path)?;
         text.push_str(&format!("{}\n", path.display()));
     }
     Ok(text)

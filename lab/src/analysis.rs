@@ -231,7 +231,7 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
             curves,
         };
         let stem = args.out.join(format!("noise_{unit}_{}", data.name));
-        band_plot(&stem, &plot).map_err(EngineError::Output)?;
+        band_plot(&stem, &plot)?;
         let _ = writeln!(text, "{}: {}.png and .svg", data.name, stem.display());
     }
     let _ = writeln!(
@@ -368,7 +368,7 @@ pub fn correlate(args: &CorrelateArgs) -> Result<String, EngineError> {
         names: names.clone(),
         values: rho.clone(),
     };
-    heatmap(&args.out.join("spearman"), &h).map_err(EngineError::Output)?;
+    heatmap(&args.out.join("spearman"), &h)?;
     let last = rho.len() - 1;
     let mut text = format!("Spearman ρ with the risk IoU ({} samples):\n", scored.len());
     let mut order: Vec<usize> = (0..last).collect();

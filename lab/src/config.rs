@@ -439,16 +439,14 @@ impl Config {
             "compute_threads",
             format!("engine.compute_threads must be at most 1024, got {}", self.engine.compute_threads),
         )?;
-        // The messages start with the dotted key they are about.
         self.sim
             .validate()
             .and_then(|_| self.perception.validate())
             .and_then(|_| self.cue.validate())
             .and_then(|_| self.realsense.validate())
-            .map_err(|msg| {
-                let path = msg.split_whitespace().next().unwrap_or("sim").trim_end_matches(':');
-                let (section, key) = path.rsplit_once('.').unwrap_or(("sim", path));
-                (section.to_string(), key.to_string(), msg.clone())
+            .map_err(|e| {
+                let (section, key) = e.key.rsplit_once('.').unwrap_or(("sim", e.key.as_str()));
+                (section.to_string(), key.to_string(), e.message.clone())
             })?;
         Ok(())
     }

@@ -7,6 +7,9 @@ use pedrisk_scenes::SceneError;
 pub enum EngineError {
     #[error(transparent)]
     Scene(#[from] SceneError),
+    /// A scene the simulator cannot run, or its `[sim]` parameters.
+    #[error(transparent)]
+    Sim(#[from] pedrisk_scenes::sim::SimError),
     #[error("{file}:{line}: {msg}")]
     Config { file: String, line: usize, msg: String },
     #[error("{0}")]
@@ -20,6 +23,20 @@ pub enum EngineError {
     /// ends quietly with 141, the status of a process ended by SIGPIPE.
     #[error("stdout closed")]
     BrokenPipe,
+}
+
+/// A bad input is the user's to fix (exit 2).
+impl From<pedrisk_plugins::InputError> for EngineError {
+    fn from(e: pedrisk_plugins::InputError) -> Self {
+        EngineError::Usage(e.0)
+    }
+}
+
+/// A failed write is an output error (exit 1).
+impl From<pedrisk_plugins::OutputError> for EngineError {
+    fn from(e: pedrisk_plugins::OutputError) -> Self {
+        EngineError::Output(e.0)
+    }
 }
 
 impl EngineError {

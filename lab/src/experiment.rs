@@ -222,14 +222,14 @@ pub fn run_episode(
             let meta =
                 (episode.name.clone(), episode.intent.clone(), episode.object_ids().len(), episode.frames.len() as u64);
             app.insert_resource(TruthSource::new(episode, opts.noise, &config.metrics));
-            app.add_plugins(TruthSourcePlugin);
+            app.add_plugins(TruthSourcePlugin::default());
             meta
         }
         EpisodeSource::Simulated { scene, experiment } => {
             let (_, profile) = experiment_setup(experiment);
             let mut sim_config = config.sim.clone();
             sim_config.depth.profile = profile;
-            let sim = Simulator::new(scene, sim_config, opts.noise.seed).map_err(EngineError::Usage)?;
+            let sim = Simulator::new(scene, sim_config, opts.noise.seed)?;
             let meta =
                 (sim.scene.name.clone(), sim.scene.intent.clone(), sim.episode.object_ids().len(), sim.frames() as u64);
             app.insert_resource(SimSource::new(sim, &config.metrics));
@@ -242,7 +242,7 @@ pub fn run_episode(
                 frames.iter().flat_map(|f| f.truth.iter().map(|o| o.id)).collect();
             app.insert_resource(StatesSource::new(frames));
             app.insert_resource(FilteredVariant(variant));
-            app.add_plugins(StatesSourcePlugin);
+            app.add_plugins(StatesSourcePlugin::default());
             (name, "recorded object states".to_string(), ids.len(), n)
         }
         EpisodeSource::Recorded { ref path, .. } if path.extension().is_some_and(|e| e == "bag") => {
@@ -256,8 +256,7 @@ pub fn run_episode(
                 cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
                 imu_camera: rig.cameras.iter().find(|c| c.imu).map_or_else(String::new, |c| c.name.clone()),
             };
-            let replay =
-                ReplaySource::open(path, topics, rig.fps as f64, &config.metrics).map_err(EngineError::Usage)?;
+            let replay = ReplaySource::open(path, topics, rig.fps as f64, &config.metrics)?;
             let name = source.name();
             let objects = replay.objects();
             let expected = replay.expected_frames();
@@ -287,7 +286,7 @@ pub fn run_episode(
     app.add_systems(bevy_app::Update, count_warnings.in_set(pedrisk_systems::PedriskSet::Sink));
     app.insert_resource(StageTiming::enabled());
     if let Some(dir) = out_dir {
-        app.insert_resource(RunFiles::create(dir).map_err(EngineError::Output)?);
+        app.insert_resource(RunFiles::create(dir)?);
         app.add_plugins(RunFilesPlugin);
     }
     // The stabilised second pass (perception.stabilise) is not served live.
@@ -302,7 +301,7 @@ pub fn run_episode(
             live_port: live,
             ..Default::default()
         };
-        let rec = FoxgloveRecorder::create(&path, options).map_err(EngineError::Output)?;
+        let rec = FoxgloveRecorder::create(&path, options)?;
         if let Some(port) = rec.live_port() {
             eprintln!("{name}: Foxglove live on ws://127.0.0.1:{port}");
         }
@@ -315,7 +314,7 @@ pub fn run_episode(
     }
     let world = app.world_mut();
     if let Some(mut rec) = world.get_resource_mut::<FoxgloveRecorder>() {
-        rec.finish().map_err(EngineError::Output)?;
+        rec.finish()?;
     }
     if let Some(replay) = world.get_resource::<ReplaySource>()
         && let Some(e) = &replay.error
@@ -326,7 +325,7 @@ pub fn run_episode(
     let tracking = world.resource::<MotAccumulator>().scores();
     let stage_us = world.resource::<StageTiming>().mean_us();
     if out_dir.is_some() {
-        world.resource_mut::<RunFiles>().finish().map_err(EngineError::Output)?;
+        world.resource_mut::<RunFiles>().finish()?;
     }
     let result = EpisodeResult {
         name,

@@ -10,6 +10,10 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+/// A plot that could not be drawn or written is an output error; the
+/// message names the file.
+pub use pedrisk_plugins::OutputError as PlotError;
+
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
 fn register_font() {
@@ -49,7 +53,7 @@ fn err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-fn draw_bands<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, p: &BandPlot) -> Result<(), String>
+fn draw_bands<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, p: &BandPlot) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
@@ -105,17 +109,18 @@ where
         .label_font(("sans-serif", 17))
         .draw()
         .map_err(err)?;
-    root.present().map_err(err)
+    root.present().map_err(|e| PlotError(err(e)))
 }
 
 /// Writes `stem.png` and `stem.svg`.
-pub fn band_plot(stem: &Path, p: &BandPlot) -> Result<(), String> {
+pub fn band_plot(stem: &Path, p: &BandPlot) -> Result<(), PlotError> {
     register_font();
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
     draw_bands(BitMapBackend::new(&png, (1100, 700)).into_drawing_area(), p)
         .map_err(|e| format!("{}: {e}", png.display()))?;
-    draw_bands(SVGBackend::new(&svg, (1100, 700)).into_drawing_area(), p).map_err(|e| format!("{}: {e}", svg.display()))
+    Ok(draw_bands(SVGBackend::new(&svg, (1100, 700)).into_drawing_area(), p)
+        .map_err(|e| format!("{}: {e}", svg.display()))?)
 }
 
 /// A square matrix of values in [−1, 1], with names.
@@ -136,7 +141,7 @@ fn diverging(v: f64) -> RGBColor {
     }
 }
 
-fn draw_heatmap<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, h: &Heatmap) -> Result<(), String>
+fn draw_heatmap<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, h: &Heatmap) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
@@ -176,11 +181,11 @@ where
         let y = sy + k * (n * cell) / 41 + 4;
         root.draw(&Text::new(format!("{v:+.0}"), (sx + 32, y), scale.clone())).map_err(err)?;
     }
-    root.present().map_err(err)
+    root.present().map_err(|e| PlotError(err(e)))
 }
 
 /// Writes `stem.png` and `stem.svg`.
-pub fn heatmap(stem: &Path, h: &Heatmap) -> Result<(), String> {
+pub fn heatmap(stem: &Path, h: &Heatmap) -> Result<(), PlotError> {
     register_font();
     let n = h.names.len() as u32;
     let size = (330 + n * 78 + 140, 90 + n * 78 + 60);
@@ -188,5 +193,6 @@ pub fn heatmap(stem: &Path, h: &Heatmap) -> Result<(), String> {
     let svg = stem.with_extension("svg");
     draw_heatmap(BitMapBackend::new(&png, size).into_drawing_area(), h)
         .map_err(|e| format!("{}: {e}", png.display()))?;
-    draw_heatmap(SVGBackend::new(&svg, size).into_drawing_area(), h).map_err(|e| format!("{}: {e}", svg.display()))
+    Ok(draw_heatmap(SVGBackend::new(&svg, size).into_drawing_area(), h)
+        .map_err(|e| format!("{}: {e}", svg.display()))?)
 }

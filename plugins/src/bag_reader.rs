@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 /// The `.mcap` file of a bag folder, or `path` itself when it is a file.
-pub fn mcap_file(path: &Path) -> Result<PathBuf, String> {
+pub fn mcap_file(path: &Path) -> Result<PathBuf, crate::InputError> {
     if path.is_file() {
         return Ok(path.to_path_buf());
     }
@@ -19,8 +19,8 @@ pub fn mcap_file(path: &Path) -> Result<PathBuf, String> {
     files.sort();
     match files.len() {
         1 => Ok(files.remove(0)),
-        0 => Err(format!("{}: no .mcap file in the bag folder", path.display())),
-        n => Err(format!("{}: {n} .mcap files; split bags are not supported, give one file", path.display())),
+        0 => Err(format!("{}: no .mcap file in the bag folder", path.display()).into()),
+        n => Err(format!("{}: {n} .mcap files; split bags are not supported, give one file", path.display()).into()),
     }
 }
 
@@ -46,10 +46,10 @@ pub const RECORD_LIMIT: usize = 256 << 20;
 /// The file is streamed: memory holds one chunk (decompressed) and a read
 /// buffer, whatever the file's size. Chunk CRCs are checked where the writer
 /// set them (rosbags leaves them 0).
-pub fn read_messages(path: &Path, visit: impl FnMut(&BagMessage<'_>)) -> Result<u64, String> {
+pub fn read_messages(path: &Path, visit: impl FnMut(&BagMessage<'_>)) -> Result<u64, crate::InputError> {
     let file = mcap_file(path)?;
     let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-    read_messages_from(&file.display().to_string(), f, visit)
+    Ok(read_messages_from(&file.display().to_string(), f, visit)?)
 }
 
 /// [`read_messages`] from any reader; `name` is what errors call it.
@@ -144,7 +144,7 @@ pub struct TopicSummary {
 /// summary), or `None` when the file has none (a truncated recording, or a
 /// writer that wrote no summary).
 pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, String> {
-    let file = mcap_file(path)?;
+    let file = mcap_file(path).map_err(|e| e.0)?;
     let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
     read_summary_from(&file.display().to_string(), f)
 }
@@ -321,7 +321,7 @@ pub fn read_topic_indexed(
     topic: &str,
     visit: impl FnMut(&BagMessage<'_>),
 ) -> Result<Option<u64>, String> {
-    let file = mcap_file(path)?;
+    let file = mcap_file(path).map_err(|e| e.0)?;
     let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
     read_topic_indexed_from(&file.display().to_string(), f, summary, topic, visit)
 }

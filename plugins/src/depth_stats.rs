@@ -28,7 +28,7 @@ pub struct DepthImage {
     pub mm: Vec<u16>,
 }
 
-pub fn load_depth_png(path: &Path) -> Result<DepthImage, String> {
+pub fn load_depth_png(path: &Path) -> Result<DepthImage, crate::InputError> {
     let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let file = std::fs::File::open(path).map_err(|e| err(&e))?;
     let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(|e| err(&e))?;
@@ -39,7 +39,8 @@ pub fn load_depth_png(path: &Path) -> Result<DepthImage, String> {
             path.display(),
             info.color_type,
             info.bit_depth
-        ));
+        )
+        .into());
     }
     let (w, h) = (info.width as usize, info.height as usize);
     let mut buf = vec![0u8; reader.output_buffer_size().ok_or_else(|| err(&"image too large"))?];
@@ -57,7 +58,7 @@ pub struct DepthCamera {
     pub baseline_m: f32,
 }
 
-pub fn load_camera_info(path: &Path) -> Result<DepthCamera, String> {
+pub fn load_camera_info(path: &Path) -> Result<DepthCamera, crate::InputError> {
     #[derive(Deserialize)]
     struct Depth {
         width: u32,
@@ -77,7 +78,7 @@ pub fn load_camera_info(path: &Path) -> Result<DepthCamera, String> {
     let d = f.depth;
     let ok = [d.fx, d.fy, d.cx, d.cy, d.stereo_baseline_mm].iter().all(|v| v.is_finite() && *v > 0.0);
     if !ok {
-        return Err(format!("{}: intrinsics and baseline must be positive and finite", path.display()));
+        return Err(format!("{}: intrinsics and baseline must be positive and finite", path.display()).into());
     }
     Ok(DepthCamera {
         intrinsics: Intrinsics { width: d.width, height: d.height, fx: d.fx, fy: d.fy, cx: d.cx, cy: d.cy },

@@ -40,7 +40,7 @@ use pedrisk_components::perception::{DepthFrames, DetectedCluster, SceneCloud};
 use pedrisk_components::{FilteredVariant, FrameClock, Method, ObjectState, TrackId, Variant, Warning};
 use pedrisk_systems::PedriskSet;
 use pedrisk_systems::assess::TrackAssessments;
-use pedrisk_systems::perception::stage::PerceptionState;
+use pedrisk_systems::perception::stage::GroundEstimate;
 
 /// Topics the recorder writes, with their schema names (what a reader checks).
 pub const TOPICS: [(&str, &str); 8] = [
@@ -103,7 +103,7 @@ pub struct FoxgloveRecorder {
 
 impl FoxgloveRecorder {
     /// Creates `path` (which must not exist) and, with `live_port`, starts the server.
-    pub fn create(path: &Path, options: RecorderOptions) -> Result<Self, String> {
+    pub fn create(path: &Path, options: RecorderOptions) -> Result<Self, crate::OutputError> {
         let ctx = Context::new();
         let write = McapWriteOptions::new().compression(Some(McapCompression::Zstd)).chunk_size(Some(4 << 20));
         let file = ctx
@@ -158,7 +158,7 @@ impl FoxgloveRecorder {
     }
 
     /// Flushes and closes the file; the first error of the run, if any.
-    pub fn finish(&mut self) -> Result<(), String> {
+    pub fn finish(&mut self) -> Result<(), crate::OutputError> {
         #[cfg(feature = "live")]
         if let Some(server) = self.server.take() {
             server.stop().wait_blocking();
@@ -168,7 +168,7 @@ impl FoxgloveRecorder {
         {
             self.error.get_or_insert(format!("Foxglove recording: {e}"));
         }
-        self.error.take().map_or(Ok(()), Err)
+        self.error.take().map_or(Ok(()), |e| Err(crate::OutputError(e)))
     }
 
     fn cloud(&mut self, points: &[Vec3], t: Timestamp) -> PointCloud {
@@ -236,7 +236,7 @@ pub fn record(
     variant: Option<Res<FilteredVariant>>,
     cloud: Option<Res<SceneCloud>>,
     frames: Option<Res<DepthFrames>>,
-    perception: Option<Res<PerceptionState>>,
+    ground: Option<Res<GroundEstimate>>,
     clusters: Query<&DetectedCluster>,
     tracks: Query<(&TrackId, &ObjectState, &Warning, TrackAssessments)>,
 ) {
@@ -258,9 +258,9 @@ pub fn record(
         rec.messages += 3;
     }
 
-    if let Some(state) = &perception {
+    if let Some(ground) = &ground {
         let mut entities = Vec::new();
-        if let Some(g) = state.ground {
+        if let Some(g) = ground.0 {
             // The plane's point under the wearer, the square turned from z onto its normal.
             let centre = -g.d * g.normal;
             let mut e = entity(t, "ground".into());
@@ -455,7 +455,7 @@ mod tests {
         )
         .err()
         .unwrap();
-        assert!(err.contains(&format!("127.0.0.1:{port}")), "{err}");
+        assert!(err.0.contains(&format!("127.0.0.1:{port}")), "{err}");
         rec.finish().unwrap();
         std::fs::remove_dir_all(dir).unwrap();
     }

@@ -32,6 +32,7 @@ pub mod audio_out;
 pub mod bag_reader;
 pub mod cue_audio;
 pub mod depth_stats;
+pub mod error;
 #[cfg(feature = "foxglove")]
 pub mod foxglove_sink;
 pub mod preview;
@@ -47,5 +48,6 @@ pub mod sim_source;
 pub mod states_source;
 pub mod truth;
 
+pub use error::{InputError, OutputError};
 pub use run_files::{RunFiles, RunFilesPlugin};
 pub use truth::{StateNoise, TruthSource, TruthSourcePlugin, VelocitySource};

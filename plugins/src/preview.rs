@@ -119,7 +119,7 @@ fn top_view(scene: &Scene, sim: &Simulator, frame: usize, w: usize, h: usize) ->
 }
 
 /// Renders frame `frame` of `sim` and writes the preview PNG.
-pub fn write_preview(sim: &mut Simulator, frame: usize, path: &Path) -> Result<(), String> {
+pub fn write_preview(sim: &mut Simulator, frame: usize, path: &Path) -> Result<(), crate::OutputError> {
     let frame = frame.min(sim.frames().saturating_sub(1));
     let mut f = SimFrame::default();
     for i in 0..=frame {
@@ -155,5 +155,5 @@ pub fn write_preview(sim: &mut Simulator, frame: usize, path: &Path) -> Result<(
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     let mut writer = enc.write_header().map_err(|e| format!("{}: {e}", path.display()))?;
-    writer.write_image_data(&canvas.px).map_err(|e| format!("{}: {e}", path.display()))
+    Ok(writer.write_image_data(&canvas.px).map_err(|e| format!("{}: {e}", path.display()))?)
 }

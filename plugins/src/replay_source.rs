@@ -218,7 +218,7 @@ fn spawn_reader(
         }
         let result = match wrong_schema {
             Some(e) => Err(e),
-            None => result,
+            None => result.map_err(|e| e.0),
         };
         if let Err(e) = result
             && !closed
@@ -250,7 +250,7 @@ pub struct ReplaySource {
 impl ReplaySource {
     /// Opens `path` (a bag folder or an .mcap file). Reads the ground truth
     /// first (one pass over the file), then starts the frame reader.
-    pub fn open(path: &Path, topics: ReplayTopics, fps: f64, metric: &MetricParams) -> Result<Self, String> {
+    pub fn open(path: &Path, topics: ReplayTopics, fps: f64, metric: &MetricParams) -> Result<Self, crate::InputError> {
         let file = mcap_file(path)?;
         let name = file.display();
         let mut gt: Vec<decode::GroundTruth> = Vec::new();
@@ -273,7 +273,8 @@ impl ReplaySource {
                         return Err(format!(
                             "{name}: topic {topic} has schema {:?} ({}), expected {want} (cdr)",
                             t.schema, t.encoding
-                        ));
+                        )
+                        .into());
                     }
                 }
                 for (c, cam) in topics.cameras.iter().enumerate() {
@@ -306,7 +307,7 @@ impl ReplaySource {
             topics.cameras.iter().zip(&depth_frames).filter(|(_, n)| **n == 0).map(|(c, _)| c.clone()).collect();
         if issues.missing_cameras.len() == topics.cameras.len() {
             let wanted: Vec<String> = topics.cameras.iter().map(|c| depth_topic(c)).collect();
-            return Err(format!("{name}: no depth images on any of {}", wanted.join(", ")));
+            return Err(format!("{name}: no depth images on any of {}", wanted.join(", ")).into());
         }
         gt.sort_by_key(|g| g.t_ns);
         // Ideal warnings from the distance series of every object.

@@ -43,7 +43,7 @@ struct Row {
 }
 
 impl RunFiles {
-    pub fn create(dir: &Path) -> Result<RunFiles, String> {
+    pub fn create(dir: &Path) -> Result<RunFiles, crate::OutputError> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let open = |name: &str, header: &str| -> Result<BufWriter<File>, String> {
             let path = dir.join(name);
@@ -62,7 +62,7 @@ impl RunFiles {
     }
 
     /// Flushes the files; returns the first error of the run, if any.
-    pub fn finish(&mut self) -> Result<(), String> {
+    pub fn finish(&mut self) -> Result<(), crate::OutputError> {
         for (name, w) in
             [("truth.csv", &mut self.truth), ("states.csv", &mut self.states), ("warnings.csv", &mut self.warnings)]
         {
@@ -72,7 +72,7 @@ impl RunFiles {
                 self.error = Some(format!("{}: {e}", self.dir.join(name).display()));
             }
         }
-        self.error.take().map_or(Ok(()), Err)
+        self.error.take().map_or(Ok(()), |e| Err(crate::OutputError(e)))
     }
 
     fn write_frame(&mut self, t: f64, truth: &GroundTruthFrame, variant: Variant) -> std::io::Result<()> {

@@ -99,7 +99,7 @@ struct Channels {
 /// Renders every frame of `sim` and writes the bag folder `dir`. On an error
 /// the partial file is left for inspection and the error says where.
 #[allow(clippy::expect_used, reason = "invariants: channel registered above")]
-pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Recording, String> {
+pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Recording, crate::OutputError> {
     let io = |what: &str, e: &dyn std::fmt::Display| format!("{}: {what}: {e}", dir.display());
     std::fs::create_dir_all(dir).map_err(|e| io("create", &e))?;
     let name = dir.file_name().map_or_else(|| "bag".to_string(), |n| n.to_string_lossy().into_owned());

@@ -15,7 +15,8 @@ use std::sync::Arc;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
-use pedrisk_components::{FrameClock, GroundTruthFrame, ObjectState, StreamEnd, TrackId, TruthObject};
+use pedrisk_components::{FrameClock, GroundTruthFrame, ObjectState, TrackId, TruthObject};
+use pedrisk_core::{StateSource, StateSourcePlugin, StateStep};
 use pedrisk_systems::PedriskSet;
 
 /// One frame as Assess and Score saw it.
@@ -73,31 +74,26 @@ impl StatesSource {
     }
 }
 
-pub struct StatesSourcePlugin;
+/// Recorded states as the pipeline's source.
+pub type StatesSourcePlugin = StateSourcePlugin<StatesSource>;
 
-impl Plugin for StatesSourcePlugin {
-    fn build(&self, app: &mut App) {
-        app.add_systems(Update, ingest_states.in_set(PedriskSet::Ingest));
+impl StateSource for StatesSource {
+    fn advance(&mut self, step: StateStep<'_>) -> bool {
+        let Some(frame) = self.frames.get(self.next) else {
+            step.end.0 = true;
+            return false;
+        };
+        self.next += 1;
+        step.end.0 = self.next >= self.frames.len();
+        *step.clock = frame.clock;
+        step.truth.available = frame.truth_available;
+        step.truth.objects.clone_from(&frame.truth);
+        true
     }
-}
 
-pub fn ingest_states(
-    mut commands: Commands,
-    mut source: ResMut<StatesSource>,
-    mut clock: ResMut<FrameClock>,
-    mut end: ResMut<StreamEnd>,
-    mut truth: ResMut<GroundTruthFrame>,
-    mut tracks: Query<&mut ObjectState, With<TrackId>>,
-) {
-    let src = &mut *source;
-    let Some(frame) = src.frames.get(src.next) else {
-        end.0 = true;
-        return;
-    };
-    src.next += 1;
-    end.0 = src.next >= src.frames.len();
-    *clock = frame.clock;
-    truth.available = frame.truth_available;
-    truth.objects.clone_from(&frame.truth);
-    pedrisk_systems::track::sync_track_entities(&mut commands, &mut src.entities, &frame.tracks, &mut tracks);
+    fn reported(&mut self) -> (&[(u32, ObjectState)], &mut BTreeMap<u32, Entity>) {
+        // `advance` moved past the frame it played.
+        let frame = self.next.checked_sub(1).and_then(|f| self.frames.get(f));
+        (frame.map_or(&[][..], |f| &f.tracks[..]), &mut self.entities)
+    }
 }

@@ -18,12 +18,12 @@
 
 use std::collections::BTreeMap;
 
-use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use glam::DVec2;
-use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, ObjectState, StreamEnd, TrackId, TruthObject};
+use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, ObjectState, TruthObject};
+use pedrisk_core::{StateSource, StateSourcePlugin, StateStep};
 use pedrisk_scenes::Episode;
-use pedrisk_systems::{PedriskSet, metrics::ideal_warning};
+use pedrisk_systems::metrics::ideal_warning;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -222,37 +222,28 @@ impl TruthSource {
 }
 
 /// Feeds ground-truth (or noisy) object states into the tracks each frame.
-pub struct TruthSourcePlugin;
+pub type TruthSourcePlugin = StateSourcePlugin<TruthSource>;
 
-impl Plugin for TruthSourcePlugin {
-    fn build(&self, app: &mut App) {
-        app.add_systems(Update, ingest_truth_states.in_set(PedriskSet::Ingest));
+impl StateSource for TruthSource {
+    fn advance(&mut self, step: StateStep<'_>) -> bool {
+        let f = self.next_frame;
+        if f >= self.episode.frames.len() {
+            step.end.0 = true;
+            return false;
+        }
+        self.next_frame += 1;
+        step.end.0 = self.next_frame >= self.episode.frames.len();
+        publish_frame(&self.episode, &self.ideal, f, step.clock, step.truth);
+        self.noise.frame(&self.episode, f, &mut self.reported);
+        // Tracks whose id is not reported this frame end; new ids start tracks.
+        self.pairs.clear();
+        self.pairs.extend(self.reported.iter().map(|r| (r.id, r.state)));
+        true
     }
-}
 
-pub fn ingest_truth_states(
-    mut commands: Commands,
-    mut source: ResMut<TruthSource>,
-    mut clock: ResMut<FrameClock>,
-    mut end: ResMut<StreamEnd>,
-    mut truth: ResMut<GroundTruthFrame>,
-    mut tracks: Query<&mut ObjectState, With<TrackId>>,
-) {
-    let src = &mut *source;
-    let f = src.next_frame;
-    if f >= src.episode.frames.len() {
-        end.0 = true;
-        return;
+    fn reported(&mut self) -> (&[(u32, ObjectState)], &mut BTreeMap<u32, Entity>) {
+        (&self.pairs, &mut self.entities)
     }
-    src.next_frame += 1;
-    end.0 = src.next_frame >= src.episode.frames.len();
-    publish_frame(&src.episode, &src.ideal, f, &mut clock, &mut truth);
-
-    src.noise.frame(&src.episode, f, &mut src.reported);
-    // Tracks whose id is not reported this frame end; new ids start tracks.
-    src.pairs.clear();
-    src.pairs.extend(src.reported.iter().map(|r| (r.id, r.state)));
-    pedrisk_systems::track::sync_track_entities(&mut commands, &mut src.entities, &src.pairs, &mut tracks);
 }
 
 #[cfg(test)]

@@ -286,8 +286,8 @@ mod tests {
     fn profile_bounds() {
         assert!(CueProfile::default().validate().is_ok());
         let bad = CueProfile { min_rate_hz: 10.0, max_rate_hz: 5.0, ..Default::default() };
-        assert!(bad.validate().unwrap_err().contains("min_rate_hz"));
+        assert!(bad.validate().unwrap_err().message.contains("min_rate_hz"));
         let bad = CueProfile { volume: f32::NAN, ..Default::default() };
-        assert!(bad.validate().unwrap_err().contains("volume"));
+        assert!(bad.validate().unwrap_err().message.contains("volume"));
     }
 }

@@ -50,18 +50,27 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), pedrisk_components::ParamError> {
         self.rig.validate()?;
         let d = &self.depth;
         let unit = |v: f32| v.is_finite() && (0.0..=1.0).contains(&v);
         if !(d.subpixel.is_finite() && d.subpixel >= 0.0 && d.subpixel <= 2.0) {
-            return Err(format!("sim.depth.subpixel must be in [0, 2], got {}", d.subpixel));
+            return Err(pedrisk_components::ParamError::new(
+                "sim.depth.subpixel",
+                format!("sim.depth.subpixel must be in [0, 2], got {}", d.subpixel),
+            ));
         }
         if !(d.baseline_m.is_finite() && d.baseline_m > 0.001 && d.baseline_m < 1.0) {
-            return Err(format!("sim.depth.baseline_m must be in (0.001, 1) m, got {}", d.baseline_m));
+            return Err(pedrisk_components::ParamError::new(
+                "sim.depth.baseline_m",
+                format!("sim.depth.baseline_m must be in (0.001, 1) m, got {}", d.baseline_m),
+            ));
         }
         if !(unit(d.dropout) && unit(d.flying_pixel) && d.edge_ratio.is_finite() && d.edge_ratio >= 0.0) {
-            return Err("sim.depth.dropout, flying_pixel (in [0, 1]) and edge_ratio (≥ 0) are out of range".into());
+            return Err(pedrisk_components::ParamError::new(
+                "sim.depth.dropout",
+                "sim.depth.dropout, flying_pixel (in [0, 1]) and edge_ratio (≥ 0) are out of range",
+            ));
         }
         let g = &self.gait;
         let gait_ok = [g.step_hz, g.bob_m, g.sway_m, g.yaw_deg, g.pitch_deg, g.roll_deg, g.pivot_m]
@@ -70,7 +79,10 @@ impl SimConfig {
             && g.full_speed_mps.is_finite()
             && g.full_speed_mps > 0.0;
         if !gait_ok {
-            return Err("sim.gait: values must be finite and non-negative (full_speed_mps > 0)".into());
+            return Err(pedrisk_components::ParamError::new(
+                "sim.gait",
+                "sim.gait: values must be finite and non-negative (full_speed_mps > 0)",
+            ));
         }
         let i = &self.imu;
         let imu_ok = i.rate_hz.is_finite()
@@ -79,7 +91,10 @@ impl SimConfig {
                 .iter()
                 .all(|v| v.is_finite() && *v >= 0.0);
         if !imu_ok {
-            return Err("sim.imu: rate_hz must be in [10, 2000] and the noise terms finite and ≥ 0".into());
+            return Err(pedrisk_components::ParamError::new(
+                "sim.imu",
+                "sim.imu: rate_hz must be in [10, 2000] and the noise terms finite and ≥ 0",
+            ));
         }
         Ok(())
     }
@@ -133,13 +148,27 @@ fn yawed_box(center: DVec2, half: DVec2, yaw: f64, z0: f64, z1: f64) -> Shape {
     }
 }
 
+/// Why a scene cannot be simulated.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SimError {
+    /// A `[sim]` parameter out of range.
+    #[error(transparent)]
+    Config(#[from] pedrisk_components::ParamError),
+    /// More objects and obstacles than 16-bit instance masks can label.
+    #[error("scene {scene} has too many objects for 16-bit masks")]
+    TooManyObjects {
+        /// The scene's name.
+        scene: String,
+    },
+}
+
 impl Simulator {
     #[allow(clippy::expect_used, reason = "invariants: validated: one IMU camera")]
-    pub fn new(scene: Scene, config: SimConfig, seed: u64) -> Result<Simulator, String> {
+    pub fn new(scene: Scene, config: SimConfig, seed: u64) -> Result<Simulator, SimError> {
         config.validate()?;
         let n_inst = scene.objects.len() + scene.obstacles.len();
         if n_inst + LABEL_FIRST_INSTANCE as usize > u16::MAX as usize {
-            return Err(format!("scene {} has too many objects for 16-bit masks", scene.name));
+            return Err(SimError::TooManyObjects { scene: scene.name.clone() });
         }
         let mut instances = Vec::with_capacity(n_inst);
         for o in &scene.objects {
@@ -500,6 +529,6 @@ height_m = 4
         let mut cfg = SimConfig::default();
         cfg.rig = RigConfig { fov_long_deg: 0.0, ..cfg.rig };
         let scene = wall_scene(2.0);
-        assert!(Simulator::new(scene, cfg, 0).err().unwrap().contains("fov"));
+        assert!(Simulator::new(scene, cfg, 0).err().unwrap().to_string().contains("fov"));
     }
 }

@@ -102,36 +102,54 @@ impl RigConfig {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), pedrisk_components::ParamError> {
         if !(16..=4096).contains(&self.width) || !(16..=4096).contains(&self.height) {
-            return Err(format!(
-                "sim.rig.width and height must be within 16..=4096, got {}x{}",
-                self.width, self.height
+            return Err(pedrisk_components::ParamError::new(
+                "sim.rig.width",
+                format!("sim.rig.width and height must be within 16..=4096, got {}x{}", self.width, self.height),
             ));
         }
         if !(self.fov_long_deg.is_finite() && self.fov_long_deg > 1.0 && self.fov_long_deg < 170.0) {
-            return Err(format!("sim.rig.fov_long_deg must be in (1, 170) degrees, got {}", self.fov_long_deg));
+            return Err(pedrisk_components::ParamError::new(
+                "sim.rig.fov_long_deg",
+                format!("sim.rig.fov_long_deg must be in (1, 170) degrees, got {}", self.fov_long_deg),
+            ));
         }
         if !(self.fps.is_finite() && self.fps >= 1.0 && self.fps <= 120.0) {
-            return Err(format!("sim.rig.fps must be in [1, 120], got {}", self.fps));
+            return Err(pedrisk_components::ParamError::new(
+                "sim.rig.fps",
+                format!("sim.rig.fps must be in [1, 120], got {}", self.fps),
+            ));
         }
         if !(self.min_depth_m.is_finite()
             && self.min_depth_m > 0.0
             && self.max_depth_m > self.min_depth_m
             && self.max_depth_m <= 65.0)
         {
-            return Err("sim.rig.min_depth_m and max_depth_m must satisfy 0 < min < max <= 65 m".into());
+            return Err(pedrisk_components::ParamError::new(
+                "sim.rig.min_depth_m",
+                "sim.rig.min_depth_m and max_depth_m must satisfy 0 < min < max <= 65 m",
+            ));
         }
         if self.cameras.is_empty() || self.cameras.len() > 8 {
-            return Err("sim.rig.cameras: the rig needs 1 to 8 cameras".into());
+            return Err(pedrisk_components::ParamError::new(
+                "sim.rig.cameras",
+                "sim.rig.cameras: the rig needs 1 to 8 cameras",
+            ));
         }
         for c in &self.cameras {
             if !c.translation_m.iter().chain(c.rpy_deg.iter()).all(|v| v.is_finite()) {
-                return Err(format!("sim.rig.cameras: camera {} needs finite translation_m and rpy_deg", c.name));
+                return Err(pedrisk_components::ParamError::new(
+                    "sim.rig.cameras",
+                    format!("sim.rig.cameras: camera {} needs finite translation_m and rpy_deg", c.name),
+                ));
             }
         }
         if self.cameras.iter().filter(|c| c.imu).count() != 1 {
-            return Err("sim.rig.cameras: exactly one camera must carry the IMU".into());
+            return Err(pedrisk_components::ParamError::new(
+                "sim.rig.cameras",
+                "sim.rig.cameras: exactly one camera must carry the IMU",
+            ));
         }
         Ok(())
     }
@@ -211,9 +229,9 @@ mod tests {
     #[test]
     fn absurd_rigs_are_rejected() {
         let mut r = RigConfig { fov_long_deg: 0.0, ..RigConfig::default() };
-        assert!(r.validate().unwrap_err().contains("fov"));
+        assert!(r.validate().unwrap_err().message.contains("fov"));
         r.fov_long_deg = 87.0;
         r.cameras[0].imu = true;
-        assert!(r.validate().unwrap_err().contains("IMU"));
+        assert!(r.validate().unwrap_err().message.contains("IMU"));
     }
 }

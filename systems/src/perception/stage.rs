@@ -112,11 +112,17 @@ impl Default for PerceptionParams {
 
 impl PerceptionParams {
     /// Rejects values the stages cannot work with; messages start with the key.
-    pub fn validate(&self) -> Result<(), String> {
-        let ok = |c: bool, msg: &str| if c { Ok(()) } else { Err(msg.to_string()) };
-        ok((1..=16).contains(&self.pixel_stride), "perception.pixel_stride must be in 1..=16")?;
+    pub fn validate(&self) -> Result<(), pedrisk_components::ParamError> {
+        let ok =
+            |c: bool, key: &str, msg: &str| if c { Ok(()) } else { Err(pedrisk_components::ParamError::new(key, msg)) };
+        ok(
+            (1..=16).contains(&self.pixel_stride),
+            "perception.pixel_stride",
+            "perception.pixel_stride must be in 1..=16",
+        )?;
         ok(
             self.voxel_m.is_finite() && self.voxel_m >= 0.005 && self.voxel_m <= 1.0,
+            "perception.voxel_m",
             "perception.voxel_m must be in [0.005, 1] m",
         )?;
         ok(
@@ -124,102 +130,158 @@ impl PerceptionParams {
                 && self.min_depth_m > 0.0
                 && self.max_depth_m > self.min_depth_m
                 && self.max_depth_m <= 65.0,
+            "perception.max_depth_m",
             "perception.max_depth_m must exceed min_depth_m > 0, at most 65 m",
         )?;
         ok(
             self.surface_offset.is_finite() && (0.0..=2.0).contains(&self.surface_offset),
+            "perception.surface_offset",
             "perception.surface_offset must be in [0, 2]",
         )?;
         ok(
             self.turn_tau_s.is_finite() && (0.0..=60.0).contains(&self.turn_tau_s),
+            "perception.turn_tau_s",
             "perception.turn_tau_s must be in [0, 60] s",
         )?;
         ok(
             self.hole_min_m.is_finite() && self.hole_min_m > 0.0 && self.hole_min_m <= 10.0,
+            "perception.hole_min_m",
             "perception.hole_min_m must be in (0, 10] m",
         )?;
         let g = &self.ground;
-        ok((1..=10_000).contains(&g.iterations), "perception.ground.iterations must be in 1..=10000")?;
+        ok(
+            (1..=10_000).contains(&g.iterations),
+            "perception.ground.iterations",
+            "perception.ground.iterations must be in 1..=10000",
+        )?;
         ok(
             g.confidence.is_finite() && g.confidence > 0.0 && g.confidence < 1.0,
+            "perception.ground.confidence",
             "perception.ground.confidence must be in (0, 1)",
         )?;
         ok(
             g.inlier_m.is_finite() && g.inlier_m > 0.0 && g.inlier_m < 1.0,
+            "perception.ground.inlier_m",
             "perception.ground.inlier_m must be in (0, 1) m",
         )?;
         ok(
             g.prior_deg.is_finite() && g.prior_deg > 0.0 && g.prior_deg <= 90.0,
+            "perception.ground.prior_deg",
             "perception.ground.prior_deg must be in (0, 90]",
         )?;
         ok(
             g.ground_band_m.is_finite() && g.ground_band_m > 0.0 && g.hole_depth_m.is_finite() && g.hole_depth_m > 0.0,
+            "perception.ground.ground_band_m",
             "perception.ground.ground_band_m and hole_depth_m must be positive",
         )?;
         ok(
             g.max_height_m.is_finite() && g.max_height_m > g.ground_band_m,
+            "perception.ground.max_height_m",
             "perception.ground.max_height_m must exceed ground_band_m",
         )?;
-        ok(g.score_stride >= 1, "perception.ground.score_stride must be at least 1")?;
+        ok(g.score_stride >= 1, "perception.ground.score_stride", "perception.ground.score_stride must be at least 1")?;
         let c = &self.cluster;
         ok(
             c.voxel_m.is_finite() && c.voxel_m >= 0.01 && c.voxel_m <= 2.0,
+            "perception.cluster.voxel_m",
             "perception.cluster.voxel_m must be in [0.01, 2] m",
         )?;
         let t = &self.tracker;
         let pos = |v: f64| v.is_finite() && v > 0.0;
         ok(
             pos(t.process_accel) && pos(t.meas_sigma0_m) && pos(t.init_speed_sigma) && pos(t.gate_chi2),
+            "perception.tracker",
             "perception.tracker: process_accel, meas_sigma0_m, init_speed_sigma and gate_chi2 must be positive",
         )?;
         ok(
             t.meas_sigma_per_m2.is_finite() && t.meas_sigma_per_m2 >= 0.0,
+            "perception.tracker.meas_sigma_per_m",
             "perception.tracker.meas_sigma_per_m2 must be ≥ 0",
         )?;
         ok(
             (1..=1000).contains(&t.confirm_hits) && t.max_misses <= 1000,
+            "perception.tracker.confirm_hits",
             "perception.tracker.confirm_hits must be in 1..=1000, max_misses at most 1000",
         )?;
         self.particle.validate("perception.particle")?;
         let a = &self.attitude;
         ok(
             [a.kp, a.ki, a.init_s].iter().all(|v| v.is_finite() && *v >= 0.0) && pos(a.max_gap_s),
+            "perception.attitude",
             "perception.attitude: gains and init_s must be ≥ 0, max_gap_s > 0",
         )?;
         Ok(())
     }
 }
 
-/// State the perception stages keep from frame to frame.
+/// The vest's attitude (the IMU filter) and how it turned since the last
+/// frame: written by Fuse, read by Track.
 #[derive(Resource, Default)]
-pub struct PerceptionState {
+pub struct VestMotion {
+    /// Gravity and yaw from the gyro and accelerometer.
     pub attitude: AttitudeFilter,
-    pub ground: Option<GroundPlane>,
-    pub tracker: Tracker,
-    /// The particle filter when it is the tracker (`perception.tracking`).
-    pub particles: ParticleTracker,
-    /// The particle filter re-tracking the tracker's output (`perception.stabilise`).
-    pub stabiliser: ParticleTracker,
-    positions: Vec<DVec2>,
-    dt: f64,
-    pub clusters: Vec<Cluster>,
-    /// Hole regions of this frame (z = 0).
-    pub holes: Vec<Cluster>,
-    hole_points: Vec<Vec3>,
-    cluster_entities: Vec<Entity>,
-    labels: Vec<u16>,
-    voxel: VoxelGrid,
-    fuse: FuseScratch,
-    cluster: ClusterScratch,
-    entities: BTreeMap<u32, Entity>,
-    groups: BTreeMap<u16, ClusterAcc>,
-    confirmed: Vec<(u32, ObjectState)>,
-    last_t: Option<f64>,
-    started: bool,
-    /// Yaw of the vest since the last frame, rad.
+    /// Yaw of the vest since the last frame, rad (0 across an IMU gap).
     pub frame_yaw: f64,
     /// Smoothed yaw rate, rad/s.
     pub turn_rate: f64,
+}
+
+/// The last ground plane found; kept through frames without one.
+#[derive(Resource, Default, Clone, Copy, Debug)]
+pub struct GroundEstimate(pub Option<GroundPlane>);
+
+/// Fuse's reused buffers: the voxel grid and, for the mask experiments,
+/// each fused point's instance label (read by Segment).
+#[derive(Resource, Default)]
+pub struct FuseBuffers {
+    labels: Vec<u16>,
+    voxel: VoxelGrid,
+    scratch: FuseScratch,
+}
+
+/// This frame's clusters and hole regions (each also a `DetectedCluster`
+/// entity), with the Cluster stage's reused buffers.
+#[derive(Resource, Default)]
+pub struct ClusterSet {
+    /// Object clusters (3D, or grouped by instance mask).
+    pub clusters: Vec<Cluster>,
+    /// Hole regions (z = 0).
+    pub holes: Vec<Cluster>,
+    hole_points: Vec<Vec3>,
+    entities: Vec<Entity>,
+    groups: BTreeMap<u16, ClusterAcc>,
+    scratch: ClusterScratch,
+}
+
+/// The Track stage's trackers (the one `perception.tracking` names runs)
+/// and the time of the last frame.
+#[derive(Resource, Default)]
+pub struct TrackStage {
+    /// Constant-velocity Kalman filters with Hungarian assignment.
+    pub kalman: Tracker,
+    /// The particle filter + JPDA, when it is the tracker.
+    pub particles: ParticleTracker,
+    last_t: Option<f64>,
+}
+
+/// The Stabilise stage's particle filter + JPDA, re-tracking the Track
+/// stage's output (`perception.stabilise`).
+#[derive(Resource, Default)]
+pub struct Stabiliser {
+    /// The re-tracking filter.
+    pub tracker: ParticleTracker,
+    positions: Vec<DVec2>,
+}
+
+/// This frame's confirmed tracks, from Track (through Stabilise) to the
+/// track entities, with the frame's time step.
+#[derive(Resource, Default)]
+pub struct ConfirmedTracks {
+    /// (track id, state), sorted by id when published.
+    pub tracks: Vec<(u32, ObjectState)>,
+    /// Seconds since the last frame.
+    pub dt: f64,
+    entities: BTreeMap<u32, Entity>,
 }
 
 pub struct PerceptionPlugin;
@@ -227,55 +289,76 @@ pub struct PerceptionPlugin;
 impl Plugin for PerceptionPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<PerceptionParams>()
-            .init_resource::<PerceptionState>()
+            .init_resource::<VestMotion>()
+            .init_resource::<GroundEstimate>()
+            .init_resource::<FuseBuffers>()
+            .init_resource::<ClusterSet>()
+            .init_resource::<TrackStage>()
+            .init_resource::<Stabiliser>()
+            .init_resource::<ConfirmedTracks>()
             .init_resource::<DepthFrames>()
             .init_resource::<ImuSamples>()
             .init_resource::<SceneCloud>()
             .init_resource::<Detections>()
             .init_resource::<Degraded>()
             .init_resource::<Segmentation>();
-        app.add_systems(Update, fuse.in_set(PedriskSet::Fuse))
-            .add_systems(Update, segment.in_set(PedriskSet::Segment))
-            .add_systems(Update, detect.in_set(PedriskSet::Cluster))
-            .add_systems(Update, track.in_set(PedriskSet::Track))
-            .add_systems(Update, (stabilise, publish_tracks).chain().in_set(PedriskSet::Stabilise));
+        app.add_systems(
+            Update,
+            (start_filters.run_if(resource_changed::<PerceptionParams>), fuse).chain().in_set(PedriskSet::Fuse),
+        )
+        .add_systems(Update, segment.in_set(PedriskSet::Segment))
+        .add_systems(Update, detect.in_set(PedriskSet::Cluster))
+        .add_systems(Update, track.in_set(PedriskSet::Track))
+        .add_systems(Update, (stabilise, publish_tracks).chain().in_set(PedriskSet::Stabilise));
     }
 }
 
+/// (Re)starts the attitude filter and the trackers with the parameters:
+/// before the first frame, and whenever `PerceptionParams` change.
+pub fn start_filters(
+    params: Res<PerceptionParams>,
+    mut motion: ResMut<VestMotion>,
+    mut tracking: ResMut<TrackStage>,
+    mut stabiliser: ResMut<Stabiliser>,
+) {
+    motion.attitude = AttitudeFilter::new(params.attitude);
+    tracking.kalman = Tracker::new(params.tracker);
+    tracking.particles = ParticleTracker::new(params.particle);
+    stabiliser.tracker = ParticleTracker::new(params.particle);
+}
+
+/// The Fuse stage: IMU attitude, every camera deprojected and levelled into
+/// one cloud (through the voxel grid when clustering).
+#[allow(clippy::too_many_arguments, reason = "a system's parameters are what it reads and writes")]
 pub fn fuse(
     params: Res<PerceptionParams>,
     mode: Res<Segmentation>,
     frames: Res<DepthFrames>,
     imu: Res<ImuSamples>,
-    mut state: ResMut<PerceptionState>,
+    mut motion: ResMut<VestMotion>,
+    mut buffers: ResMut<FuseBuffers>,
     mut cloud: ResMut<SceneCloud>,
     mut degraded: ResMut<Degraded>,
 ) {
-    let state = &mut *state;
-    if !state.started {
-        state.attitude = AttitudeFilter::new(params.attitude);
-        state.tracker = Tracker::new(params.tracker);
-        state.particles = ParticleTracker::new(params.particle);
-        state.stabiliser = ParticleTracker::new(params.particle);
-        state.started = true;
-    }
-    let (gaps, yaw) = (state.attitude.gaps, state.attitude.yaw_rad);
+    let motion = &mut *motion;
+    let state = &mut *buffers;
+    let (gaps, yaw) = (motion.attitude.gaps, motion.attitude.yaw_rad);
     for (t, g, a) in &imu.samples {
-        state.attitude.update(*t, *g, *a);
+        motion.attitude.update(*t, *g, *a);
     }
     // The torso's turn since the last frame; none across a gap.
-    state.frame_yaw =
-        if state.attitude.gaps == gaps && params.yaw_compensation { state.attitude.yaw_rad - yaw } else { 0.0 };
-    degraded.imu_gap = state.attitude.gaps > gaps || !state.attitude.is_level();
+    motion.frame_yaw =
+        if motion.attitude.gaps == gaps && params.yaw_compensation { motion.attitude.yaw_rad - yaw } else { 0.0 };
+    degraded.imu_gap = motion.attitude.gaps > gaps || !motion.attitude.is_level();
     // Level the vest frame: rotate the estimated up onto z, keeping the yaw.
     let level = frames
         .imu_camera
         .and_then(|c| frames.cameras.get(c))
         .and_then(|c| c.model)
-        .filter(|_| state.attitude.is_level())
+        .filter(|_| motion.attitude.is_level())
         .map(|m| {
             let r = m.ego_from_camera.matrix3;
-            let up_imu = state.attitude.up_in_imu().as_vec3();
+            let up_imu = motion.attitude.up_in_imu().as_vec3();
             let up_vest = (r * glam::Vec3A::from(up_imu)).into();
             Quat::from_rotation_arc(up_vest, Vec3::Z)
         })
@@ -297,7 +380,7 @@ pub fn fuse(
         };
         let range = (params.min_depth_m, params.max_depth_m);
         if voxels {
-            fuse_image(&model, &cam.depth, stride, range, level, &mut state.voxel, &mut state.fuse);
+            fuse_image(&model, &cam.depth, stride, range, level, &mut state.voxel, &mut state.scratch);
             continue;
         }
         let with_labels = cam.labels.len() == cam.depth.len();
@@ -314,34 +397,35 @@ pub fn fuse(
     }
 }
 
+/// The Segment stage: the ground plane, and each point as ground, object or hole.
 pub fn segment(
     params: Res<PerceptionParams>,
     mode: Res<Segmentation>,
     clock: Res<FrameClock>,
-    mut state: ResMut<PerceptionState>,
+    fused: Res<FuseBuffers>,
+    mut ground: ResMut<GroundEstimate>,
     mut cloud: ResMut<SceneCloud>,
     mut degraded: ResMut<Degraded>,
 ) {
-    let state = &mut *state;
     let cloud = &mut *cloud;
-    let plane = fit_ground(&cloud.points, Vec3::Z, state.ground, &params.ground, clock.index ^ 0x5eed);
+    let plane = fit_ground(&cloud.points, Vec3::Z, ground.0, &params.ground, clock.index ^ 0x5eed);
     degraded.no_ground = plane.is_none();
     if plane.is_some() {
-        state.ground = plane;
+        ground.0 = plane;
     }
     cloud.objects.clear();
     cloud.holes.clear();
     cloud.object_labels.clear();
     // Without ground this frame, the last plane still classifies (or none:
     // then nothing is an object, rather than everything).
-    let Some(plane) = state.ground else { return };
-    let masks = *mode == Segmentation::Masks && state.labels.len() == cloud.points.len();
+    let Some(plane) = ground.0 else { return };
+    let masks = *mode == Segmentation::Masks && fused.labels.len() == cloud.points.len();
     for (i, p) in cloud.points.iter().enumerate() {
         match classify(*p, &plane, &params.ground) {
             PointClass::Object => {
                 cloud.objects.push(*p);
                 if masks {
-                    cloud.object_labels.push(state.labels[i]);
+                    cloud.object_labels.push(fused.labels[i]);
                 }
             }
             PointClass::Hole => cloud.holes.push(*p),
@@ -350,19 +434,21 @@ pub fn segment(
     }
 }
 
+/// The Cluster stage: object clusters and hole regions, their detection
+/// points, and one `DetectedCluster` entity each.
 pub fn detect(
     mut commands: Commands,
     params: Res<PerceptionParams>,
     mode: Res<Segmentation>,
     cloud: Res<SceneCloud>,
-    mut state: ResMut<PerceptionState>,
+    mut set: ResMut<ClusterSet>,
     mut detections: ResMut<Detections>,
     mut entities: Query<&mut DetectedCluster>,
 ) {
-    let state = &mut *state;
+    let state = &mut *set;
     match *mode {
         Segmentation::Clusters => {
-            cluster_points(&cloud.objects, &params.cluster, &mut state.cluster, &mut state.clusters)
+            cluster_points(&cloud.objects, &params.cluster, &mut state.scratch, &mut state.clusters)
         }
         Segmentation::Masks => {
             state.groups.clear();
@@ -385,7 +471,7 @@ pub fn detect(
     state.hole_points.clear();
     state.hole_points.extend(cloud.holes.iter().map(|p| p.truncate().extend(0.0)));
     let hole_params = ClusterParams { voxel_m: params.cluster.voxel_m, min_points: params.cluster.min_points };
-    cluster_points(&state.hole_points, &hole_params, &mut state.cluster, &mut state.holes);
+    cluster_points(&state.hole_points, &hole_params, &mut state.scratch, &mut state.holes);
     let min = params.hole_min_m;
     state.holes.retain(|h| (h.max - h.min).truncate().min_element() >= min);
     // Like the ground truth: a compact (person-sized) object at its centroid,
@@ -421,7 +507,7 @@ pub fn detect(
             hole,
             detection,
         };
-        match state.cluster_entities.get(used) {
+        match state.entities.get(used) {
             Some(&e) => {
                 if let Ok(mut d) = entities.get_mut(e) {
                     *d = data;
@@ -429,39 +515,44 @@ pub fn detect(
             }
             None => {
                 let e = commands.spawn(data).id();
-                state.cluster_entities.push(e);
+                state.entities.push(e);
             }
         }
         used += 1;
     }
-    for e in state.cluster_entities.drain(used..) {
+    for e in state.entities.drain(used..) {
         commands.entity(e).despawn();
     }
 }
 
+/// The Track stage: this frame's detections into the configured tracker,
+/// turned by the vest's yaw; its confirmed tracks, with the apparent motion
+/// of the wearer's turn, into [`ConfirmedTracks`].
 pub fn track(
     params: Res<PerceptionParams>,
     clock: Res<FrameClock>,
     detections: Res<Detections>,
-    mut state: ResMut<PerceptionState>,
+    mut motion: ResMut<VestMotion>,
+    mut tracking: ResMut<TrackStage>,
+    mut confirmed: ResMut<ConfirmedTracks>,
 ) {
-    let state = &mut *state;
+    let (motion, tracking, out) = (&mut *motion, &mut *tracking, &mut *confirmed);
     let t = clock.t_s();
-    let dt = state.last_t.map_or(clock.dt_s, |last| t - last);
-    state.last_t = Some(t);
-    state.dt = dt;
-    let mut confirmed = std::mem::take(&mut state.confirmed);
+    let dt = tracking.last_t.map_or(clock.dt_s, |last| t - last);
+    tracking.last_t = Some(t);
+    out.dt = dt;
+    let confirmed = &mut out.tracks;
     confirmed.clear();
     match params.tracking {
         TrackerKind::Kalman => {
-            state.tracker.rotate_frame(state.frame_yaw);
-            state.tracker.step(dt, &detections.positions);
-            confirmed.extend(state.tracker.confirmed());
+            tracking.kalman.rotate_frame(motion.frame_yaw);
+            tracking.kalman.step(dt, &detections.positions);
+            confirmed.extend(tracking.kalman.confirmed());
         }
         TrackerKind::Particle => {
-            state.particles.rotate_frame(state.frame_yaw);
-            state.particles.step(dt, &detections.positions);
-            confirmed.extend(state.particles.confirmed());
+            tracking.particles.rotate_frame(motion.frame_yaw);
+            tracking.particles.step(dt, &detections.positions);
+            confirmed.extend(tracking.particles.confirmed());
         }
     }
     // The tracks' velocities are relative to a frame that does not turn;
@@ -470,40 +561,43 @@ pub fn track(
     // that the torso's oscillation stays out and real turns go in.
     if dt > 0.0 && params.turn_tau_s > 0.0 {
         let a = (dt / params.turn_tau_s).min(1.0);
-        state.turn_rate += a * (state.frame_yaw / dt - state.turn_rate);
+        motion.turn_rate += a * (motion.frame_yaw / dt - motion.turn_rate);
     }
-    let w = if params.turn_tau_s > 0.0 { state.turn_rate } else { 0.0 };
-    for (_, s) in &mut confirmed {
+    let w = if params.turn_tau_s > 0.0 { motion.turn_rate } else { 0.0 };
+    for (_, s) in confirmed.iter_mut() {
         s.v -= w * glam::DVec2::new(-s.p.y, s.p.x);
     }
-    state.confirmed = confirmed;
 }
 
 /// The Stabilise stage (`perception.stabilise`): the Track stage's output
 /// positions re-tracked by the particle filter with JPDA, as post-processing
 /// (BRIEF §6); its tracks replace the Track stage's.
-pub fn stabilise(params: Res<PerceptionParams>, mut state: ResMut<PerceptionState>) {
+pub fn stabilise(
+    params: Res<PerceptionParams>,
+    motion: Res<VestMotion>,
+    mut stabiliser: ResMut<Stabiliser>,
+    mut confirmed: ResMut<ConfirmedTracks>,
+) {
     if !params.stabilise {
         return;
     }
-    let state = &mut *state;
-    state.stabiliser.rotate_frame(state.frame_yaw);
-    state.positions.clear();
-    state.positions.extend(state.confirmed.iter().map(|(_, s)| s.p));
-    state.stabiliser.step(state.dt, &state.positions);
-    state.confirmed.clear();
-    state.confirmed.extend(state.stabiliser.confirmed());
+    let (st, confirmed) = (&mut *stabiliser, &mut *confirmed);
+    st.tracker.rotate_frame(motion.frame_yaw);
+    st.positions.clear();
+    st.positions.extend(confirmed.tracks.iter().map(|(_, s)| s.p));
+    st.tracker.step(confirmed.dt, &st.positions);
+    confirmed.tracks.clear();
+    confirmed.tracks.extend(st.tracker.confirmed());
 }
 
 /// Makes the confirmed tracks the `TrackId` + `ObjectState` entities the
 /// assessment reads; tracks that ended are despawned.
 pub fn publish_tracks(
     mut commands: Commands,
-    mut state: ResMut<PerceptionState>,
+    mut confirmed: ResMut<ConfirmedTracks>,
     mut tracks: Query<&mut ObjectState, With<TrackId>>,
 ) {
-    let state = &mut *state;
-    let confirmed = &mut state.confirmed;
-    confirmed.sort_unstable_by_key(|c| c.0);
-    crate::track::sync_track_entities(&mut commands, &mut state.entities, confirmed, &mut tracks);
+    let confirmed = &mut *confirmed;
+    confirmed.tracks.sort_unstable_by_key(|c| c.0);
+    crate::track::sync_track_entities(&mut commands, &mut confirmed.entities, &confirmed.tracks, &mut tracks);
 }
