@@ -54,6 +54,7 @@ pub fn object_cue(profile: &CueProfile, m: &MostRelevant) -> CueCommand {
     }
 }
 
+/// The Cue stage: the cue command for the most relevant object, a hole ahead or a degraded sensor.
 #[allow(clippy::too_many_arguments)]
 pub fn issue_cues(
     profile: Res<CueProfile>,

@@ -23,6 +23,7 @@ pub fn step(counter: &mut HysteresisCounter, raw: bool, counts: HysteresisCounts
     counter.on
 }
 
+/// The Warn stage's hysteresis: each method's raw warning through its N_on / N_off counter.
 pub fn apply_hysteresis(params: Res<HysteresisParams>, mut tracks: Query<(TrackAssessments, &mut Warning)>) {
     for (a, mut w) in &mut tracks {
         for m in Method::ALL {

@@ -13,6 +13,7 @@
 
 use glam::{DQuat, DVec3};
 
+/// The attitude filter's gains, levelling time and the longest IMU gap it bridges.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AttitudeParams {
@@ -36,11 +37,14 @@ impl Default for AttitudeParams {
     }
 }
 
+/// A complementary filter of gravity and yaw from the gyro and accelerometer.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AttitudeFilter {
+    /// Its parameters.
     pub params: AttitudeParams,
     /// `level_from_imu`: the IMU frame in a gravity-aligned frame (z up).
     pub q: DQuat,
+    /// The gyro bias estimated so far, rad/s.
     pub gyro_bias: DVec3,
     last_t: Option<f64>,
     /// While levelling: the current frame in the first sample's frame, and
@@ -57,6 +61,7 @@ pub struct AttitudeFilter {
 const G: f64 = 9.80665;
 
 impl AttitudeFilter {
+    /// A filter that levels itself over its first `init_s` seconds.
     pub fn new(params: AttitudeParams) -> Self {
         Self { params, q: DQuat::IDENTITY, ..Self::default() }
     }

@@ -13,6 +13,7 @@
 use crate::assign::FORBIDDEN;
 use crate::murty::{MurtyScratch, m_best};
 
+/// JPDA's detection probability, clutter density, gate and the size of its joint-event enumeration.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct JpdaParams {

@@ -5,10 +5,6 @@
 //! and call them. [`CorePlugin`] puts the systems into the [`PedriskSet`]s,
 //! chained in data-flow order; sources and sinks (in `pedrisk-plugins`) add
 //! their own systems to the first and last sets.
-#![allow(
-    missing_docs,
-    reason = "not every public item is documented yet; pedrisk-core, the firmware API, is (the lint is on there)"
-)]
 
 pub mod assess;
 pub mod assign;
@@ -59,6 +55,7 @@ pub enum PedriskSet {
 }
 
 impl PedriskSet {
+    /// Every stage, in schedule order.
     pub const ORDER: [PedriskSet; 11] = [
         PedriskSet::Ingest,
         PedriskSet::Fuse,
@@ -73,6 +70,7 @@ impl PedriskSet {
         PedriskSet::Sink,
     ];
 
+    /// The stage's name in reports and benches.
     pub fn name(self) -> &'static str {
         match self {
             PedriskSet::Ingest => "ingest",

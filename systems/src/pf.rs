@@ -27,6 +27,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::jpda::{JpdaParams, JpdaScratch, marginals};
 
+/// The particle filter's motion and measurement models, track logic and JPDA.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ParticleParams {
@@ -40,12 +41,17 @@ pub struct ParticleParams {
     pub meas_sigma_per_m2: f64,
     /// σ of a new track's velocity, m/s.
     pub init_speed_sigma: f64,
+    /// Hits that confirm a track.
     pub confirm_hits: u32,
+    /// Misses after which a track ends.
     pub max_misses: u32,
     /// Confirmed tracks closer than this (and `merge_mps` in velocity) are one, m.
     pub merge_m: f64,
+    /// Velocity difference under which close tracks merge, m/s.
     pub merge_mps: f64,
+    /// The data association.
     pub jpda: JpdaParams,
+    /// Seed of the filter's random draws.
     pub seed: u64,
 }
 
@@ -119,10 +125,15 @@ impl ParticleParams {
 /// One track's particles, as arrays (the inner loops run over them).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ParticleSet {
+    /// Positions x, m.
     pub px: Vec<f64>,
+    /// Positions y, m.
     pub py: Vec<f64>,
+    /// Velocities x, m/s.
     pub vx: Vec<f64>,
+    /// Velocities y, m/s.
     pub vy: Vec<f64>,
+    /// Normalised weights.
     pub w: Vec<f64>,
 }
 
@@ -150,19 +161,27 @@ impl ParticleSet {
     }
 }
 
+/// One track of the particle filter.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ParticleTrack {
+    /// Track id.
     pub id: u32,
+    /// Its particles.
     pub set: ParticleSet,
+    /// Frames with an associated detection.
     pub hits: u32,
+    /// Consecutive frames without one.
     pub misses: u32,
+    /// Whether it has been confirmed.
     pub confirmed: bool,
 }
 
 /// All tracks of the particle filter and its buffers.
 #[derive(Clone, Debug)]
 pub struct ParticleTracker {
+    /// Its parameters.
     pub params: ParticleParams,
+    /// Live tracks.
     pub tracks: Vec<ParticleTrack>,
     next_id: u32,
     rng: ChaCha8Rng,
@@ -202,6 +221,7 @@ fn gauss2(dx: f64, dy: f64, inv_var: f64) -> f64 {
 }
 
 impl ParticleTracker {
+    /// A tracker with no tracks.
     pub fn new(params: ParticleParams) -> Self {
         Self {
             params,

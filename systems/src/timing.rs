@@ -16,8 +16,11 @@ const STAGES: usize = PedriskSet::ORDER.len();
 #[derive(Clone, Debug)]
 pub struct LatencyHistogram {
     bins: Box<[u32; HIST_BINS]>,
+    /// Samples recorded.
     pub count: u64,
+    /// Their sum, ns.
     pub sum_ns: u128,
+    /// The longest, ns.
     pub max_ns: u64,
 }
 
@@ -31,6 +34,7 @@ impl Default for LatencyHistogram {
 }
 
 impl LatencyHistogram {
+    /// Records one duration.
     pub fn record(&mut self, d: Duration) {
         let ns = d.as_nanos().min(u64::MAX as u128) as u64;
         let bin = if ns <= 1 { 0 } else { ((ns as f64).ln() / HIST_RATIO.ln()) as usize };
@@ -56,6 +60,7 @@ impl LatencyHistogram {
         self.max_ns as f64 * 1e-3
     }
 
+    /// The mean, µs.
     pub fn mean_us(&self) -> f64 {
         if self.count == 0 { 0.0 } else { self.sum_ns as f64 / self.count as f64 * 1e-3 }
     }
@@ -65,15 +70,21 @@ impl LatencyHistogram {
 /// depth frames in memory to cue commands (Fuse through Cue).
 #[derive(Clone, Debug, Default)]
 pub struct StageHistograms {
+    /// One histogram per stage.
     pub stages: [LatencyHistogram; STAGES],
+    /// The whole schedule.
     pub pipeline: LatencyHistogram,
     frame: [Duration; STAGES],
 }
 
+/// Time spent in each stage, from the boundaries between them.
 #[derive(Resource, Clone, Debug)]
 pub struct StageTiming {
+    /// Whether the boundaries measure.
     pub enabled: bool,
+    /// Total time per stage.
     pub total: [Duration; STAGES],
+    /// Frames measured.
     pub frames: u64,
     last: Option<Instant>,
     /// With [`StageTiming::with_histograms`]: per-frame distributions.
@@ -87,6 +98,7 @@ impl Default for StageTiming {
 }
 
 impl StageTiming {
+    /// Timing on, without histograms.
     pub fn enabled() -> Self {
         Self { enabled: true, ..Self::default() }
     }
@@ -156,6 +168,7 @@ mod tests {
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct StageBoundary(pub usize);
 
+/// The system at boundary `i`, which closes stage `i − 1` and opens stage `i`.
 pub fn boundary_system(i: usize) -> impl FnMut(ResMut<StageTiming>) {
     move |mut t: ResMut<StageTiming>| t.mark(i)
 }

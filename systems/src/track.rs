@@ -14,6 +14,7 @@ use pedrisk_components::ObjectState;
 
 use crate::assign::{self, AssignScratch, FORBIDDEN};
 
+/// The Kalman tracker's motion and measurement noise, gate and track logic.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrackerParams {
@@ -48,20 +49,31 @@ impl Default for TrackerParams {
     }
 }
 
+/// One constant-velocity Kalman track.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KalmanTrack {
+    /// Track id.
     pub id: u32,
+    /// Position, m.
     pub p: DVec2,
+    /// Velocity, m/s.
     pub v: DVec2,
+    /// Position covariance, m².
     pub cov_pp: DMat2,
+    /// Position–velocity covariance, m²/s.
     pub cov_pv: DMat2,
+    /// Velocity covariance, m²/s².
     pub cov_vv: DMat2,
+    /// Frames with an assigned detection.
     pub hits: u32,
+    /// Consecutive frames without one.
     pub misses: u32,
+    /// Whether it has been confirmed.
     pub confirmed: bool,
 }
 
 impl KalmanTrack {
+    /// Its position and velocity.
     pub fn state(&self) -> ObjectState {
         ObjectState { p: self.p, v: self.v }
     }
@@ -100,7 +112,9 @@ impl KalmanTrack {
 /// All tracks and the buffers of one tracker.
 #[derive(Clone, Debug, Default)]
 pub struct Tracker {
+    /// Its parameters.
     pub params: TrackerParams,
+    /// Live tracks.
     pub tracks: Vec<KalmanTrack>,
     next_id: u32,
     cost: Vec<f64>,
@@ -110,6 +124,7 @@ pub struct Tracker {
 }
 
 impl Tracker {
+    /// A tracker with no tracks.
     pub fn new(params: TrackerParams) -> Self {
         Self { params, next_id: 1, ..Self::default() }
     }

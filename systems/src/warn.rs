@@ -18,6 +18,7 @@ impl Default for CueMethod {
     }
 }
 
+/// The Warn stage's choice of the most relevant warned object (by `[warn] cue_method`).
 pub fn select_most_relevant(
     cue: Res<CueMethod>,
     mut out: ResMut<MostRelevant>,

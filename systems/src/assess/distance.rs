@@ -3,6 +3,7 @@
 
 use pedrisk_components::{Assessment, DistanceParams, ObjectState};
 
+/// Warns when the object is within the distance threshold inside the forward field of view.
 pub fn assess(params: &DistanceParams, state: &ObjectState) -> Assessment {
     let d = state.p.length();
     let bearing = state.p.y.atan2(state.p.x).abs();

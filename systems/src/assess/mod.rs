@@ -12,12 +12,14 @@ use pedrisk_components::{
 
 pub use risk::RiskScratch;
 
+/// The Assess stage's distance baseline, per track.
 pub fn assess_distance(params: Res<DistanceParams>, mut tracks: Query<(&ObjectState, &mut DistanceAssessment)>) {
     for (state, mut out) in &mut tracks {
         out.0 = distance::assess(&params, state);
     }
 }
 
+/// The Assess stage's time-to-contact baseline, per track.
 pub fn assess_ttc(params: Res<TtcParams>, mut tracks: Query<(&ObjectState, &mut TtcAssessment)>) {
     for (state, mut out) in &mut tracks {
         out.0 = ttc::assess(&params, state);
@@ -44,12 +46,16 @@ pub fn assess_risk(
 /// The three assessments of one track, for stages that read them all.
 #[derive(bevy_ecs::query::QueryData)]
 pub struct TrackAssessments {
+    /// The risk model's assessment.
     pub risk: &'static RiskAssessment,
+    /// The TTC baseline's assessment.
     pub ttc: &'static TtcAssessment,
+    /// The distance baseline's assessment.
     pub distance: &'static DistanceAssessment,
 }
 
 impl TrackAssessmentsItem<'_, '_> {
+    /// The assessment of method `m`.
     pub fn get(&self, m: pedrisk_components::Method) -> Assessment {
         use pedrisk_components::{Method, MethodAssessment};
         match m {

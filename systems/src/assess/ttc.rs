@@ -14,6 +14,7 @@ pub fn closest_encounter(p: DVec2, v: DVec2) -> (f64, f64) {
     (t, (p + v * t).length())
 }
 
+/// Warns when the closest encounter is near enough and soon enough.
 pub fn assess(params: &TtcParams, state: &ObjectState) -> Assessment {
     let (t, d) = closest_encounter(state.p, state.v);
     Assessment { warn: d <= params.distance_threshold_m && t <= params.time_threshold_s, value: t }

@@ -18,7 +18,9 @@ pub use score::{ScoreScratch, TrackSample, attribute, score_frame};
 /// Buffers of the metrics stage, reused between frames.
 #[derive(Resource, Default)]
 pub struct MetricsScratch {
+    /// This frame's tracks, gathered for scoring.
     pub samples: Vec<TrackSample>,
+    /// The assignment's buffers.
     pub score: ScoreScratch,
     truth: Vec<(u32, DVec2)>,
     tracks: Vec<(u32, DVec2)>,

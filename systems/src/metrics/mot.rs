@@ -26,15 +26,25 @@ use crate::assign::{self, AssignScratch, FORBIDDEN};
 /// Totals of one run.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct MotScores {
+    /// Frames scored.
     pub frames: u64,
+    /// Ground-truth objects over all frames.
     pub truth_detections: u64,
+    /// Tracks over all frames.
     pub track_detections: u64,
+    /// Track–object matches within the gate.
     pub matches: u64,
+    /// Objects without a matched track.
     pub misses: u64,
+    /// Tracks matched to no object.
     pub false_positives: u64,
+    /// Matches whose track differs from the object's last one.
     pub id_switches: u64,
+    /// Identity true positives (the ID measure's global matching).
     pub idtp: u64,
+    /// 1 − (misses + false positives + id switches) / objects.
     pub mota: f64,
+    /// 2·IDTP / (objects + tracks).
     pub idf1: f64,
 }
 
@@ -65,6 +75,7 @@ impl MotScores {
 /// Accumulates [`MotScores`] frame by frame.
 #[derive(bevy_ecs::resource::Resource, Clone, Debug, Default)]
 pub struct MotAccumulator {
+    /// Largest track–object distance that matches, m.
     pub gate_m: f64,
     s: MotScores,
     /// Last track each truth object was matched to.
@@ -84,6 +95,7 @@ pub struct MotAccumulator {
 }
 
 impl MotAccumulator {
+    /// An empty accumulator matching within `gate_m`.
     pub fn new(gate_m: f64) -> Self {
         Self { gate_m, ..Self::default() }
     }

@@ -11,6 +11,7 @@ use crate::assign::{self, AssignScratch, FORBIDDEN};
 /// What scoring needs of one track in one frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TrackSample {
+    /// Position in the 2D ego frame, m.
     pub p: DVec2,
     /// Raw decision per method (`Method::index`).
     pub raw: [bool; 3],
@@ -18,6 +19,7 @@ pub struct TrackSample {
     pub filtered: [bool; 3],
 }
 
+/// The assignment's reused buffers.
 #[derive(Clone, Debug, Default)]
 pub struct ScoreScratch {
     cost: Vec<f64>,

@@ -15,6 +15,7 @@ use glam::{Vec2, Vec3};
 
 use super::fusion::VoxelGrid;
 
+/// The clustering voxel and the fewest points of a cluster.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ClusterParams {
@@ -33,11 +34,15 @@ impl Default for ClusterParams {
 /// One cluster in the ego frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Cluster {
+    /// Centroid of the points.
     pub centroid: Vec3,
     /// The point whose ground projection is nearest the wearer.
     pub nearest_xy: Vec2,
+    /// Bounding box, lower corner.
     pub min: Vec3,
+    /// Bounding box, upper corner.
     pub max: Vec3,
+    /// Points in the cluster.
     pub points: u32,
     /// Smallest and largest azimuth of its points seen from the wearer, rad.
     pub azimuth: (f32, f32),
@@ -81,6 +86,7 @@ impl Default for ClusterAcc {
 }
 
 impl ClusterAcc {
+    /// Adds one point.
     #[inline]
     pub fn add(&mut self, p: Vec3) {
         self.sum += p;
@@ -96,10 +102,12 @@ impl ClusterAcc {
         self.points += 1;
     }
 
+    /// Points added so far.
     pub fn points(&self) -> u32 {
         self.points
     }
 
+    /// The cluster of the points added.
     pub fn finish(&self) -> Cluster {
         Cluster {
             centroid: self.sum / self.points.max(1) as f32,

@@ -293,6 +293,7 @@ impl VoxelGrid {
         self.voxels.len()
     }
 
+    /// Whether no point has been added.
     pub fn is_empty(&self) -> bool {
         self.voxels.is_empty()
     }

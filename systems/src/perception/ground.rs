@@ -14,16 +14,20 @@ use glam::{Mat3, Vec3};
 /// n·p + d = 0 with n the unit normal pointing up (against gravity).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GroundPlane {
+    /// Unit normal, pointing up.
     pub normal: Vec3,
+    /// Offset: the plane is n·p + d = 0, m.
     pub d: f32,
 }
 
 impl GroundPlane {
+    /// Signed height of `p` above the plane, m.
     pub fn height(&self, p: Vec3) -> f32 {
         self.normal.dot(p) + self.d
     }
 }
 
+/// The ground search (RANSAC with a prior on up) and the bands that classify points.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GroundParams {
@@ -66,8 +70,11 @@ impl Default for GroundParams {
 /// What a point is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PointClass {
+    /// On the ground plane, within the ground band.
     Ground,
+    /// Below the plane by more than the hole depth.
     Hole,
+    /// Above the ground band and below the maximum height.
     Object,
     /// Above the head-height limit.
     Above,
@@ -227,6 +234,7 @@ pub fn fit_ground(
     Some(if refined.normal.dot(up) >= cos_prior { refined } else { plane })
 }
 
+/// The class of point `p` against `plane`.
 pub fn classify(p: Vec3, plane: &GroundPlane, params: &GroundParams) -> PointClass {
     let h = plane.height(p);
     if h.abs() <= params.ground_band_m {

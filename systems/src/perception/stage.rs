@@ -44,6 +44,7 @@ pub struct PerceptionParams {
     pub voxel_m: f32,
     /// Depth range used, m.
     pub min_depth_m: f32,
+    /// Farthest depth used, m.
     pub max_depth_m: f32,
     /// Fewest points of a mask group that counts as a detection.
     pub mask_min_points: usize,
@@ -62,9 +63,13 @@ pub struct PerceptionParams {
     /// added to the tracks' velocities, s (0: none, the default: on the
     /// built-in scenes 0.5 / 1 / 2 s cost 2.5–5 IoU points, measured).
     pub turn_tau_s: f64,
+    /// The ground plane search and the point classes.
     pub ground: GroundParams,
+    /// The 3D clustering.
     pub cluster: ClusterParams,
+    /// The Kalman tracker.
     pub tracker: TrackerParams,
+    /// The IMU attitude filter.
     pub attitude: AttitudeParams,
     /// The Track stage's tracker.
     pub tracking: TrackerKind,
@@ -284,6 +289,7 @@ pub struct ConfirmedTracks {
     entities: BTreeMap<u32, Entity>,
 }
 
+/// The perception stages (Fuse, Segment, Cluster, Track, Stabilise) and their resources.
 pub struct PerceptionPlugin;
 
 impl Plugin for PerceptionPlugin {
