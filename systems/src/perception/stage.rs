@@ -2,8 +2,8 @@
 //! every camera into one cloud, levelled with the attitude, voxel grid),
 //! Segment (ground plane, point classes), Cluster (3D clusters, or the
 //! ground-truth masks, and hole regions, each a `DetectedCluster` entity)
-//! and Track (Kalman tracks as `TrackId` + `ObjectState` entities for the
-//! assessment).
+//! and Track (the tracker reads those entities; its confirmed tracks become
+//! `TrackId` + `ObjectState` entities for the assessment).
 //!
 //! The 2D ego frame of the tracks is the levelled vest frame: origin under
 //! the vest, x along the torso's heading. Between frames the tracks are
@@ -266,6 +266,8 @@ pub struct TrackStage {
     pub kalman: Tracker,
     /// The particle filter + JPDA, when it is the tracker.
     pub particles: ParticleTracker,
+    /// This frame's detections, gathered from the cluster entities.
+    detections: Vec<DVec2>,
     last_t: Option<f64>,
 }
 
@@ -534,15 +536,22 @@ pub fn detect(
 /// The Track stage: this frame's detections into the configured tracker,
 /// turned by the vest's yaw; its confirmed tracks, with the apparent motion
 /// of the wearer's turn, into [`ConfirmedTracks`].
+#[allow(clippy::too_many_arguments, reason = "a system's parameters are what it reads and writes")]
 pub fn track(
     params: Res<PerceptionParams>,
     clock: Res<FrameClock>,
-    detections: Res<Detections>,
+    clusters: Res<ClusterSet>,
+    detected: Query<&DetectedCluster>,
     mut motion: ResMut<VestMotion>,
     mut tracking: ResMut<TrackStage>,
     mut confirmed: ResMut<ConfirmedTracks>,
 ) {
     let (motion, tracking, out) = (&mut *motion, &mut *tracking, &mut *confirmed);
+    // The detections are the Cluster stage's entities, in its order
+    // (clusters, then hole regions).
+    tracking.detections.clear();
+    tracking.detections.extend(clusters.entities.iter().filter_map(|&e| detected.get(e).ok()).map(|c| c.detection));
+    let detections = &tracking.detections;
     let t = clock.t_s();
     let dt = tracking.last_t.map_or(clock.dt_s, |last| t - last);
     tracking.last_t = Some(t);
@@ -552,12 +561,12 @@ pub fn track(
     match params.tracking {
         TrackerKind::Kalman => {
             tracking.kalman.rotate_frame(motion.frame_yaw);
-            tracking.kalman.step(dt, &detections.positions);
+            tracking.kalman.step(dt, detections);
             confirmed.extend(tracking.kalman.confirmed());
         }
         TrackerKind::Particle => {
             tracking.particles.rotate_frame(motion.frame_yaw);
-            tracking.particles.step(dt, &detections.positions);
+            tracking.particles.step(dt, detections);
             confirmed.extend(tracking.particles.confirmed());
         }
     }
