@@ -227,6 +227,30 @@ fn d6_huge_numbers_are_refused_where_they_enter() {
     assert!(!out.exists(), "no output for refused input");
 }
 
+// ---- 10. sizes the stages cannot afford -----------------------------------
+
+#[test]
+fn d10_scenes_and_detection_frames_have_a_size_cap() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut big = SCENE.to_string();
+    for id in 2..=pedrisk_scenes::scene::MAX_SCENE_ITEMS as u32 + 1 {
+        big.push_str(&format!(
+            "[[objects]]\nid = {id}\nkind = \"person\"\nstart = [8, {}]\npath = [{{ to = [0, 0.3], speed = 1.4 }}]\n",
+            id as f64 * 0.01
+        ));
+    }
+    let sc = write(dir.path(), "crowd.toml", big.as_bytes());
+    expect_input_error(&["evaluate", "--scene-file", s(&sc)], "a scene holds at most 500");
+    let mut dets = String::from("t_s,x_m,y_m\n");
+    for k in 0..=pedrisk::commands::track::MAX_DETECTIONS_PER_FRAME {
+        dets.push_str(&format!("0,{},1\n", 2.0 + k as f64 * 0.01));
+    }
+    let d = write(dir.path(), "dets.csv", dets.as_bytes());
+    let out = dir.path().join("tracks.csv");
+    expect_input_error(&["track", s(&d), "--out", s(&out)], "more than 100 detections in one frame");
+    assert!(!out.exists(), "no output for refused input");
+}
+
 // ---- 7. empty work --------------------------------------------------------
 
 #[test]

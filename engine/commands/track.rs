@@ -38,6 +38,11 @@ pub struct TrackArgs {
     pub config: Option<PathBuf>,
 }
 
+/// Most detections one frame may hold: a vest sees tens of objects; the
+/// particle filter's JPDA grows fast with detections per gate, and 200
+/// spread detections a frame did not finish in 60 s (measured).
+pub const MAX_DETECTIONS_PER_FRAME: usize = 100;
+
 /// Reads the detections, grouped into frames.
 fn read_frames(path: &std::path::Path) -> Result<Vec<(f64, Vec<DVec2>)>, EngineError> {
     let text = pedrisk_scenes::input::read_text(path, "detection file", pedrisk_scenes::input::MAX_CSV_BYTES)?;
@@ -67,6 +72,9 @@ fn read_frames(path: &std::path::Path) -> Result<Vec<(f64, Vec<DVec2>)>, EngineE
             return Err(bad(n, "t_s must be in [0, 1e9] s and x_m, y_m within ±1e5 m"));
         }
         match frames.last_mut() {
+            Some((ft, z)) if *ft == t && z.len() >= MAX_DETECTIONS_PER_FRAME => {
+                return Err(bad(n, &format!("more than {MAX_DETECTIONS_PER_FRAME} detections in one frame")));
+            }
             Some((ft, z)) if *ft == t => z.push(DVec2::new(x, y)),
             Some((ft, _)) if t < *ft => return Err(bad(n, "time goes backwards")),
             _ => frames.push((t, vec![DVec2::new(x, y)])),

@@ -267,6 +267,11 @@ impl Ctx<'_> {
 /// long, so 100 km is far beyond any path; 1e308 overflowed into inf).
 pub const MAX_SCENE_COORD_M: f64 = 1e5;
 
+/// Most objects and obstacles one scene may hold. A street scene has tens;
+/// the simulator's cost grows with their number squared (4 000 took 21 s a
+/// frame set, measured), so a bigger file is refused rather than run for hours.
+pub const MAX_SCENE_ITEMS: usize = 500;
+
 /// A point with finite coordinates within ±[`MAX_SCENE_COORD_M`].
 fn finite2(a: Pair) -> Option<DVec2> {
     let v = DVec2::from(a.0);
@@ -312,6 +317,10 @@ impl Scene {
             vanish_s: duration,
         };
 
+        let items = raw.objects.len() + raw.obstacles.len();
+        if items > MAX_SCENE_ITEMS {
+            return cx.err(uspan, format!("{items} objects and obstacles: a scene holds at most {MAX_SCENE_ITEMS}"));
+        }
         let mut ids = std::collections::BTreeSet::new();
         let mut objects = Vec::new();
         for o in raw.objects {
