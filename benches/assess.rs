@@ -13,7 +13,8 @@ use std::hint::black_box;
 use bevy_app::Update;
 use bevy_ecs::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
-use pedrisk_components::{ObjectState, RiskParams, TrackId};
+use glam::DMat2;
+use pedrisk_components::{ObjectState, PosVelCovariance, RiskParams, TrackId, Uncertainty};
 use pedrisk_systems::assess::risk::{RiskScratch, assess_all};
 
 /// 50 walkers spread over a 12 m × 10 m patch ahead, moving in varied
@@ -41,6 +42,42 @@ fn risk_model(c: &mut Criterion) {
             black_box(&scratch.risks);
         })
     });
+    // The same objects with a Kalman-like covariance each and
+    // `uncertainty = "track"`: the general 2×2 overlap at every step.
+    let track = RiskParams { uncertainty: Uncertainty::Track, ..params };
+    scratch.covariances = (0..50)
+        .map(|i| {
+            let s = 0.01 + 0.002 * i as f64;
+            Some(PosVelCovariance {
+                pp: DMat2::from_cols_array(&[s, 0.2 * s, 0.2 * s, s]),
+                pv: DMat2::from_diagonal(glam::DVec2::splat(0.5 * s)),
+                vv: DMat2::from_diagonal(glam::DVec2::splat(10.0 * s)),
+            })
+        })
+        .collect();
+    assess_all(&track, &mut scratch);
+    c.bench_function("assess/risk_model_50x30_track_covariance", |b| {
+        b.iter(|| {
+            assess_all(black_box(&track), &mut scratch);
+            black_box(&scratch.risks);
+        })
+    });
+}
+
+/// The predictors on one observed window: constant velocity, constant turn
+/// and the learned ridge model (weights of the right size; their values do
+/// not change the cost).
+fn predictors(c: &mut Criterion) {
+    use pedrisk_systems::predict::{FEATURES, LinearModel, OBSERVED, OUTPUTS, Predictor};
+    let obs: [glam::DVec2; OBSERVED] = std::array::from_fn(|k| glam::DVec2::new(0.5 * k as f64, 0.02 * (k * k) as f64));
+    let learned = LinearModel { weights: (0..FEATURES * OUTPUTS).map(|i| (i as f64 * 0.37).sin() * 0.01).collect() };
+    for (name, p) in [
+        ("constant_velocity", Predictor::ConstantVelocity),
+        ("constant_turn", Predictor::ConstantTurn),
+        ("learned", Predictor::Learned(learned)),
+    ] {
+        c.bench_function(&format!("predict/{name}_one_object"), |b| b.iter(|| black_box(p.predict(black_box(&obs)))));
+    }
 }
 
 fn assess_stage(c: &mut Criterion) {
@@ -72,5 +109,5 @@ fn assess_stage(c: &mut Criterion) {
     c.bench_function("assess/systems_50_objects_3_methods", |b| b.iter(|| schedule.run(&mut world)));
 }
 
-criterion_group!(benches, risk_model, assess_stage);
+criterion_group!(benches, risk_model, predictors, assess_stage);
 criterion_main!(benches);

@@ -37,6 +37,8 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Tune a method's parameters by a genetic algorithm on the training scenes; report the test scenes; write a pedrisk.toml fragment.
     Optimize(optimize::OptimizeArgs),
+    /// Score trajectory predictors (constant velocity, constant turn, learned ridge) by ADE / FDE, 8 observed / 12 predicted steps at 2.5 Hz, leave one scene out.
+    Predict(predict::PredictArgs),
     /// Sweep position noise or id swaps over the experiment-1 scenes and real trajectories; CSV and plots.
     Noise(noise::NoiseArgs),
     /// Sample the risk parameters, measure IoU, write the Spearman correlation matrix and a heatmap.
@@ -77,6 +79,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::Track(args) => track::track(&args)?,
         Command::Optimize(args) => optimize::optimize(&args)?,
         Command::Noise(args) => noise::noise(&args)?,
+        Command::Predict(args) => predict::predict(&args)?,
         Command::Correlate(args) => correlate::correlate(&args)?,
         Command::Table(args) => table::table(&args)?,
         Command::Results(args) => results::results(&args)?,

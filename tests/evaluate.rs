@@ -161,3 +161,57 @@ fn cli_prints_table_and_defaults() {
     let out = pedrisk(&["scenes"]);
     assert_eq!(String::from_utf8(out.stdout).unwrap().lines().count(), 15);
 }
+
+#[test]
+fn tracker_states_are_deterministic_refuse_id_swaps_and_fill_the_jpdaf_block() {
+    use pedrisk::commands::evaluate::VelocityArg;
+    let scenes: Vec<String> = ["head_on", "crowd", "side_right"].map(String::from).to_vec();
+    let run = |threads: usize| {
+        let out = tempfile::tempdir().unwrap();
+        let args = EvaluateArgs {
+            out: Some(out.path().to_path_buf()),
+            run: pedrisk::batch::RunSetup { threads: Some(threads), config: None },
+            noise_sigma: 0.1,
+            seed: 5,
+            scenes: scenes.clone(),
+            ..Default::default()
+        };
+        let text = evaluate(&args).unwrap();
+        let mut files = Vec::new();
+        for scene in &scenes {
+            for f in ["states.csv", "warnings.csv", "jpdaf/states.csv", "jpdaf/warnings.csv"] {
+                files.push(std::fs::read(out.path().join(scene).join(f)).unwrap());
+            }
+        }
+        (text, files)
+    };
+    let (t1, f1) = run(1);
+    let (t2, f2) = run(2);
+    assert_eq!(t1, t2);
+    assert!(f1 == f2, "files differ between 1 and 2 threads");
+    // `auto` with position noise is the tracker: its stabilised pass fills the
+    // third block and reports its own tracking scores.
+    assert!(!t1.contains("(not run)") && t1.contains("particle filter & JPDA"), "{t1}");
+    let explicit = evaluate(&EvaluateArgs {
+        noise_sigma: 0.1,
+        seed: 5,
+        scenes: scenes.clone(),
+        velocity: VelocityArg::Tracker,
+        ..Default::default()
+    })
+    .unwrap();
+    assert_eq!(explicit, t1);
+    // The paper's protocol is still there, and differs.
+    let differenced = evaluate(&EvaluateArgs {
+        noise_sigma: 0.1,
+        seed: 5,
+        scenes,
+        velocity: VelocityArg::Differenced,
+        ..Default::default()
+    })
+    .unwrap();
+    assert_ne!(differenced, t1);
+    assert!(differenced.contains("(not run)"));
+    let err = evaluate(&EvaluateArgs { id_swap: 0.1, velocity: VelocityArg::Tracker, ..Default::default() });
+    assert!(matches!(err, Err(pedrisk::EngineError::Usage(_))), "{err:?}");
+}

@@ -52,3 +52,27 @@ fn evaluate_on_real_files_with_noise() {
     let text = evaluate(&args).unwrap();
     assert!(text.contains("zara01") && text.contains("front_interaction_01") && text.contains("pooled"), "{text}");
 }
+
+#[test]
+fn predict_scores_every_scene_and_learned_is_below_constant_velocity() {
+    let Some(data) = common::shared_data() else {
+        return;
+    };
+    let args = pedrisk_lab::predict::PredictArgs {
+        trajectories: vec![data.join("pedestrians")],
+        out: None,
+        run: Default::default(),
+    };
+    let text = pedrisk_lab::predict::predict(&args).unwrap();
+    for scene in ["ETH", "HOTEL", "UNIV", "ZARA1", "ZARA2"] {
+        assert!(text.lines().any(|l| l.starts_with(scene)), "{scene} missing:\n{text}");
+    }
+    // The mean row: ADE / FDE of constant velocity, constant turn, learned.
+    let mean = text.lines().find(|l| l.starts_with("mean")).unwrap();
+    let nums: Vec<f64> = mean.split(['|', '/']).skip(2).filter_map(|x| x.trim().parse().ok()).collect();
+    assert_eq!(nums.len(), 6, "{mean}");
+    let (cv_ade, learned_ade) = (nums[0], nums[4]);
+    assert!(learned_ade < cv_ade, "learned {learned_ade} vs constant velocity {cv_ade}\n{text}");
+    // Sane magnitudes for 4.8 s ahead on ETH/UCY.
+    assert!((0.2..1.0).contains(&cv_ade), "{mean}");
+}

@@ -24,7 +24,9 @@ pub mod warn;
 pub use assess::{Assessment, DistanceAssessment, Method, MethodAssessment, RiskAssessment, TtcAssessment};
 pub use cue::{CueCommand, CueKind, CueMode, CueProfile};
 pub use frame::{FrameClock, StreamEnd};
-pub use params::{DistanceParams, HysteresisCounts, HysteresisParams, ParamError, RiskParams, TtcParams};
-pub use track::{ObjectState, TrackId};
+pub use params::{
+    DistanceParams, HysteresisCounts, HysteresisParams, ParamError, RiskParams, StepSampling, TtcParams, Uncertainty,
+};
+pub use track::{ObjectState, PosVelCovariance, StateCovariance, TrackId};
 pub use truth::{Confusion, GroundTruthFrame, MetricParams, TruthObject, WarningScores};
 pub use warn::{FilteredVariant, HysteresisCounter, MostRelevant, Variant, Warning};

@@ -70,6 +70,38 @@ pub struct RiskParams {
     pub user_growth_mps: f64,
     /// Cap on every σ, m.
     pub sigma_max_m: f64,
+    /// Where each Δs step samples the collision term: `left` (s = k·Δs,
+    /// BRIEF §4.3's discrete form) or `midpoint` (s = (k + ½)·Δs, closer
+    /// to the continuous integral, but 0.2–0.3 IoU points lower: README).
+    pub sampling: StepSampling,
+    /// The object's position uncertainty: `fixed` (the growth terms above)
+    /// or `track` (the track's own covariance propagated through the motion
+    /// model, F(s)·P·F(s)ᵀ + Q(s), plus the growth terms).
+    pub uncertainty: Uncertainty,
+    /// q of Q(s) with `uncertainty = "track"`: random-acceleration density, m²/s³.
+    pub process_accel: f64,
+}
+
+/// Where a prediction step samples the collision term.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StepSampling {
+    /// At each step's left end, s_k = k·Δs.
+    #[default]
+    Left,
+    /// At each step's midpoint, s_k = (k + ½)·Δs.
+    Midpoint,
+}
+
+/// Where the risk model's object covariance comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Uncertainty {
+    /// Fixed growth with prediction time and speed.
+    #[default]
+    Fixed,
+    /// The track's covariance propagated, plus the fixed growth.
+    Track,
 }
 
 impl Default for RiskParams {
@@ -87,15 +119,26 @@ impl Default for RiskParams {
             user_sigma0_m: 0.25,
             user_growth_mps: 0.05,
             sigma_max_m: 2.0,
+            sampling: StepSampling::Left,
+            uncertainty: Uncertainty::Fixed,
+            process_accel: 0.3,
         }
     }
 }
 
 impl RiskParams {
-    /// Number of prediction steps K = s_max/Δs: the hazard is sampled at
-    /// s_k = k·Δs, k = 0 … K−1, each standing for [s_k, s_k + Δs).
+    /// Number of prediction steps K = s_max/Δs, k = 0 … K−1, each standing
+    /// for [k·Δs, (k + 1)·Δs).
     pub fn steps(&self) -> usize {
         ((self.horizon_s / self.interval_s).round() as usize).max(1)
+    }
+
+    /// The prediction time at which step k samples the collision term, s.
+    pub fn sample_time(&self, k: usize) -> f64 {
+        match self.sampling {
+            StepSampling::Left => k as f64 * self.interval_s,
+            StepSampling::Midpoint => (k as f64 + 0.5) * self.interval_s,
+        }
     }
 }
 

@@ -19,4 +19,6 @@ pub mod pipeline;
 pub mod source;
 
 pub use pipeline::{Parallelism, PerceptionSettings, PipelinePlugin, PipelineSettings, set_parallelism};
-pub use source::{FrameSource, FrameSourcePlugin, SensorFrame, StateSource, StateSourcePlugin, StateStep};
+pub use source::{
+    FrameSource, FrameSourcePlugin, ReportedStates, SensorFrame, StateSource, StateSourcePlugin, StateStep,
+};

@@ -15,7 +15,9 @@ use bevy_app::{App, Plugin, Update};
 use bevy_ecs::component::Mutable;
 use bevy_ecs::prelude::*;
 use pedrisk_components::perception::{DepthFrames, ImuSamples};
-use pedrisk_components::{FrameClock, GroundTruthFrame, ObjectState, StreamEnd, TrackId};
+use pedrisk_components::{
+    FrameClock, GroundTruthFrame, ObjectState, PosVelCovariance, StateCovariance, StreamEnd, TrackId,
+};
 use pedrisk_systems::PedriskSet;
 
 /// The pipeline's per-frame input buffers, lent to a source for one step.
@@ -91,9 +93,19 @@ pub trait StateSource: Resource<Mutability = Mutable> {
     /// Moves to the next frame, writing its clock, end and truth; false
     /// when no frame was left.
     fn advance(&mut self, step: StateStep<'_>) -> bool;
-    /// This frame's (track id, state) pairs, and the source's map from
+    /// This frame's states and covariances, and the source's map from
     /// track id to entity (tracks whose id is not reported end).
-    fn reported(&mut self) -> (&[(u32, ObjectState)], &mut BTreeMap<u32, Entity>);
+    fn reported(&mut self) -> ReportedStates<'_>;
+}
+
+/// One frame of a [`StateSource`]: what becomes the track entities.
+pub struct ReportedStates<'s> {
+    /// (track id, state), sorted by id.
+    pub states: &'s [(u32, ObjectState)],
+    /// (track id, covariance) of the tracks that have one, sorted by id.
+    pub covariances: &'s [(u32, PosVelCovariance)],
+    /// The source's map from track id to entity.
+    pub entities: &'s mut BTreeMap<u32, Entity>,
 }
 
 /// Adds state source `S` (inserted by the caller as a resource) to the Ingest set.
@@ -118,12 +130,12 @@ pub fn ingest_states<S: StateSource>(
     mut clock: ResMut<FrameClock>,
     mut end: ResMut<StreamEnd>,
     mut truth: ResMut<GroundTruthFrame>,
-    mut tracks: Query<&mut ObjectState, With<TrackId>>,
+    mut tracks: Query<(&mut ObjectState, &mut StateCovariance), With<TrackId>>,
 ) {
     let src = &mut *source;
     if !src.advance(StateStep { clock: &mut clock, end: &mut end, truth: &mut truth }) {
         return;
     }
-    let (reported, entities) = src.reported();
-    pedrisk_systems::track::sync_track_entities(&mut commands, entities, reported, &mut tracks);
+    let r = src.reported();
+    pedrisk_systems::track::sync_track_entities(&mut commands, r.entities, r.states, r.covariances, &mut tracks);
 }

@@ -40,7 +40,7 @@ pub struct EvaluateArgs {
     /// Seed of every random draw.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Velocities given to the methods: `auto` (from noisy positions when noise is on), `differenced` or `truth`.
+    /// States given to the methods: `tracker` (noisy positions through the device's Kalman tracker, and for the Hyst+JPDAF block its particle filter + JPDA), `differenced` (every object under its reported id, velocity from consecutive noisy positions: the paper's protocol) or `truth`; `auto` is `tracker` with position noise, `differenced` with id swaps, `truth` without noise.
     #[arg(long, value_enum, default_value_t = VelocityArg::Auto)]
     pub velocity: VelocityArg,
     #[command(flatten)]
@@ -51,6 +51,12 @@ pub struct EvaluateArgs {
     /// Also print IoU per episode.
     #[arg(long)]
     pub per_scene: bool,
+    /// Skip the second, stabilised pass (particle filter + JPDA) that fills the Hyst+JPDAF block of experiments 2–5 and of `--velocity tracker`.
+    #[arg(long)]
+    pub no_jpdaf: bool,
+    /// Write the table with every row's counts (table.json's layout) to FILE, without the per-episode run files of --out.
+    #[arg(long, value_name = "FILE")]
+    pub table_json: Option<PathBuf>,
     /// Also write <out>/<episode>/foxglove.mcap (needs --out): cloud, ground, clusters, tracks, warnings in Foxglove schemas.
     #[arg(long, requires = "out")]
     pub foxglove: bool,
@@ -72,6 +78,8 @@ impl Default for EvaluateArgs {
             run: Default::default(),
             out: None,
             per_scene: false,
+            no_jpdaf: false,
+            table_json: None,
             foxglove: false,
         }
     }
@@ -81,6 +89,7 @@ impl Default for EvaluateArgs {
 pub enum VelocityArg {
     #[default]
     Auto,
+    Tracker,
     Differenced,
     Truth,
 }
@@ -102,6 +111,11 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     if !(args.id_swap.is_finite() && (0.0..=1.0).contains(&args.id_swap)) {
         return Err(EngineError::Usage(format!("--id-swap must be a probability in [0, 1], got {}", args.id_swap)));
     }
+    if args.velocity == VelocityArg::Tracker && args.id_swap > 0.0 {
+        return Err(EngineError::Usage(
+            "--velocity tracker assigns its own ids, so --id-swap would be undone; use --velocity differenced".into(),
+        ));
+    }
     let config = Config::load_or_default(args.run.config.as_deref())?;
     let opts = RunOptions {
         noise: StateNoise {
@@ -110,6 +124,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
             seed: args.seed,
             velocity: match args.velocity {
                 VelocityArg::Auto => VelocitySource::Auto,
+                VelocityArg::Tracker => VelocitySource::Tracker,
                 VelocityArg::Differenced => VelocitySource::Differenced,
                 VelocityArg::Truth => VelocitySource::Truth,
             },
@@ -117,6 +132,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         out: args.out.clone(),
         experiment: args.experiment,
         foxglove: args.foxglove,
+        single_pass: args.no_jpdaf,
         // Experiments 2–5 take minutes; experiment 1 a fraction of a second.
         progress: (args.experiment >= 2).then(indicatif::MultiProgress::new),
         ..Default::default()
@@ -233,6 +249,9 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     }
     if let Some(out) = &args.out {
         report::write_table_json(&out.join("table.json"), &rows, &all, &config, &opts)?;
+    }
+    if let Some(path) = &args.table_json {
+        report::write_table_json(path, &rows, &all, &config, &opts)?;
     }
     Ok(text)
 }

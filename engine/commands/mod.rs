@@ -12,6 +12,7 @@ pub mod live;
 pub mod noise;
 pub mod optimize;
 pub mod perceive;
+pub mod predict;
 pub mod replay;
 pub mod results;
 pub mod scenes;

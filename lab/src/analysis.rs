@@ -52,6 +52,9 @@ pub struct NoiseArgs {
     /// Directory for noise_<kind>.csv, noise_<kind>_runs.csv and the plots.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Give the noisy positions to the device's tracker instead of differencing them (the paper's protocol, the default); position noise only.
+    #[arg(long)]
+    pub tracker: bool,
     #[command(flatten)]
     pub run: crate::batch::RunSetup,
 }
@@ -94,6 +97,9 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
 pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
     if args.reps == 0 || args.reps > 10_000 || args.levels < 2 || args.levels > 1000 {
         return Err(EngineError::Usage("--reps must be 1–10000 and --levels 2–1000".into()));
+    }
+    if args.tracker && args.kind == NoiseKind::Idswap {
+        return Err(EngineError::Usage("--tracker assigns its own ids, so it cannot be given id swaps".into()));
     }
     let config = Config::load_or_default(args.run.config.as_deref())?;
     let (max, unit, label, what_noise) = match args.kind {
@@ -150,7 +156,11 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
                             position_sigma_m: if args.kind == NoiseKind::Position { level } else { 0.0 },
                             id_swap_p: if args.kind == NoiseKind::Idswap { level } else { 0.0 },
                             seed: rep,
-                            velocity: VelocitySource::Auto,
+                            velocity: match (level > 0.0, args.tracker) {
+                                (false, _) => VelocitySource::Truth,
+                                (true, true) => VelocitySource::Tracker,
+                                (true, false) => VelocitySource::Differenced,
+                            },
                         };
                         let opts = RunOptions { noise, experiment: 1, ..Default::default() };
                         let results =

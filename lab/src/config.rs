@@ -87,6 +87,17 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ("risk", "user_sigma0_m", "wearer position σ at s = 0, m"),
     ("risk", "user_growth_mps", "wearer σ growth with prediction time, m/s"),
     ("risk", "sigma_max_m", "cap on every σ, m"),
+    (
+        "risk",
+        "sampling",
+        "where each Δs step samples the collision term: \"midpoint\" or \"left\" (BRIEF's discrete form)",
+    ),
+    (
+        "risk",
+        "uncertainty",
+        "object covariance: \"fixed\" growth, or \"track\" (the track's covariance propagated, plus the growth)",
+    ),
+    ("risk", "process_accel", "q of Q(s) = q·s³/3·I with uncertainty = \"track\", m²/s³"),
     ("hysteresis.risk", "on_frames", "N_on: consecutive detections before the warning switches on"),
     ("hysteresis.risk", "off_frames", "N_off: consecutive clear frames before it switches off"),
     ("hysteresis.ttc", "on_frames", "N_on for TTC"),
@@ -354,6 +365,12 @@ impl Config {
             "risk",
             "event_duration_s",
             format!("risk.event_duration_s must be in (0, 1000] s, got {}", r.event_duration_s),
+        )?;
+        check(
+            r.process_accel.is_finite() && (0.0..=100.0).contains(&r.process_accel),
+            "risk",
+            "process_accel",
+            format!("risk.process_accel must be in [0, 100] m²/s³, got {}", r.process_accel),
         )?;
         for (key, v) in [("sigma0_m", r.sigma0_m), ("user_sigma0_m", r.user_sigma0_m)] {
             check(in_range(v, 0.0, 100.0), "risk", key, format!("risk.{key} must be in (0, 100] m, got {v}"))?;

@@ -15,7 +15,7 @@ use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
 use pedrisk_plugins::states_source::{
     StatesFrame, StatesRecorder, StatesRecorderPlugin, StatesSource, StatesSourcePlugin,
 };
-use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateNoise, TruthSource, TruthSourcePlugin};
+use pedrisk_plugins::{RunFiles, RunFilesPlugin, StateMode, StateNoise, TruthSource, TruthSourcePlugin};
 use pedrisk_scenes::sim::Simulator;
 use pedrisk_scenes::sim::render::NoiseProfile;
 use pedrisk_scenes::{Episode, Scene};
@@ -221,7 +221,11 @@ pub fn run_episode(
         EpisodeSource::Truth(episode) => {
             let meta =
                 (episode.name.clone(), episode.intent.clone(), episode.object_ids().len(), episode.frames.len() as u64);
-            app.insert_resource(TruthSource::new(episode, opts.noise, &config.metrics));
+            app.insert_resource(TruthSource::new(episode, opts.noise, &config.metrics, &config.perception));
+            // Through the tracker, the stabilised pass is the Hyst+JPDAF block, as in experiments 2–5.
+            if opts.noise.mode() == StateMode::Tracker && config.perception.stabilise {
+                app.insert_resource(FilteredVariant(Variant::Jpdaf));
+            }
             app.add_plugins(TruthSourcePlugin::default());
             meta
         }
@@ -384,8 +388,9 @@ where
         .map(|i| {
             let source = make(i)?;
             let dir = opts.out.as_ref().map(|o| episode_dir(o, &source.name()));
-            // Experiments 2–5 run again with the tracks stabilised, for the
-            // Hyst+JPDAF block (files in <episode>/jpdaf/).
+            // Experiments 2–5, and experiment 1 through the tracker, run
+            // again with the tracks stabilised, for the Hyst+JPDAF block
+            // (files in <episode>/jpdaf/).
             let again = match &source {
                 _ if config.perception.stabilise || opts.single_pass => None,
                 EpisodeSource::Simulated { scene, experiment } => {
@@ -393,6 +398,9 @@ where
                 }
                 EpisodeSource::Recorded { path, segmentation } => {
                     Some(EpisodeSource::Recorded { path: path.clone(), segmentation: *segmentation })
+                }
+                EpisodeSource::Truth(episode) if opts.noise.mode() == StateMode::Tracker => {
+                    Some(EpisodeSource::Truth(episode.clone()))
                 }
                 EpisodeSource::Truth(_) | EpisodeSource::States { .. } => None,
             };

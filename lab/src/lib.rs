@@ -29,6 +29,7 @@ pub mod experiment;
 pub mod inputs;
 pub mod optimize;
 pub mod plot;
+pub mod predict;
 pub mod report;
 pub mod results;
 

@@ -260,6 +260,7 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
             no_real: false,
             real_sample: if q { 10 } else { args.real_sample },
             out: out.clone(),
+            tracker: false,
             run: RunSetup { config: None, threads: args.threads },
         })?);
     }

@@ -50,4 +50,4 @@ pub mod truth;
 
 pub use error::{InputError, OutputError};
 pub use run_files::{RunFiles, RunFilesPlugin};
-pub use truth::{StateNoise, TruthSource, TruthSourcePlugin, VelocitySource};
+pub use truth::{StateMode, StateNoise, TruthSource, TruthSourcePlugin, VelocitySource};

@@ -15,8 +15,10 @@ use std::sync::Arc;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
-use pedrisk_components::{FrameClock, GroundTruthFrame, ObjectState, TrackId, TruthObject};
-use pedrisk_core::{StateSource, StateSourcePlugin, StateStep};
+use pedrisk_components::{
+    FrameClock, GroundTruthFrame, ObjectState, PosVelCovariance, StateCovariance, TrackId, TruthObject,
+};
+use pedrisk_core::{ReportedStates, StateSource, StateSourcePlugin, StateStep};
 use pedrisk_systems::PedriskSet;
 
 /// One frame as Assess and Score saw it.
@@ -27,6 +29,8 @@ pub struct StatesFrame {
     pub truth: Vec<TruthObject>,
     /// By ascending track id.
     pub tracks: Vec<(u32, ObjectState)>,
+    /// The tracks' covariances where known, by ascending track id.
+    pub covariances: Vec<(u32, PosVelCovariance)>,
 }
 
 /// Captures every frame of a run (add with [`StatesRecorderPlugin`]).
@@ -48,15 +52,19 @@ pub fn record_states(
     mut rec: ResMut<StatesRecorder>,
     clock: Res<FrameClock>,
     truth: Res<GroundTruthFrame>,
-    tracks: Query<(&TrackId, &ObjectState)>,
+    tracks: Query<(&TrackId, &ObjectState, &StateCovariance)>,
 ) {
-    let mut t: Vec<(u32, ObjectState)> = tracks.iter().map(|(id, s)| (id.0, *s)).collect();
+    let mut t: Vec<(u32, ObjectState)> = tracks.iter().map(|(id, s, _)| (id.0, *s)).collect();
     t.sort_unstable_by_key(|(id, _)| *id);
+    let mut covariances: Vec<(u32, PosVelCovariance)> =
+        tracks.iter().filter_map(|(id, _, c)| c.0.map(|c| (id.0, c))).collect();
+    covariances.sort_unstable_by_key(|(id, _)| *id);
     rec.frames.push(StatesFrame {
         clock: *clock,
         truth_available: truth.available,
         truth: truth.objects.clone(),
         tracks: t,
+        covariances,
     });
 }
 
@@ -91,9 +99,13 @@ impl StateSource for StatesSource {
         true
     }
 
-    fn reported(&mut self) -> (&[(u32, ObjectState)], &mut BTreeMap<u32, Entity>) {
+    fn reported(&mut self) -> ReportedStates<'_> {
         // `advance` moved past the frame it played.
         let frame = self.next.checked_sub(1).and_then(|f| self.frames.get(f));
-        (frame.map_or(&[][..], |f| &f.tracks[..]), &mut self.entities)
+        ReportedStates {
+            states: frame.map_or(&[][..], |f| &f.tracks[..]),
+            covariances: frame.map_or(&[][..], |f| &f.covariances[..]),
+            entities: &mut self.entities,
+        }
     }
 }

@@ -7,10 +7,16 @@
 //!   reported id with another object present in that frame (chosen
 //!   uniformly); the exchange persists, as a tracker's swap does. An object
 //!   alone in its frame gets a fresh id instead (a track lost and reborn).
-//! * Velocities: with any noise on (and by default), they are recomputed as
-//!   the device derives them, from the reported positions at two
-//!   consecutive frames under the same reported id; a new id has v = 0 in
-//!   its first frame. `VelocitySource::Truth` keeps the true velocities.
+//! * States ([`VelocitySource`]): `tracker` (the default with position
+//!   noise and no id swaps) gives the noisy positions to the device's own
+//!   Track stage as detections, one per object per frame, and the methods
+//!   read its confirmed tracks (ids, lag, lost and reborn tracks included;
+//!   with `perception.stabilise` the particle filter + JPDA re-tracks them,
+//!   as in experiments 2–5). `differenced` (the default with id swaps, the
+//!   paper's protocol) reports every object under its (possibly swapped) id
+//!   with the velocity from its reported positions at two consecutive
+//!   frames; a new id has v = 0 in its first frame. `truth` keeps the true
+//!   velocities.
 //!
 //! Every draw comes from a ChaCha8 generator seeded from the run seed and
 //! the episode's name, so each episode's noise is the same whichever thread
@@ -21,9 +27,10 @@ use std::collections::BTreeMap;
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, ObjectState, TruthObject};
-use pedrisk_core::{StateSource, StateSourcePlugin, StateStep};
+use pedrisk_core::{ReportedStates, StateSource, StateSourcePlugin, StateStep};
 use pedrisk_scenes::Episode;
 use pedrisk_systems::metrics::ideal_warning;
+use pedrisk_systems::perception::stage::{ConfirmedTracks, PerceptionParams, Stabiliser, TrackStage, VestMotion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -32,13 +39,27 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum VelocitySource {
-    /// From consecutive reported positions when noise is on, true otherwise.
+    /// `tracker` with position noise and no id swaps, `differenced` with id
+    /// swaps, `truth` without noise.
     #[default]
     Auto,
+    /// The device's tracker on the noisy positions.
+    Tracker,
     /// Always from consecutive reported positions.
     Differenced,
     /// Always the true velocity.
     Truth,
+}
+
+/// What the methods read, once `auto` is resolved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StateMode {
+    /// Every object under its reported id with its true velocity.
+    Truth,
+    /// Every object under its reported id, velocity differenced.
+    Differenced,
+    /// The tracker's confirmed tracks.
+    Tracker,
 }
 
 /// The paper's noise on object states.
@@ -57,11 +78,16 @@ impl StateNoise {
         self.position_sigma_m > 0.0 || self.id_swap_p > 0.0
     }
 
-    pub fn differenced(&self) -> bool {
+    /// The states the methods read. Id swaps are noise on a tracker's
+    /// output, so `auto` does not put the tracker behind them (it would undo
+    /// them); with the tracker they are refused by the commands.
+    pub fn mode(&self) -> StateMode {
         match self.velocity {
-            VelocitySource::Auto => self.is_on(),
-            VelocitySource::Differenced => true,
-            VelocitySource::Truth => false,
+            VelocitySource::Auto if self.id_swap_p > 0.0 => StateMode::Differenced,
+            VelocitySource::Auto if self.position_sigma_m > 0.0 => StateMode::Tracker,
+            VelocitySource::Auto | VelocitySource::Truth => StateMode::Truth,
+            VelocitySource::Tracker => StateMode::Tracker,
+            VelocitySource::Differenced => StateMode::Differenced,
         }
     }
 }
@@ -137,7 +163,7 @@ impl NoiseModel {
                 }
             }
         }
-        let differenced = self.noise.differenced();
+        let differenced = self.noise.mode() != StateMode::Truth;
         for o in &frame.objects {
             let mut p = o.p;
             if self.noise.position_sigma_m > 0.0 {
@@ -199,11 +225,74 @@ pub struct TruthSource {
     /// `reported` as (id, state), for the entity sync.
     pairs: Vec<(u32, ObjectState)>,
     entities: BTreeMap<u32, Entity>,
+    /// The device's Track (and Stabilise) stage, in [`StateMode::Tracker`].
+    tracking: Option<DeviceTracking>,
+}
+
+/// The device's Track stage (and, with `perception.stabilise`, its
+/// Stabilise stage) run on the noisy positions as detections. The wearer's
+/// heading change between frames is the vest's yaw, as the gyro would
+/// measure it.
+struct DeviceTracking {
+    params: PerceptionParams,
+    motion: VestMotion,
+    stage: TrackStage,
+    stabiliser: Option<Stabiliser>,
+    confirmed: ConfirmedTracks,
+    detections: Vec<DVec2>,
+    last_heading: Option<f64>,
+}
+
+impl DeviceTracking {
+    /// The stages with `params`, except the tracker's measurement noise: the
+    /// detections here carry the source's own noise, σ on each axis at
+    /// every range, not the stereo depth error the device's model describes.
+    fn new(params: &PerceptionParams, sigma_m: f64) -> Self {
+        let mut params = *params;
+        params.tracker.meas_sigma0_m = sigma_m.max(0.01);
+        params.tracker.meas_sigma_per_m2 = 0.0;
+        let params = &params;
+        Self {
+            params: *params,
+            motion: VestMotion::default(),
+            stage: TrackStage::new(params),
+            stabiliser: params.stabilise.then(|| Stabiliser::new(params)),
+            confirmed: ConfirmedTracks::default(),
+            detections: Vec::new(),
+            last_heading: None,
+        }
+    }
+
+    /// One frame at time `t` with the wearer's `heading`: the detections
+    /// through the stages, the confirmed tracks (sorted by id) into `out`.
+    fn step(&mut self, t: f64, dt: f64, heading: Option<f64>, out: &mut Vec<(u32, ObjectState)>) {
+        self.motion.frame_yaw = match (heading, self.last_heading) {
+            (Some(h), Some(last)) if self.params.yaw_compensation => {
+                // The change in (−π, π]: headings are unwrapped angles or not.
+                let d = (h - last).rem_euclid(std::f64::consts::TAU);
+                if d > std::f64::consts::PI { d - std::f64::consts::TAU } else { d }
+            }
+            _ => 0.0,
+        };
+        self.last_heading = heading;
+        self.stage.step(&self.params, &mut self.motion, t, dt, &self.detections, &mut self.confirmed);
+        if let Some(st) = &mut self.stabiliser {
+            st.step(self.motion.frame_yaw, &mut self.confirmed);
+        }
+        out.clear();
+        out.extend_from_slice(&self.confirmed.tracks);
+        out.sort_unstable_by_key(|c| c.0);
+        self.confirmed.covariances.sort_unstable_by_key(|c| c.0);
+    }
 }
 
 impl TruthSource {
-    pub fn new(episode: Episode, noise: StateNoise, metric: &MetricParams) -> Self {
+    /// Replays `episode` with `noise`; `perception` configures the tracker
+    /// when the states come from it ([`StateMode::Tracker`]).
+    pub fn new(episode: Episode, noise: StateNoise, metric: &MetricParams, perception: &PerceptionParams) -> Self {
         let ideal = ideal_warnings(&episode, metric);
+        let tracking =
+            (noise.mode() == StateMode::Tracker).then(|| DeviceTracking::new(perception, noise.position_sigma_m));
         let noise = NoiseModel::new(noise, &episode);
         Self {
             episode,
@@ -213,6 +302,7 @@ impl TruthSource {
             reported: Vec::new(),
             pairs: Vec::new(),
             entities: BTreeMap::new(),
+            tracking,
         }
     }
 
@@ -236,13 +326,25 @@ impl StateSource for TruthSource {
         publish_frame(&self.episode, &self.ideal, f, step.clock, step.truth);
         self.noise.frame(&self.episode, f, &mut self.reported);
         // Tracks whose id is not reported this frame end; new ids start tracks.
-        self.pairs.clear();
-        self.pairs.extend(self.reported.iter().map(|r| (r.id, r.state)));
+        match &mut self.tracking {
+            None => {
+                self.pairs.clear();
+                self.pairs.extend(self.reported.iter().map(|r| (r.id, r.state)));
+            }
+            Some(tracking) => {
+                tracking.detections.clear();
+                tracking.detections.extend(self.reported.iter().map(|r| r.state.p));
+                let heading = self.episode.user.get(f).map(|u| u.heading);
+                let t = self.episode.frames[f].t_s;
+                tracking.step(t, 1.0 / self.episode.fps, heading, &mut self.pairs);
+            }
+        }
         true
     }
 
-    fn reported(&mut self) -> (&[(u32, ObjectState)], &mut BTreeMap<u32, Entity>) {
-        (&self.pairs, &mut self.entities)
+    fn reported(&mut self) -> ReportedStates<'_> {
+        let covariances = self.tracking.as_ref().map_or(&[][..], |t| &t.confirmed.covariances[..]);
+        ReportedStates { states: &self.pairs, covariances, entities: &mut self.entities }
     }
 }
 

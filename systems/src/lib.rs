@@ -16,6 +16,7 @@ pub mod metrics;
 pub mod murty;
 pub mod perception;
 pub mod pf;
+pub mod predict;
 pub mod timing;
 pub mod track;
 pub mod warn;

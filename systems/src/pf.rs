@@ -19,8 +19,8 @@
 //!
 //! Deterministic for a seed: one ChaCha8 stream, tracks visited in order.
 
-use glam::DVec2;
-use pedrisk_components::ObjectState;
+use glam::{DMat2, DVec2};
+use pedrisk_components::{ObjectState, PosVelCovariance};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -146,6 +146,20 @@ impl ParticleSet {
             v += DVec2::new(self.vx[n], self.vy[n]) * self.w[n];
         }
         (p, v)
+    }
+
+    /// Weighted covariance of [p, v] about `mean` (from [`Self::mean`]).
+    pub fn covariance(&self, mean: (DVec2, DVec2)) -> PosVelCovariance {
+        let (mut pp, mut pv, mut vv) = (DMat2::ZERO, DMat2::ZERO, DMat2::ZERO);
+        let outer = |a: DVec2, b: DVec2| DMat2::from_cols(a * b.x, a * b.y);
+        for n in 0..self.w.len() {
+            let dp = DVec2::new(self.px[n], self.py[n]) - mean.0;
+            let dv = DVec2::new(self.vx[n], self.vy[n]) - mean.1;
+            pp += outer(dp, dp) * self.w[n];
+            pv += outer(dp, dv) * self.w[n];
+            vv += outer(dv, dv) * self.w[n];
+        }
+        PosVelCovariance { pp, pv, vv }
     }
 
     /// Weighted covariance of position: (xx, xy, yy).
@@ -462,6 +476,11 @@ impl ParticleTracker {
             confirmed: self.params.confirm_hits <= 1,
         });
         self.next_id = self.next_id.wrapping_add(1).max(1);
+    }
+
+    /// The confirmed tracks' particle covariances, in the order of [`Self::confirmed`].
+    pub fn confirmed_covariances(&self) -> impl Iterator<Item = (u32, PosVelCovariance)> + '_ {
+        self.tracks.iter().filter(|t| t.confirmed).map(|t| (t.id, t.set.covariance(t.set.mean())))
     }
 
     /// The confirmed tracks' states s = [id, p, v] (particle means).

@@ -10,7 +10,7 @@
 //! with range r like stereo depth error. Written in 2×2 blocks.
 
 use glam::{DMat2, DVec2};
-use pedrisk_components::ObjectState;
+use pedrisk_components::{ObjectState, PosVelCovariance, StateCovariance};
 
 use crate::assign::{self, AssignScratch, FORBIDDEN};
 
@@ -219,18 +219,32 @@ impl Tracker {
     pub fn confirmed(&self) -> impl Iterator<Item = (u32, ObjectState)> + '_ {
         self.tracks.iter().filter(|t| t.confirmed).map(|t| (t.id, t.state()))
     }
+
+    /// The confirmed tracks' covariances, in the order of [`Self::confirmed`].
+    pub fn confirmed_covariances(&self) -> impl Iterator<Item = (u32, PosVelCovariance)> + '_ {
+        self.tracks
+            .iter()
+            .filter(|t| t.confirmed)
+            .map(|t| (t.id, PosVelCovariance { pp: t.cov_pp, pv: t.cov_pv, vv: t.cov_vv }))
+    }
 }
 
 /// Makes the track entities match `reported` (sorted by id): entities of ids
 /// no longer reported are despawned first (in id order), then reported ids
-/// update their entity's state or spawn one. Every source of object states
-/// does it this way, so that replays of captured states see the same
-/// entities in the same order as the run they came from.
+/// update their entity's state or spawn one. `covariances` (sorted by id)
+/// gives the covariance of the ids that have one; the others get none.
+/// Every source of object states does it this way, so that replays of
+/// captured states see the same entities in the same order as the run they
+/// came from.
 pub fn sync_track_entities(
     commands: &mut bevy_ecs::system::Commands,
     entities: &mut std::collections::BTreeMap<u32, bevy_ecs::entity::Entity>,
     reported: &[(u32, ObjectState)],
-    tracks: &mut bevy_ecs::system::Query<&mut ObjectState, bevy_ecs::query::With<pedrisk_components::TrackId>>,
+    covariances: &[(u32, PosVelCovariance)],
+    tracks: &mut bevy_ecs::system::Query<
+        (&mut ObjectState, &mut StateCovariance),
+        bevy_ecs::query::With<pedrisk_components::TrackId>,
+    >,
 ) {
     entities.retain(|id, e| {
         let keep = reported.binary_search_by_key(id, |r| r.0).is_ok();
@@ -240,14 +254,16 @@ pub fn sync_track_entities(
         keep
     });
     for &(id, state) in reported {
+        let cov = StateCovariance(covariances.binary_search_by_key(&id, |c| c.0).ok().map(|k| covariances[k].1));
         match entities.get(&id) {
             Some(&e) => {
-                if let Ok(mut s) = tracks.get_mut(e) {
+                if let Ok((mut s, mut c)) = tracks.get_mut(e) {
                     *s = state;
+                    *c = cov;
                 }
             }
             None => {
-                entities.insert(id, commands.spawn((pedrisk_components::TrackId(id), state)).id());
+                entities.insert(id, commands.spawn((pedrisk_components::TrackId(id), state, cov)).id());
             }
         }
     }

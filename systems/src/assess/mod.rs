@@ -7,7 +7,8 @@ pub mod ttc;
 
 use bevy_ecs::prelude::*;
 use pedrisk_components::{
-    Assessment, DistanceAssessment, DistanceParams, ObjectState, RiskAssessment, RiskParams, TtcAssessment, TtcParams,
+    Assessment, DistanceAssessment, DistanceParams, ObjectState, RiskAssessment, RiskParams, StateCovariance,
+    TtcAssessment, TtcParams,
 };
 
 pub use risk::RiskScratch;
@@ -32,13 +33,15 @@ pub fn assess_ttc(params: Res<TtcParams>, mut tracks: Query<(&ObjectState, &mut 
 pub fn assess_risk(
     params: Res<RiskParams>,
     mut scratch: ResMut<RiskScratch>,
-    mut tracks: Query<(&ObjectState, &mut RiskAssessment)>,
+    mut tracks: Query<(&ObjectState, &StateCovariance, &mut RiskAssessment)>,
 ) {
     let scratch = &mut *scratch;
     scratch.states.clear();
-    scratch.states.extend(tracks.iter().map(|(s, _)| *s));
+    scratch.states.extend(tracks.iter().map(|(s, _, _)| *s));
+    scratch.covariances.clear();
+    scratch.covariances.extend(tracks.iter().map(|(_, c, _)| c.0));
     risk::assess_all(&params, scratch);
-    for ((_, mut out), &r) in tracks.iter_mut().zip(scratch.risks.iter()) {
+    for ((_, _, mut out), &r) in tracks.iter_mut().zip(scratch.risks.iter()) {
         out.0 = Assessment { warn: r >= params.threshold, value: r };
     }
 }

@@ -9,16 +9,26 @@
 //! S(s) = exp(−∫ τ0⁻¹ + Σ_j P_j/Δt), and the risk of object i is
 //! R_i = ∫ S(s)·P_i(s)/Δt ds over [0, s_max).
 //!
-//! Discretisation: P is sampled at the left end of each interval
-//! [kΔs, (k+1)Δs) and the hazard is held constant over it, which integrates
-//! exactly to R_i = Σ_k S_k·(1 − e^{−λ_kΔs})·(P_ik/Δt)/λ_k and keeps
-//! Σ_i R_i ≤ 1.
+//! Discretisation: P is sampled once per interval [kΔs, (k+1)Δs), at its
+//! left end by default (BRIEF's discrete form; `sampling = "midpoint"`: at
+//! its midpoint), and the hazard is held constant over it, which
+//! integrates exactly to R_i = Σ_k S_k·(1 − e^{−λ_kΔs})·(P_ik/Δt)/λ_k and
+//! keeps Σ_i R_i ≤ 1. The midpoint costs the same and is second-order
+//! accurate (on experiment 1 the left end runs 3.3 % below the continuous
+//! integral, the midpoint 0.05 % above, medians), but it scores 0.2–0.3
+//! IoU points lower with the tuned threshold, so it is an option (README).
+//!
+//! Uncertainty: with `uncertainty = "track"`, an object whose source knows
+//! its state covariance P (a Kalman or particle track) gets, on top of the
+//! fixed growth, P propagated through the constant-velocity model,
+//! F(s)·P·F(s)ᵀ + Q(s); the covariance is then a general 2×2 matrix and
+//! the overlap is evaluated in full.
 
 use std::f64::consts::TAU;
 
 use bevy_ecs::resource::Resource;
 use glam::DVec2;
-use pedrisk_components::{ObjectState, RiskParams};
+use pedrisk_components::{ObjectState, PosVelCovariance, RiskParams, Uncertainty};
 
 /// Below this exponent (−½ dᵀΣ⁻¹d) the overlap is taken as zero: e^{−60}
 /// is 9e−27 of the peak, far below any threshold, and skipping the `exp`
@@ -39,6 +49,9 @@ pub struct RiskScratch {
     step_user2: Vec<f64>,
     /// Gathered object states (the ECS system fills it).
     pub states: Vec<ObjectState>,
+    /// Their covariances where known, one per state (may be left empty:
+    /// then none is known).
+    pub covariances: Vec<Option<PosVelCovariance>>,
     /// Risks written by [`assess_all`], one per state.
     pub risks: Vec<f64>,
 }
@@ -98,7 +111,7 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
     scratch.step_base.clear();
     scratch.step_user2.clear();
     for k in 0..k_steps {
-        let s = k as f64 * ds;
+        let s = params.sample_time(k);
         let (_, _, user) = sigmas(params, 0.0, s);
         scratch.step_s.push(s);
         scratch.step_base.push(params.sigma0_m + params.growth_base_mps * s);
@@ -107,9 +120,19 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
     let cap = params.sigma_max_m;
     let norm = inv_dt / TAU;
 
+    let use_track = params.uncertainty == Uncertainty::Track;
     for (i, st) in scratch.states.iter().enumerate() {
         let speed = st.v.length();
         let e_lon = if speed > 0.0 { st.v / speed } else { DVec2::X };
+        let track_cov = if use_track { scratch.covariances.get(i).copied().flatten() } else { None };
+        if let Some(cov) = track_cov.filter(PosVelCovariance::is_finite) {
+            let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
+            track_covariance_rates(params, st, e_lon, &cov, &scratch.step_s, &scratch.step_user2, norm, row);
+            for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
+                *tot += r;
+            }
+            continue;
+        }
         // In the object's motion frame the offset across the motion is
         // constant and the one along it grows linearly: d(s) = p + v·s.
         let p_lon = st.p.dot(e_lon);
@@ -152,9 +175,50 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
     }
 }
 
+/// P_{i,k}/Δt of one object whose covariance is the fixed growth plus its
+/// track covariance propagated: Σ(s) = Σ_fixed(s) + P_pp + s·(P_pv + P_pvᵀ)
+/// + s²·P_vv + q·s³/3·I, with the wearer's σ² on the diagonal.
+#[allow(clippy::too_many_arguments, reason = "the loop's inputs, gathered once per frame by the caller")]
+fn track_covariance_rates(
+    params: &RiskParams,
+    st: &ObjectState,
+    e_lon: DVec2,
+    cov: &PosVelCovariance,
+    step_s: &[f64],
+    step_user2: &[f64],
+    norm: f64,
+    row: &mut [f64],
+) {
+    let speed = st.v.length();
+    let q = params.process_accel;
+    let cap = params.sigma_max_m;
+    let (ex2, ey2, exy) = (e_lon.x * e_lon.x, e_lon.y * e_lon.y, e_lon.x * e_lon.y);
+    let pv_sym = cov.pv + cov.pv.transpose();
+    for (out, (&s, &u2)) in row.iter_mut().zip(step_s.iter().zip(step_user2)) {
+        let base = params.sigma0_m + params.growth_base_mps * s;
+        let lon = (base + params.growth_lon * speed * s).min(cap);
+        let lat = (base + params.growth_lat * speed * s).min(cap);
+        let (l2, t2) = (lon * lon, lat * lat);
+        let c = cov.pp + pv_sym * s + cov.vv * (s * s);
+        let qs = q * s * s * s / 3.0;
+        let a = l2 * ex2 + t2 * ey2 + c.x_axis.x + qs + u2;
+        let cc = l2 * ey2 + t2 * ex2 + c.y_axis.y + qs + u2;
+        let b = (l2 - t2) * exy + 0.5 * (c.x_axis.y + c.y_axis.x);
+        let det = a * cc - b * b;
+        if det <= 0.0 || !det.is_finite() {
+            *out = 0.0;
+            continue;
+        }
+        let d = st.p + st.v * s;
+        let exponent = -0.5 * (cc * d.x * d.x - 2.0 * b * d.x * d.y + a * d.y * d.y) / det;
+        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() / det.sqrt() * norm } else { 0.0 };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pedrisk_components::StepSampling;
 
     fn risks(params: &RiskParams, states: &[ObjectState]) -> Vec<f64> {
         let mut s = RiskScratch { states: states.to_vec(), ..Default::default() };
@@ -208,7 +272,7 @@ mod tests {
         let mut s = RiskScratch { states: vec![st], ..Default::default() };
         assess_all(&params, &mut s);
         for k in 0..params.steps() {
-            let t = k as f64 * params.interval_s;
+            let t = params.sample_time(k);
             let si = object_covariance(&params, st.v, t);
             let (_, _, u) = sigmas(&params, st.v.length(), t);
             let p = gaussian_overlap(st.p + st.v * t, [[si[0][0] + u * u, si[0][1]], [si[1][0], si[1][1] + u * u]]);
@@ -260,5 +324,108 @@ mod tests {
         let params = RiskParams::default();
         assert!(risks(&params, &[]).is_empty());
         assert_eq!(risks(&params, &[ObjectState::new(100.0, 0.0, 0.0, 0.0)])[0], 0.0);
+    }
+
+    /// F(s)·P·F(s)ᵀ + Q(s) against a Monte Carlo of the motion model it
+    /// describes: x0 ~ N(0, P), then white random acceleration of density q
+    /// integrated in small steps.
+    #[test]
+    fn covariance_propagation_matches_monte_carlo() {
+        use glam::DMat2;
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let cov = PosVelCovariance {
+            pp: DMat2::from_cols_array(&[0.04, 0.01, 0.01, 0.09]),
+            pv: DMat2::from_cols_array(&[0.02, -0.01, 0.005, 0.03]),
+            vv: DMat2::from_cols_array(&[0.25, 0.05, 0.05, 0.16]),
+        };
+        let (q, s, dt): (f64, f64, f64) = (0.5, 2.0, 0.05);
+        // The joint 4×4 covariance [[pp, pv], [pvᵀ, vv]] by its Cholesky factor.
+        let m = [
+            [cov.pp.x_axis.x, cov.pp.y_axis.x, cov.pv.x_axis.x, cov.pv.y_axis.x],
+            [cov.pp.x_axis.y, cov.pp.y_axis.y, cov.pv.x_axis.y, cov.pv.y_axis.y],
+            [cov.pv.x_axis.x, cov.pv.x_axis.y, cov.vv.x_axis.x, cov.vv.y_axis.x],
+            [cov.pv.y_axis.x, cov.pv.y_axis.y, cov.vv.x_axis.y, cov.vv.y_axis.y],
+        ];
+        let mut l = [[0.0f64; 4]; 4];
+        for i in 0..4 {
+            for j in 0..=i {
+                let sum: f64 = (0..j).map(|k| l[i][k] * l[j][k]).sum();
+                l[i][j] = if i == j { (m[i][i] - sum).sqrt() } else { (m[i][j] - sum) / l[j][j] };
+            }
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let n = 40_000;
+        let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+        let steps = (s / dt).round() as usize;
+        for _ in 0..n {
+            let z: [f64; 4] = std::array::from_fn(|_| StandardNormal.sample(&mut rng));
+            let x: [f64; 4] = std::array::from_fn(|i| (0..4).map(|k| l[i][k] * z[k]).sum());
+            let (mut p, mut v) = (DVec2::new(x[0], x[1]), DVec2::new(x[2], x[3]));
+            for _ in 0..steps {
+                // Exact discretisation of white acceleration over dt.
+                let (a, b): (f64, f64) = (StandardNormal.sample(&mut rng), StandardNormal.sample(&mut rng));
+                let (c, d): (f64, f64) = (StandardNormal.sample(&mut rng), StandardNormal.sample(&mut rng));
+                let sv = (q * dt).sqrt();
+                let dv = DVec2::new(a, b) * sv;
+                // Position noise correlated with dv: Cov = q·dt³/3, cross q·dt²/2.
+                let dp = dv * (dt / 2.0) + DVec2::new(c, d) * (q * dt.powi(3) / 12.0).sqrt();
+                p += v * dt + dp;
+                v += dv;
+            }
+            xx += p.x * p.x;
+            xy += p.x * p.y;
+            yy += p.y * p.y;
+        }
+        let (xx, xy, yy) = (xx / n as f64, xy / n as f64, yy / n as f64);
+        let want = cov.position_after(s, q);
+        for (got, want, what) in [(xx, want.x_axis.x, "xx"), (yy, want.y_axis.y, "yy")] {
+            assert!(((got - want) / want).abs() < 0.02, "{what}: Monte Carlo {got} vs propagated {want}");
+        }
+        // The cross term, relative to the scale of the matrix.
+        assert!((xy - want.x_axis.y).abs() < 0.02 * want.x_axis.x.max(want.y_axis.y), "xy {xy} vs {}", want.x_axis.y);
+    }
+
+    #[test]
+    fn track_uncertainty_with_zero_covariance_equals_fixed_growth() {
+        let fixed = RiskParams::default();
+        let track = RiskParams { uncertainty: Uncertainty::Track, process_accel: 0.0, ..fixed };
+        let states = vec![ObjectState::new(3.0, 0.4, -1.2, 0.1), ObjectState::new(2.0, -1.0, 0.3, 0.8)];
+        let mut a = RiskScratch { states: states.clone(), ..Default::default() };
+        assess_all(&fixed, &mut a);
+        let mut b =
+            RiskScratch { states, covariances: vec![Some(PosVelCovariance::default()); 2], ..Default::default() };
+        assess_all(&track, &mut b);
+        for (x, y) in a.risks.iter().zip(&b.risks) {
+            assert!((x - y).abs() <= 1e-12 * x.max(1e-300), "{x} vs {y}");
+        }
+        // A wider track covariance spreads a head-on object's risk: lower peak.
+        let mut c = RiskScratch {
+            states: vec![ObjectState::new(3.0, 0.0, -1.2, 0.0)],
+            covariances: vec![Some(PosVelCovariance {
+                pp: glam::DMat2::IDENTITY * 0.5,
+                vv: glam::DMat2::IDENTITY * 0.5,
+                ..Default::default()
+            })],
+            ..Default::default()
+        };
+        assess_all(&track, &mut c);
+        let alone = risks(&fixed, &[ObjectState::new(3.0, 0.0, -1.2, 0.0)])[0];
+        assert!(c.risks[0] < alone, "{} vs {alone}", c.risks[0]);
+    }
+
+    /// The midpoint rule against the continuous integral of the model,
+    /// evaluated with 100 sub-steps per step: the left end runs low, the
+    /// midpoint within a fraction of that error.
+    #[test]
+    fn midpoint_sampling_is_closer_to_the_continuous_integral() {
+        let base = RiskParams { escape_rate_hz: 0.5, ..RiskParams::default() };
+        let fine = RiskParams { interval_s: base.interval_s / 100.0, sampling: StepSampling::Midpoint, ..base };
+        let st = [ObjectState::new(3.0, 0.2, -1.3, 0.0)];
+        let exact = risks(&fine, &st)[0];
+        let left = risks(&RiskParams { sampling: StepSampling::Left, ..base }, &st)[0];
+        let mid = risks(&RiskParams { sampling: StepSampling::Midpoint, ..base }, &st)[0];
+        let (e_left, e_mid) = (((left - exact) / exact).abs(), ((mid - exact) / exact).abs());
+        assert!(e_mid < e_left / 10.0, "left {e_left:e}, midpoint {e_mid:e}");
     }
 }

@@ -19,7 +19,7 @@ use glam::{DVec2, Quat, Vec3};
 use pedrisk_components::perception::{
     Degraded, DepthFrames, DetectedCluster, Detections, ImuSamples, SceneCloud, Segmentation,
 };
-use pedrisk_components::{FrameClock, ObjectState, TrackId};
+use pedrisk_components::{FrameClock, ObjectState, PosVelCovariance, StateCovariance, TrackId};
 use serde::{Deserialize, Serialize};
 
 use super::cluster::{Cluster, ClusterAcc, ClusterParams, ClusterScratch, cluster_points};
@@ -286,6 +286,8 @@ pub struct Stabiliser {
 pub struct ConfirmedTracks {
     /// (track id, state), sorted by id when published.
     pub tracks: Vec<(u32, ObjectState)>,
+    /// (track id, covariance) of the same tracks, sorted by id when published.
+    pub covariances: Vec<(u32, PosVelCovariance)>,
     /// Seconds since the last frame.
     pub dt: f64,
     entities: BTreeMap<u32, Entity>,
@@ -546,41 +548,73 @@ pub fn track(
     mut tracking: ResMut<TrackStage>,
     mut confirmed: ResMut<ConfirmedTracks>,
 ) {
-    let (motion, tracking, out) = (&mut *motion, &mut *tracking, &mut *confirmed);
     // The detections are the Cluster stage's entities, in its order
-    // (clusters, then hole regions).
-    tracking.detections.clear();
-    tracking.detections.extend(clusters.entities.iter().filter_map(|&e| detected.get(e).ok()).map(|c| c.detection));
-    let detections = &tracking.detections;
-    let t = clock.t_s();
-    let dt = tracking.last_t.map_or(clock.dt_s, |last| t - last);
-    tracking.last_t = Some(t);
-    out.dt = dt;
-    let confirmed = &mut out.tracks;
-    confirmed.clear();
-    match params.tracking {
-        TrackerKind::Kalman => {
-            tracking.kalman.rotate_frame(motion.frame_yaw);
-            tracking.kalman.step(dt, detections);
-            confirmed.extend(tracking.kalman.confirmed());
-        }
-        TrackerKind::Particle => {
-            tracking.particles.rotate_frame(motion.frame_yaw);
-            tracking.particles.step(dt, detections);
-            confirmed.extend(tracking.particles.confirmed());
+    // (clusters, then hole regions). The buffer is moved out and back so
+    // that it is reused without borrowing the stage twice.
+    let mut detections = std::mem::take(&mut tracking.detections);
+    detections.clear();
+    detections.extend(clusters.entities.iter().filter_map(|&e| detected.get(e).ok()).map(|c| c.detection));
+    tracking.step(&params, &mut motion, clock.t_s(), clock.dt_s, &detections, &mut confirmed);
+    tracking.detections = detections;
+}
+
+impl TrackStage {
+    /// The trackers started with `params`, before any frame.
+    pub fn new(params: &PerceptionParams) -> Self {
+        Self {
+            kalman: Tracker::new(params.tracker),
+            particles: ParticleTracker::new(params.particle),
+            ..Self::default()
         }
     }
-    // The tracks' velocities are relative to a frame that does not turn;
-    // the assessment's ego frame turns with the wearer's walking direction,
-    // which adds −ω × p. ω is the yaw rate smoothed over about a stride, so
-    // that the torso's oscillation stays out and real turns go in.
-    if dt > 0.0 && params.turn_tau_s > 0.0 {
-        let a = (dt / params.turn_tau_s).min(1.0);
-        motion.turn_rate += a * (motion.frame_yaw / dt - motion.turn_rate);
-    }
-    let w = if params.turn_tau_s > 0.0 { motion.turn_rate } else { 0.0 };
-    for (_, s) in confirmed.iter_mut() {
-        s.v -= w * glam::DVec2::new(-s.p.y, s.p.x);
+
+    /// One frame of the Track stage, shared by the system and by sources
+    /// that bring their own detections (experiment 1 through the tracker):
+    /// `detections` at sensor time `t` (s) into the configured tracker,
+    /// turned by `motion.frame_yaw`; its confirmed tracks, with the apparent
+    /// motion of the wearer's turn, into `out`. `nominal_dt` is the step
+    /// assumed before the first frame.
+    pub fn step(
+        &mut self,
+        params: &PerceptionParams,
+        motion: &mut VestMotion,
+        t: f64,
+        nominal_dt: f64,
+        detections: &[DVec2],
+        out: &mut ConfirmedTracks,
+    ) {
+        let dt = self.last_t.map_or(nominal_dt, |last| t - last);
+        self.last_t = Some(t);
+        out.dt = dt;
+        let confirmed = &mut out.tracks;
+        confirmed.clear();
+        out.covariances.clear();
+        match params.tracking {
+            TrackerKind::Kalman => {
+                self.kalman.rotate_frame(motion.frame_yaw);
+                self.kalman.step(dt, detections);
+                confirmed.extend(self.kalman.confirmed());
+                out.covariances.extend(self.kalman.confirmed_covariances());
+            }
+            TrackerKind::Particle => {
+                self.particles.rotate_frame(motion.frame_yaw);
+                self.particles.step(dt, detections);
+                confirmed.extend(self.particles.confirmed());
+                out.covariances.extend(self.particles.confirmed_covariances());
+            }
+        }
+        // The tracks' velocities are relative to a frame that does not turn;
+        // the assessment's ego frame turns with the wearer's walking direction,
+        // which adds −ω × p. ω is the yaw rate smoothed over about a stride, so
+        // that the torso's oscillation stays out and real turns go in.
+        if dt > 0.0 && params.turn_tau_s > 0.0 {
+            let a = (dt / params.turn_tau_s).min(1.0);
+            motion.turn_rate += a * (motion.frame_yaw / dt - motion.turn_rate);
+        }
+        let w = if params.turn_tau_s > 0.0 { motion.turn_rate } else { 0.0 };
+        for (_, s) in confirmed.iter_mut() {
+            s.v -= w * glam::DVec2::new(-s.p.y, s.p.x);
+        }
     }
 }
 
@@ -596,13 +630,27 @@ pub fn stabilise(
     if !params.stabilise {
         return;
     }
-    let (st, confirmed) = (&mut *stabiliser, &mut *confirmed);
-    st.tracker.rotate_frame(motion.frame_yaw);
-    st.positions.clear();
-    st.positions.extend(confirmed.tracks.iter().map(|(_, s)| s.p));
-    st.tracker.step(confirmed.dt, &st.positions);
-    confirmed.tracks.clear();
-    confirmed.tracks.extend(st.tracker.confirmed());
+    stabiliser.step(motion.frame_yaw, &mut confirmed);
+}
+
+impl Stabiliser {
+    /// The re-tracking filter started with `params`, before any frame.
+    pub fn new(params: &PerceptionParams) -> Self {
+        Self { tracker: ParticleTracker::new(params.particle), positions: Vec::new() }
+    }
+
+    /// One frame: the confirmed tracks' positions re-tracked after the vest
+    /// turned by `frame_yaw`; the filter's tracks replace them.
+    pub fn step(&mut self, frame_yaw: f64, confirmed: &mut ConfirmedTracks) {
+        self.tracker.rotate_frame(frame_yaw);
+        self.positions.clear();
+        self.positions.extend(confirmed.tracks.iter().map(|(_, s)| s.p));
+        self.tracker.step(confirmed.dt, &self.positions);
+        confirmed.tracks.clear();
+        confirmed.tracks.extend(self.tracker.confirmed());
+        confirmed.covariances.clear();
+        confirmed.covariances.extend(self.tracker.confirmed_covariances());
+    }
 }
 
 /// Makes the confirmed tracks the `TrackId` + `ObjectState` entities the
@@ -610,9 +658,16 @@ pub fn stabilise(
 pub fn publish_tracks(
     mut commands: Commands,
     mut confirmed: ResMut<ConfirmedTracks>,
-    mut tracks: Query<&mut ObjectState, With<TrackId>>,
+    mut tracks: Query<(&mut ObjectState, &mut StateCovariance), With<TrackId>>,
 ) {
     let confirmed = &mut *confirmed;
     confirmed.tracks.sort_unstable_by_key(|c| c.0);
-    crate::track::sync_track_entities(&mut commands, &mut confirmed.entities, &confirmed.tracks, &mut tracks);
+    confirmed.covariances.sort_unstable_by_key(|c| c.0);
+    crate::track::sync_track_entities(
+        &mut commands,
+        &mut confirmed.entities,
+        &confirmed.tracks,
+        &confirmed.covariances,
+        &mut tracks,
+    );
 }

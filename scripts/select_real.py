@@ -1,0 +1,164 @@
+#!/usr/bin/env python3
+"""Choose the methods' parameters on real motion without looking at the data
+they are reported on: leave one location out over ETH/UCY.
+
+For every configuration of a small fixed grid, `pedrisk evaluate` runs each
+ETH/UCY file (and CITR) through the device's tracker (σ = 0.1 m, seed 0) and
+on clean states, and writes its counts (`--table-json`). Then, for each
+method and variant on its own, and for each location L of ETH, HOTEL, UNIV
+(students001 + students003) and ZARA (zara01 + zara02): the configuration
+with the best pooled IoU on the three other locations is chosen, and its
+counts on L are kept. The held-out counts of the four folds are pooled: that
+is the number reported, and no choice has seen the data it scores. CITR is
+held out as a whole: its configuration is the one chosen on all four
+ETH/UCY locations. `students003_sgan` holds the same pedestrians as
+`students003` and is not used.
+
+    python3 scripts/select_real.py target/release/pedrisk OUT_DIR [--quick]
+
+writes OUT_DIR/<condition>_<config>.json (the runs), OUT_DIR/selection.json
+and prints the tables. --quick runs two configurations (for CI's check that
+the script works); the README's numbers come from the full grid.
+"""
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+
+LOCATIONS = {
+    "ETH": ["seq_eth"],
+    "HOTEL": ["seq_hotel"],
+    "UNIV": ["students001", "students003"],
+    "ZARA": ["zara01", "zara02"],
+}
+METHODS = ["risk", "ttc", "distance"]
+VARIANTS = ["plain", "hysteresis"]
+
+
+def grid(quick):
+    """The configurations: (name, pedrisk.toml text)."""
+    out = []
+    combos = itertools.product(["fixed", "track"], [1, 2], [4, 8], [(0.02, 3.5), (0.035, 3.0)])
+    for unc, on, off, (thr, ttc_t) in combos:
+        name = f"{unc}_on{on}_off{off}_thr{thr}"
+        text = (
+            f'[risk]\nthreshold = {thr}\nuncertainty = "{unc}"\nsampling = "left"\n'
+            f"[ttc]\ntime_threshold_s = {ttc_t}\n"
+            f"[hysteresis.risk]\non_frames = {on}\noff_frames = {off}\n"
+            f"[hysteresis.ttc]\non_frames = {on}\noff_frames = {off}\n"
+        )
+        out.append((name, text))
+    if quick:
+        out = [out[0], out[-1]]
+    return out
+
+
+def counts(table, stem):
+    """(method, variant) -> (tp, fp, fn) of the row of file `stem`."""
+    for row in table["rows"]:
+        if row["label"].startswith(f"1 {stem} ("):
+            return {(s["method"], s["variant"]): (s["tp"], s["fp"], s["fn"]) for s in row["scores"]}
+    raise SystemExit(f"no row for {stem}")
+
+
+def iou(c):
+    tp, fp, fn = c
+    return tp / (tp + fp + fn) if tp + fp + fn else 0.0
+
+
+def add(a, b):
+    return tuple(x + y for x, y in zip(a, b))
+
+
+def run(binary, out, condition, name, text, files, noise):
+    path = os.path.join(out, f"{condition}_{name}.json")
+    if not os.path.exists(path):
+        cfg = os.path.join(out, f"{name}.toml")
+        with open(cfg, "w") as f:
+            f.write(text)
+        cmd = [binary, "evaluate", "--config", cfg, "--no-jpdaf", "--seed", "0", "--table-json", path + ".tmp"]
+        cmd += ["--noise-sigma", str(noise), "--trajectories", *files]
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        os.replace(path + ".tmp", path)
+    with open(path) as f:
+        return json.load(f)
+
+
+def main():
+    if len(sys.argv) < 3:
+        raise SystemExit(__doc__)
+    binary, out = sys.argv[1], sys.argv[2]
+    quick = "--quick" in sys.argv
+    data = os.environ.get("PEDRISK_DATA", os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data"))
+    ped = os.path.join(data, "pedestrians")
+    os.makedirs(out, exist_ok=True)
+    eth_files = [os.path.join(ped, s + ".csv") for stems in LOCATIONS.values() for s in stems]
+    citr = os.path.join(ped, "citr")
+    configs = grid(quick)
+    result = {}
+    for condition, noise in [("noisy", 0.1), ("clean", 0.0)]:
+        eth = {n: run(binary, out, f"eth_{condition}", n, t, eth_files, noise) for n, t in configs}
+        cit = {n: run(binary, out, f"citr_{condition}", n, t, [citr], noise) for n, t in configs}
+        # Per config: location -> (method, variant) -> counts.
+        loc = {
+            n: {
+                L: {
+                    mv: tuple(sum(counts(eth[n], s)[mv][k] for s in stems) for k in range(3))
+                    for mv in itertools.product(METHODS, VARIANTS)
+                }
+                for L, stems in LOCATIONS.items()
+            }
+            for n, _ in configs
+        }
+        names = [n for n, _ in configs]
+        default = names.index("fixed_on2_off8_thr0.02") if "fixed_on2_off8_thr0.02" in names else 0
+        table = {}
+        for mv in itertools.product(METHODS, VARIANTS):
+            held = (0, 0, 0)
+            chosen = {}
+            for L in LOCATIONS:
+                train = [M for M in LOCATIONS if M != L]
+                score = lambda n: iou(
+                    (lambda cs: tuple(sum(c[k] for c in cs) for k in range(3)))([loc[n][M][mv] for M in train])
+                )
+                best = max(names, key=lambda n: (score(n), -names.index(n)))
+                chosen[L] = best
+                held = add(held, loc[best][L][mv])
+            all_eth = lambda n: iou(
+                (lambda cs: tuple(sum(c[k] for c in cs) for k in range(3)))([loc[n][M][mv] for M in LOCATIONS])
+            )
+            best_all = max(names, key=lambda n: (all_eth(n), -names.index(n)))
+            citr_counts = counts_all(cit[best_all], mv)
+            table["/".join(mv)] = {
+                "eth_ucy_held_out_iou": iou(held),
+                "eth_ucy_default_iou": all_eth(names[default]),
+                "chosen_per_fold": chosen,
+                "citr_config": best_all,
+                "citr_iou": iou(citr_counts),
+                "citr_default_iou": iou(counts_all(cit[names[default]], mv)),
+            }
+        result[condition] = table
+        print(f"\n{condition} (σ = {noise} m), IoU %: ETH/UCY pooled over held-out locations | CITR held out")
+        print(f"{'method/variant':22} | ETH/UCY held out | default grid point | CITR held out | CITR default")
+        for key, r in table.items():
+            print(
+                f"{key:22} | {100 * r['eth_ucy_held_out_iou']:16.2f} | {100 * r['eth_ucy_default_iou']:18.2f} |"
+                f" {100 * r['citr_iou']:13.2f} | {100 * r['citr_default_iou']:12.2f}"
+            )
+        for key, r in table.items():
+            print(f"  {key}: folds {r['chosen_per_fold']}, CITR {r['citr_config']}")
+    with open(os.path.join(out, "selection.json"), "w") as f:
+        json.dump(result, f, indent=1, sort_keys=True)
+
+
+def counts_all(table, mv):
+    """The pooled row's counts of a run (the last 'pooled' row, or its only row)."""
+    rows = [r for r in table["rows"] if "pooled" in r["label"]] or table["rows"]
+    s = {(x["method"], x["variant"]): (x["tp"], x["fp"], x["fn"]) for x in rows[-1]["scores"]}
+    return s[mv]
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,244 @@
+//! Trajectory predictors: from a pedestrian's last [`OBSERVED`] positions
+//! (one every [`STEP_S`]), their next [`PREDICTED`] positions. The standard
+//! protocol of pedestrian-prediction benchmarks on ETH/UCY (8 observed and
+//! 12 predicted steps at 2.5 Hz, 3.2 s and 4.8 s); `pedrisk predict` scores
+//! them by ADE and FDE.
+//!
+//! * [`Predictor::ConstantVelocity`]: the last observed step repeated.
+//! * [`Predictor::ConstantTurn`]: the last step's speed with the turn rate
+//!   measured over the last [`TURN_STEPS`] steps (coordinated turn, the CT
+//!   model of IMM filters), so a walker on an arc stays on it.
+//! * [`Predictor::Learned`]: a linear (ridge) correction of the constant
+//!   velocity prediction, from the observed steps in the walker's own frame
+//!   (x along the last step). Fitted offline (`pedrisk_lab::predict`, with
+//!   faer); applying it is a 15 × 24 matrix–vector product.
+//!
+//! Nothing here allocates: windows and outputs are fixed-size arrays.
+
+use glam::DVec2;
+
+/// Observed positions per window.
+pub const OBSERVED: usize = 8;
+/// Predicted positions per window.
+pub const PREDICTED: usize = 12;
+/// Time between positions, s (2.5 Hz).
+pub const STEP_S: f64 = 0.4;
+/// Steps over which the turn predictor measures the turn rate.
+pub const TURN_STEPS: usize = 3;
+/// Below this step length (m per step, 0.1 m/s at 2.5 Hz) a walker is
+/// standing: no heading, no turn.
+pub const STANDING_STEP_M: f64 = 0.04;
+/// Largest turn per step the turn predictor extrapolates, rad (π/4 per
+/// 0.4 s, about 110°/s: faster is a measurement artefact, not a turn).
+pub const MAX_TURN_PER_STEP: f64 = std::f64::consts::FRAC_PI_4;
+
+/// Features of the learned predictor: the 7 observed steps (x, y) in the
+/// walker's frame, and a constant.
+pub const FEATURES: usize = 2 * (OBSERVED - 1) + 1;
+/// Outputs of the learned predictor: 12 positions (x, y) in the walker's
+/// frame, as corrections of the constant-velocity prediction.
+pub const OUTPUTS: usize = 2 * PREDICTED;
+
+/// A trajectory predictor.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Predictor {
+    /// Constant velocity (the baseline of every benchmark).
+    ConstantVelocity,
+    /// Constant speed and turn rate.
+    ConstantTurn,
+    /// Ridge correction of constant velocity.
+    Learned(LinearModel),
+}
+
+/// The learned predictor's weights: `FEATURES` × `OUTPUTS`, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinearModel {
+    /// W[f·OUTPUTS + o].
+    pub weights: Vec<f64>,
+}
+
+impl Predictor {
+    /// The predictor's name in tables.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Predictor::ConstantVelocity => "constant velocity",
+            Predictor::ConstantTurn => "constant turn",
+            Predictor::Learned(_) => "learned (ridge)",
+        }
+    }
+
+    /// The next `PREDICTED` positions after `obs` (oldest first).
+    pub fn predict(&self, obs: &[DVec2; OBSERVED]) -> [DVec2; PREDICTED] {
+        match self {
+            Predictor::ConstantVelocity => constant_velocity(obs),
+            Predictor::ConstantTurn => constant_turn(obs),
+            Predictor::Learned(m) => m.predict(obs),
+        }
+    }
+}
+
+/// The last observed step repeated.
+pub fn constant_velocity(obs: &[DVec2; OBSERVED]) -> [DVec2; PREDICTED] {
+    let last = obs[OBSERVED - 1];
+    let step = last - obs[OBSERVED - 2];
+    std::array::from_fn(|k| last + step * (k + 1) as f64)
+}
+
+/// The turn per step over the last [`TURN_STEPS`] steps, rad (positive
+/// counter-clockwise): the mean signed angle between consecutive steps,
+/// where both are walking steps; 0 for a standing walker.
+pub fn turn_per_step(obs: &[DVec2; OBSERVED]) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for k in OBSERVED - TURN_STEPS..OBSERVED - 1 {
+        let a = obs[k] - obs[k - 1];
+        let b = obs[k + 1] - obs[k];
+        if a.length() >= STANDING_STEP_M && b.length() >= STANDING_STEP_M {
+            sum += a.angle_to(b);
+            n += 1;
+        }
+    }
+    if n == 0 { 0.0 } else { (sum / n as f64).clamp(-MAX_TURN_PER_STEP, MAX_TURN_PER_STEP) }
+}
+
+/// Constant speed and turn rate from the last step.
+pub fn constant_turn(obs: &[DVec2; OBSERVED]) -> [DVec2; PREDICTED] {
+    let omega = turn_per_step(obs);
+    let mut step = obs[OBSERVED - 1] - obs[OBSERVED - 2];
+    let turn = DVec2::from_angle(omega);
+    let mut p = obs[OBSERVED - 1];
+    std::array::from_fn(|_| {
+        step = turn.rotate(step);
+        p += step;
+        p
+    })
+}
+
+/// The rotation into the walker's frame (x along the last step; the
+/// world frame for a standing walker).
+pub fn walker_frame(obs: &[DVec2; OBSERVED]) -> DVec2 {
+    let step = obs[OBSERVED - 1] - obs[OBSERVED - 2];
+    let len = step.length();
+    // Unit vector of the heading; rotating by its conjugate turns the step onto +x.
+    if len >= 1e-9 { DVec2::new(step.x / len, -step.y / len) } else { DVec2::X }
+}
+
+/// The learned predictor's features of a window, in the walker's frame.
+pub fn features(obs: &[DVec2; OBSERVED]) -> [f64; FEATURES] {
+    let to_walker = walker_frame(obs);
+    let mut f = [0.0; FEATURES];
+    for k in 0..OBSERVED - 1 {
+        let d = to_walker.rotate(obs[k + 1] - obs[k]);
+        f[2 * k] = d.x;
+        f[2 * k + 1] = d.y;
+    }
+    f[FEATURES - 1] = 1.0;
+    f
+}
+
+/// The learned predictor's targets: the future minus the constant-velocity
+/// prediction, in the walker's frame.
+pub fn targets(obs: &[DVec2; OBSERVED], future: &[DVec2; PREDICTED]) -> [f64; OUTPUTS] {
+    let to_walker = walker_frame(obs);
+    let cv = constant_velocity(obs);
+    let mut t = [0.0; OUTPUTS];
+    for k in 0..PREDICTED {
+        let d = to_walker.rotate(future[k] - cv[k]);
+        t[2 * k] = d.x;
+        t[2 * k + 1] = d.y;
+    }
+    t
+}
+
+impl LinearModel {
+    /// The constant-velocity prediction plus the model's correction.
+    pub fn predict(&self, obs: &[DVec2; OBSERVED]) -> [DVec2; PREDICTED] {
+        let f = features(obs);
+        let mut out = [0.0; OUTPUTS];
+        for (fi, &x) in f.iter().enumerate() {
+            let row = &self.weights[fi * OUTPUTS..(fi + 1) * OUTPUTS];
+            for (o, w) in out.iter_mut().zip(row) {
+                *o += x * w;
+            }
+        }
+        // Back from the walker's frame: the inverse rotation is the conjugate.
+        let r = walker_frame(obs);
+        let from_walker = DVec2::new(r.x, -r.y);
+        let cv = constant_velocity(obs);
+        std::array::from_fn(|k| cv[k] + from_walker.rotate(DVec2::new(out[2 * k], out[2 * k + 1])))
+    }
+
+    /// A model that predicts constant velocity (all weights zero).
+    pub fn zero() -> Self {
+        Self { weights: vec![0.0; FEATURES * OUTPUTS] }
+    }
+}
+
+/// Average and final displacement errors of a prediction, m.
+pub fn displacement_errors(pred: &[DVec2; PREDICTED], truth: &[DVec2; PREDICTED]) -> (f64, f64) {
+    let ade = pred.iter().zip(truth).map(|(p, t)| (*p - *t).length()).sum::<f64>() / PREDICTED as f64;
+    (ade, (pred[PREDICTED - 1] - truth[PREDICTED - 1]).length())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A walker on a circle of radius `r` at `speed`, one position per step.
+    fn arc(r: f64, speed: f64, n: usize) -> Vec<DVec2> {
+        let w = speed / r * STEP_S;
+        (0..n).map(|k| DVec2::from_angle(k as f64 * w) * r).collect()
+    }
+
+    #[test]
+    fn turn_model_recovers_a_known_turn_rate() {
+        let path = arc(5.0, 1.2, OBSERVED + PREDICTED);
+        let obs: [DVec2; OBSERVED] = std::array::from_fn(|k| path[k]);
+        let expected = 1.2 / 5.0 * STEP_S;
+        let got = turn_per_step(&obs);
+        assert!((got - expected).abs() < 1e-12, "{got} vs {expected} rad per step");
+        // On the arc, the turn predictor's error is rounding only; constant
+        // velocity leaves the arc.
+        let truth: [DVec2; PREDICTED] = std::array::from_fn(|k| path[OBSERVED + k]);
+        let (turn_ade, _) = displacement_errors(&constant_turn(&obs), &truth);
+        let (cv_ade, _) = displacement_errors(&constant_velocity(&obs), &truth);
+        assert!(turn_ade < 1e-9, "turn ADE {turn_ade}");
+        assert!(cv_ade > 0.5, "constant velocity ADE {cv_ade}");
+        // Clockwise is negative.
+        let mirrored: [DVec2; OBSERVED] = std::array::from_fn(|k| DVec2::new(obs[k].x, -obs[k].y));
+        assert!((turn_per_step(&mirrored) + expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn standing_walker_has_no_turn_and_stays() {
+        let obs = [DVec2::new(1.0, 2.0); OBSERVED];
+        assert_eq!(turn_per_step(&obs), 0.0);
+        assert!(constant_turn(&obs).iter().all(|p| *p == DVec2::new(1.0, 2.0)));
+        assert!(LinearModel::zero().predict(&obs).iter().all(|p| *p == DVec2::new(1.0, 2.0)));
+    }
+
+    #[test]
+    fn zero_model_is_constant_velocity_and_targets_invert_predict() {
+        let obs: [DVec2; OBSERVED] = std::array::from_fn(|k| DVec2::new(0.5 * k as f64, 0.1 * (k * k) as f64));
+        let cv = constant_velocity(&obs);
+        assert_eq!(LinearModel::zero().predict(&obs), cv);
+        // A model whose constant row is the targets of one window predicts that window's future exactly.
+        let future: [DVec2; PREDICTED] = std::array::from_fn(|k| DVec2::new(3.0 + k as f64, -1.0 + 0.3 * k as f64));
+        let t = targets(&obs, &future);
+        let mut m = LinearModel::zero();
+        m.weights[(FEATURES - 1) * OUTPUTS..].copy_from_slice(&t);
+        for (p, f) in m.predict(&obs).iter().zip(&future) {
+            assert!((*p - *f).length() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn features_do_not_depend_on_the_world_frame() {
+        let obs: [DVec2; OBSERVED] = std::array::from_fn(|k| DVec2::new(0.5 * k as f64, 0.1 * (k * k) as f64));
+        let r = DVec2::from_angle(1.1);
+        let moved: [DVec2; OBSERVED] = std::array::from_fn(|k| r.rotate(obs[k]) + DVec2::new(7.0, -3.0));
+        for (a, b) in features(&obs).iter().zip(features(&moved)) {
+            assert!((a - b).abs() < 1e-12);
+        }
+    }
+}
