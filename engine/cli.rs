@@ -23,8 +23,8 @@ pub enum Command {
     Evaluate(evaluate::EvaluateArgs),
     /// Show or check configuration.
     Config(config::ConfigArgs),
-    /// List the built-in scenes with their intent.
-    Scenes,
+    /// List the built-in scenes with their intent, or generate a seeded corpus of scene files (--generate N --seed S --out DIR).
+    Scenes(scenes::ScenesArgs),
     /// Compare depth images (16-bit PNG, mm) with the simulator's `realsense` profile: valid pixels and plane residuals against range.
     DepthStats(depth_stats::DepthStatsArgs),
     /// Run one simulated frame through fusion, ground and clustering; write the cloud and the results for cross-checks.
@@ -72,7 +72,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
     let text = match cli.command {
         Command::Evaluate(args) => evaluate::evaluate(&args)?,
         Command::Config(args) => config::config(&args)?,
-        Command::Scenes => scenes::scenes()?,
+        Command::Scenes(args) => scenes::scenes(&args)?,
         Command::Simulate(args) => simulate::simulate(&args)?,
         Command::DepthStats(args) => depth_stats::depth_stats(&args)?,
         Command::Perceive(args) => perceive::perceive(&args)?,

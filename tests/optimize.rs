@@ -148,3 +148,50 @@ fn table_writes_markdown_json_and_valid_fragments() {
         assert!(check.status.success(), "{}: {}", f.display(), String::from_utf8_lossy(&check.stderr));
     }
 }
+
+/// A generated corpus: `scenes --generate` writes the three splits,
+/// `evaluate --scene-file DIR` reads one, and `optimize --corpus` chooses on
+/// the validation split and reports the test split.
+#[test]
+fn generated_corpus_splits_evaluate_and_tune_with_a_validation_choice() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = dir.path().join("corpus");
+    let o = pedrisk(&["scenes", "--generate", "25", "--seed", "3", "--out", corpus.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text.contains("train 15, validation 5, test 5"), "{text}");
+    let again = dir.path().join("again");
+    let o = pedrisk(&["scenes", "--generate", "25", "--seed", "3", "--out", again.to_str().unwrap()]);
+    assert!(o.status.success());
+    let read = |d: &std::path::Path| std::fs::read(d.join("test/gen_3_00024.toml")).unwrap();
+    assert_eq!(read(&corpus), read(&again), "same seed, same files");
+    let o = pedrisk(&["evaluate", "--scene-file", corpus.join("test").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8(o.stdout).unwrap().contains("scene files (5)"));
+    let out = dir.path().join("tuned.toml");
+    let o = pedrisk(&[
+        "optimize",
+        "--method",
+        "risk",
+        "--variant",
+        "hysteresis",
+        "--population",
+        "4",
+        "--generations",
+        "1",
+        "--corpus",
+        corpus.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fragment = std::fs::read_to_string(&out).unwrap();
+    assert!(fragment.contains("# validation split (5 scenes)"), "{fragment}");
+    assert!(fragment.contains("test split (10 built-in and generated scenes)"), "{fragment}");
+    let o = pedrisk(&["config", "--check", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // --generate without --out is refused by the parser; zero scenes by the command.
+    assert!(!pedrisk(&["scenes", "--generate", "3"]).status.success());
+    let o = pedrisk(&["scenes", "--generate", "0", "--out", dir.path().join("z").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+}

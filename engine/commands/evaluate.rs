@@ -22,8 +22,8 @@ pub struct EvaluateArgs {
     /// Only these built-in scenes (repeatable); default: all.
     #[arg(long = "scene", value_name = "NAME")]
     pub scenes: Vec<String>,
-    /// Scene files to evaluate (repeatable) instead of the built-in catalogue.
-    #[arg(long = "scene-file", value_name = "FILE")]
+    /// Scene files, or directories of them (their *.toml, in name order), to evaluate instead of the built-in catalogue.
+    #[arg(long = "scene-file", value_name = "FILE", num_args = 1..)]
     pub scene_files: Vec<PathBuf>,
     /// Real trajectory CSV files or directories of them (`t_s,id,x_m,y_m`); each pedestrian who walks ≥ 4 m is the wearer in turn.
     #[arg(long, value_name = "FILE", num_args = 1..)]
@@ -139,8 +139,9 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     };
 
     let use_builtin = args.trajectories.is_empty() || args.builtin;
-    let scenes: Vec<Scene> = if !args.scene_files.is_empty() {
-        args.scene_files.iter().map(|p| Scene::load(p)).collect::<Result<_, _>>()?
+    let scene_files = crate::inputs::scene_files(&args.scene_files)?;
+    let scenes: Vec<Scene> = if !scene_files.is_empty() {
+        scene_files.iter().map(|p| Scene::load(p)).collect::<Result<_, _>>()?
     } else if use_builtin {
         if args.scenes.is_empty() {
             catalogue::builtin_scenes()?
@@ -163,8 +164,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
     let files = trajectory_files(&args.trajectories)?;
     let sets: Vec<TrajectorySet> = files.iter().map(|f| TrajectorySet::load(f)).collect::<Result<_, _>>()?;
     refuse_colliding_names(scenes.iter().enumerate().map(|(i, scene)| {
-        let input =
-            args.scene_files.get(i).map_or_else(|| format!("--scene {}", scene.name), |p| p.display().to_string());
+        let input = scene_files.get(i).map_or_else(|| format!("--scene {}", scene.name), |p| p.display().to_string());
         (scene.name.clone(), input)
     }))?;
     // No work is not a perfect score.

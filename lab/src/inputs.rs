@@ -78,3 +78,26 @@ pub fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> 
 pub fn shared_data_dir(manifest_dir: &Path) -> PathBuf {
     std::env::var_os("PEDRISK_DATA").map(PathBuf::from).unwrap_or_else(|| manifest_dir.join("../shared/data"))
 }
+
+/// The scene files of `paths`: files as given, directories as their
+/// `*.toml` files in name order (not recursive).
+pub fn scene_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let read = std::fs::read_dir(p).map_err(|e| EngineError::Usage(format!("{}: {e}", p.display())))?;
+            let mut files: Vec<PathBuf> = read
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.is_file() && f.extension().is_some_and(|x| x == "toml"))
+                .collect();
+            if files.is_empty() {
+                return Err(EngineError::Usage(format!("{}: no .toml scene files", p.display())));
+            }
+            files.sort();
+            out.extend(files);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}

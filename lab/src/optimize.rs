@@ -91,6 +91,9 @@ pub struct OptimizeArgs {
     /// The tuned parameters, as a pedrisk.toml fragment for `evaluate --config`.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
+    /// A generated corpus (`pedrisk scenes --generate N --out DIR`): tune on the built-in training scenes and DIR/train, choose among the defaults and each generation's best on DIR/validation, report the built-in test scenes and DIR/test.
+    #[arg(long, value_name = "DIR")]
+    pub corpus: Option<PathBuf>,
     #[command(flatten)]
     pub run: crate::batch::RunSetup,
 }
@@ -257,6 +260,11 @@ pub fn score(config: &Config, scenes: &[Captured], method: Method, variant: Vari
     Ok(pool(&results).get(method, variant).iou())
 }
 
+/// The scene files of a directory (its *.toml, in name order).
+pub fn load_dir(dir: &Path) -> Result<Vec<Scene>, EngineError> {
+    crate::inputs::scene_files(&[dir.to_path_buf()])?.iter().map(|f| Ok(Scene::load(f)?)).collect()
+}
+
 /// The built-in scenes split into (training, test).
 pub fn split_scenes() -> Result<(Vec<Scene>, Vec<Scene>), EngineError> {
     let all = catalogue::builtin_scenes()?;
@@ -272,6 +280,8 @@ pub struct Tuned {
     pub train_tuned: f64,
     pub generations_run: usize,
     pub interrupted: bool,
+    /// The best config of each generation (the defaults first), for selection on validation.
+    pub history: Vec<Config>,
 }
 
 /// Size, length and seed of a GA run.
@@ -291,7 +301,7 @@ pub fn genetic_search(
     stop: &AtomicBool,
     progress: &indicatif::ProgressBar,
     fitness: impl Fn(&Config) -> f64 + Sync,
-) -> (Vec<f64>, f64, usize) {
+) -> GaOutcome {
     let n = genes.len();
     let population = ga.population.max(4);
     let generations = ga.generations;
@@ -310,6 +320,12 @@ pub fn genetic_search(
     }
     let mut fit = eval(&pop);
     progress.inc(1);
+    let best_of = |pop: &[Vec<f64>], fit: &[f64]| {
+        let i =
+            (0..pop.len()).max_by(|&a, &b| fit[a].total_cmp(&fit[b]).then(b.cmp(&a))).expect("non-empty population");
+        pop[i].clone()
+    };
+    let mut history = vec![best_of(&pop, &fit)];
     let p_mut = (1.0 / n as f64).max(0.2);
     let mut done = 0;
     for _ in 0..generations {
@@ -363,9 +379,23 @@ pub fn genetic_search(
         pop = next;
         done += 1;
         progress.inc(1);
+        history.push(best_of(&pop, &fit));
     }
     let best = (0..pop.len()).max_by(|&a, &b| fit[a].total_cmp(&fit[b]).then(b.cmp(&a))).expect("non-empty population");
-    (pop[best].clone(), fit[best], done)
+    GaOutcome { best: pop[best].clone(), fitness: fit[best], generations_run: done, history }
+}
+
+/// What [`genetic_search`] found.
+#[derive(Clone, Debug)]
+pub struct GaOutcome {
+    /// The best individual of the last generation (unit scale).
+    pub best: Vec<f64>,
+    /// Its fitness.
+    pub fitness: f64,
+    /// Generations run.
+    pub generations_run: usize,
+    /// The best individual of each generation, the initial one first.
+    pub history: Vec<Vec<f64>>,
 }
 
 /// Set by Ctrl-C: long commands finish the step they are in, write what they have, and stop.
@@ -410,10 +440,11 @@ pub fn tune(
     let genes = genes(method, variant);
     let stop = interrupt_flag();
     let train_default = score(base, train, method, variant)?;
-    let (best, train_tuned, done) = genetic_search(base, &genes, ga, stop, progress, |c| {
+    let outcome = genetic_search(base, &genes, ga, stop, progress, |c| {
         score(c, train, method, variant).unwrap_or(f64::NEG_INFINITY)
     });
-    let config = apply(base, &genes, &best);
+    let (train_tuned, done) = (outcome.fitness, outcome.generations_run);
+    let config = apply(base, &genes, &outcome.best);
     Ok(Tuned {
         values: genes.iter().map(|g| (g.key, (g.get)(&config))).collect(),
         config,
@@ -421,6 +452,7 @@ pub fn tune(
         train_tuned,
         generations_run: done,
         interrupted: stop.load(Ordering::Relaxed),
+        history: outcome.history.iter().map(|u| apply(base, &genes, u)).collect(),
     })
 }
 
@@ -453,20 +485,49 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
     let workers = crate::batch::worker_pool(args.run.threads)?;
     let jpdaf = variant == Variant::Jpdaf;
     workers.install(|| {
-        let (train_scenes, test_scenes) = split_scenes()?;
+        let (mut train_scenes, mut test_scenes) = split_scenes()?;
+        let mut validation_scenes = Vec::new();
+        if let Some(dir) = &args.corpus {
+            train_scenes.extend(load_dir(&dir.join("train"))?);
+            validation_scenes = load_dir(&dir.join("validation"))?;
+            test_scenes.extend(load_dir(&dir.join("test"))?);
+        }
         eprintln!(
-            "optimize: running {} training and {} test scenes once (experiment {})",
+            "optimize: running {} training, {} validation and {} test scenes once (experiment {})",
             train_scenes.len(),
+            validation_scenes.len(),
             test_scenes.len(),
             args.experiment
         );
         let train = capture(&base, args.experiment, &train_scenes, jpdaf)?;
+        let validation = capture(&base, args.experiment, &validation_scenes, jpdaf)?;
         let test = capture(&base, args.experiment, &test_scenes, jpdaf)?;
         let ga = GaSettings { population: args.population, generations: args.generations, seed: args.seed };
         let bar =
             crate::batch::progress_bar(args.generations as u64 + 1, "generation {pos}/{len} [{bar:30}] {eta} left");
-        let t = tune(&base, method, variant, &train, ga, &bar)?;
+        let mut t = tune(&base, method, variant, &train, ga, &bar)?;
         bar.finish_and_clear();
+        // With a validation split, the choice among the defaults and each
+        // generation's best is made there (early stopping): the GA's last
+        // best may have fitted the training scenes' quirks.
+        let mut selection = String::new();
+        if !validation.is_empty() {
+            let mut candidates = vec![base.clone()];
+            candidates.extend(t.history.iter().cloned());
+            let scores: Vec<f64> =
+                candidates.iter().map(|c| score(c, &validation, method, variant)).collect::<Result<_, _>>()?;
+            let pick = (0..scores.len()).max_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(b.cmp(&a))).unwrap_or(0);
+            t.config = candidates[pick].clone();
+            let g = genes(method, variant);
+            t.values = g.iter().map(|g| (g.key, (g.get)(&t.config))).collect();
+            selection = format!(
+                "# validation split ({} scenes): defaults {:.2} %, chosen {:.2} % ({})\n",
+                validation.len(),
+                scores[0] * 100.0,
+                scores[pick] * 100.0,
+                if pick == 0 { "the defaults".to_string() } else { format!("the best of generation {}", pick - 1) }
+            );
+        }
         let test_default = score(&base, &test, method, variant)?;
         let test_tuned = score(&t.config, &test, method, variant)?;
         let genes = genes(method, variant);
@@ -474,7 +535,7 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
         let header = format!(
             "# pedrisk optimize --method {} --variant {} --experiment {} --seed {} --population {} --generations {}\n\
              # {} generations run{}\n\
-             # IoU, default → tuned: training split {:.2} → {:.2} %, test split ({}) {:.2} → {:.2} %\n",
+             # IoU, default → tuned: training split {:.2} → {:.2} %, test split ({}) {:.2} → {:.2} %\n{}",
             method.as_str(),
             variant.as_str(),
             args.experiment,
@@ -485,9 +546,14 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
             if t.interrupted { " (interrupted: the best so far)" } else { "" },
             t.train_default * 100.0,
             t.train_tuned * 100.0,
-            TEST_SCENES.join(", "),
+            if args.corpus.is_some() {
+                format!("{} built-in and generated scenes", test.len())
+            } else {
+                TEST_SCENES.join(", ")
+            },
             test_default * 100.0,
-            test_tuned * 100.0
+            test_tuned * 100.0,
+            selection
         );
         let text = format!("{header}\n{}", toml_fragment(&t.values, integer));
         write_atomic(&args.out, text.as_bytes())?;

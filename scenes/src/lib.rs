@@ -8,6 +8,7 @@
 
 pub mod catalogue;
 pub mod episode;
+pub mod generate;
 pub mod input;
 pub mod path;
 pub mod scene;
