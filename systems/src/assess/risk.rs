@@ -209,9 +209,11 @@ fn track_covariance_rates(
             *out = 0.0;
             continue;
         }
+        // One division per step, as in the fixed-growth loop.
+        let inv_det = 1.0 / det;
         let d = st.p + st.v * s;
-        let exponent = -0.5 * (cc * d.x * d.x - 2.0 * b * d.x * d.y + a * d.y * d.y) / det;
-        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() / det.sqrt() * norm } else { 0.0 };
+        let exponent = -0.5 * (cc * d.x * d.x - 2.0 * b * d.x * d.y + a * d.y * d.y) * inv_det;
+        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_det.sqrt() * norm } else { 0.0 };
     }
 }
 
