@@ -73,7 +73,7 @@ fn predictors(c: &mut Criterion) {
     let learned = LinearModel { weights: (0..FEATURES * OUTPUTS).map(|i| (i as f64 * 0.37).sin() * 0.01).collect() };
     for (name, p) in [
         ("constant_velocity", Predictor::ConstantVelocity),
-        ("constant_turn", Predictor::ConstantTurn),
+        ("constant_turn", Predictor::ConstantTurn { damping: 0.8 }),
         ("learned", Predictor::Learned(learned)),
     ] {
         c.bench_function(&format!("predict/{name}_one_object"), |b| b.iter(|| black_box(p.predict(black_box(&obs)))));

@@ -38,6 +38,8 @@ use crate::error::EngineError;
 
 /// Ridge strengths tried on the validation windows.
 pub const LAMBDA_GRID: [f64; 7] = [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1000.0];
+/// Turn dampings γ tried on the training windows (1: the pure coordinated turn).
+pub const DAMPING_GRID: [f64; 6] = [0.0, 0.5, 0.7, 0.8, 0.9, 1.0];
 
 #[derive(Args, Debug, Default)]
 pub struct PredictArgs {
@@ -224,6 +226,23 @@ pub struct PredictRow {
     pub errors: [(f64, f64); 3],
     /// λ of the learned predictor.
     pub lambda: f64,
+    /// γ of the turn predictor.
+    pub damping: f64,
+}
+
+/// The turn predictor's damping for held-out scene `held_out`: the grid
+/// point with the lowest ADE on the other scenes' windows.
+pub fn choose_damping(scenes: &[PredictScene], held_out: usize) -> f64 {
+    let train: Vec<&Window> =
+        scenes.iter().enumerate().filter(|(i, _)| *i != held_out).flat_map(|(_, s)| s.windows.iter()).collect();
+    let mut best = (f64::INFINITY, 1.0);
+    for &damping in &DAMPING_GRID {
+        let (ade, _, _) = score(&Predictor::ConstantTurn { damping }, train.iter().copied());
+        if ade < best.0 {
+            best = (ade, damping);
+        }
+    }
+    best.1
 }
 
 /// Runs `predict` and returns what it prints.
@@ -254,13 +273,16 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
             .into_par_iter()
             .map(|i| {
                 let (model, lambda) = fit_leave_one_out(&scenes, i)?;
+                let damping = choose_damping(&scenes, i);
                 let w = &scenes[i].windows;
                 let errors =
-                    [Predictor::ConstantVelocity, Predictor::ConstantTurn, Predictor::Learned(model)].map(|p| {
-                        let (a, f, _) = score(&p, w);
-                        (a, f)
-                    });
-                Ok(PredictRow { scene: scenes[i].name.clone(), windows: w.len(), errors, lambda })
+                    [Predictor::ConstantVelocity, Predictor::ConstantTurn { damping }, Predictor::Learned(model)].map(
+                        |p| {
+                            let (a, f, _) = score(&p, w);
+                            (a, f)
+                        },
+                    );
+                Ok(PredictRow { scene: scenes[i].name.clone(), windows: w.len(), errors, lambda, damping })
             })
             .collect::<Result<_, EngineError>>()
     })?;
@@ -281,15 +303,15 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
 /// The table: per scene and averaged over scenes (each scene counts once).
 pub fn render(rows: &[PredictRow]) -> String {
     let mut s = String::from(
-        "ADE / FDE, m (8 observed, 12 predicted at 2.5 Hz; learned: fitted on the other scenes)\n\
-         scene  | windows | constant velocity | constant turn | learned (ridge) | λ\n",
+        "ADE / FDE, m (8 observed, 12 predicted at 2.5 Hz; learned and turn damping: fitted on the other scenes)\n\
+         scene  | windows | constant velocity | constant turn | learned (ridge) | λ | γ\n",
     );
     for r in rows {
         s.push_str(&format!("{:6} | {:7} |", r.scene, r.windows));
         for (a, f) in r.errors {
             s.push_str(&format!("  {a:.3} / {f:.3}  |"));
         }
-        s.push_str(&format!(" {}\n", r.lambda));
+        s.push_str(&format!(" {} | {}\n", r.lambda, r.damping));
     }
     let n = rows.len().max(1) as f64;
     s.push_str(&format!("{:6} | {:7} |", "mean", rows.iter().map(|r| r.windows).sum::<usize>()));

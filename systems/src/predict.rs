@@ -7,7 +7,9 @@
 //! * [`Predictor::ConstantVelocity`]: the last observed step repeated.
 //! * [`Predictor::ConstantTurn`]: the last step's speed with the turn rate
 //!   measured over the last [`TURN_STEPS`] steps (coordinated turn, the CT
-//!   model of IMM filters), so a walker on an arc stays on it.
+//!   model of IMM filters), so a walker on an arc stays on it; with
+//!   `damping` γ < 1 the turn per step decays as γᵏ (walkers end their
+//!   turns), γ = 1 is the pure coordinated turn.
 //! * [`Predictor::Learned`]: a linear (ridge) correction of the constant
 //!   velocity prediction, from the observed steps in the walker's own frame
 //!   (x along the last step). Fitted offline (`pedrisk_lab::predict`, with
@@ -44,8 +46,11 @@ pub const OUTPUTS: usize = 2 * PREDICTED;
 pub enum Predictor {
     /// Constant velocity (the baseline of every benchmark).
     ConstantVelocity,
-    /// Constant speed and turn rate.
-    ConstantTurn,
+    /// Constant speed, turn rate decaying by `damping` per step (1: constant).
+    ConstantTurn {
+        /// γ in [0, 1].
+        damping: f64,
+    },
     /// Ridge correction of constant velocity.
     Learned(LinearModel),
 }
@@ -62,7 +67,7 @@ impl Predictor {
     pub fn name(&self) -> &'static str {
         match self {
             Predictor::ConstantVelocity => "constant velocity",
-            Predictor::ConstantTurn => "constant turn",
+            Predictor::ConstantTurn { .. } => "constant turn",
             Predictor::Learned(_) => "learned (ridge)",
         }
     }
@@ -71,7 +76,7 @@ impl Predictor {
     pub fn predict(&self, obs: &[DVec2; OBSERVED]) -> [DVec2; PREDICTED] {
         match self {
             Predictor::ConstantVelocity => constant_velocity(obs),
-            Predictor::ConstantTurn => constant_turn(obs),
+            Predictor::ConstantTurn { damping } => constant_turn(obs, *damping),
             Predictor::Learned(m) => m.predict(obs),
         }
     }
@@ -101,14 +106,16 @@ pub fn turn_per_step(obs: &[DVec2; OBSERVED]) -> f64 {
     if n == 0 { 0.0 } else { (sum / n as f64).clamp(-MAX_TURN_PER_STEP, MAX_TURN_PER_STEP) }
 }
 
-/// Constant speed and turn rate from the last step.
-pub fn constant_turn(obs: &[DVec2; OBSERVED]) -> [DVec2; PREDICTED] {
-    let omega = turn_per_step(obs);
+/// Constant speed from the last step, turning by the measured turn per
+/// step times γᵏ at step k = 1, 2, … (γ = `damping`, clamped to [0, 1]).
+pub fn constant_turn(obs: &[DVec2; OBSERVED], damping: f64) -> [DVec2; PREDICTED] {
+    let gamma = if damping.is_finite() { damping.clamp(0.0, 1.0) } else { 1.0 };
+    let mut omega = turn_per_step(obs);
     let mut step = obs[OBSERVED - 1] - obs[OBSERVED - 2];
-    let turn = DVec2::from_angle(omega);
     let mut p = obs[OBSERVED - 1];
     std::array::from_fn(|_| {
-        step = turn.rotate(step);
+        step = DVec2::from_angle(omega).rotate(step);
+        omega *= gamma;
         p += step;
         p
     })
@@ -200,7 +207,7 @@ mod tests {
         // On the arc, the turn predictor's error is rounding only; constant
         // velocity leaves the arc.
         let truth: [DVec2; PREDICTED] = std::array::from_fn(|k| path[OBSERVED + k]);
-        let (turn_ade, _) = displacement_errors(&constant_turn(&obs), &truth);
+        let (turn_ade, _) = displacement_errors(&constant_turn(&obs, 1.0), &truth);
         let (cv_ade, _) = displacement_errors(&constant_velocity(&obs), &truth);
         assert!(turn_ade < 1e-9, "turn ADE {turn_ade}");
         assert!(cv_ade > 0.5, "constant velocity ADE {cv_ade}");
@@ -213,7 +220,7 @@ mod tests {
     fn standing_walker_has_no_turn_and_stays() {
         let obs = [DVec2::new(1.0, 2.0); OBSERVED];
         assert_eq!(turn_per_step(&obs), 0.0);
-        assert!(constant_turn(&obs).iter().all(|p| *p == DVec2::new(1.0, 2.0)));
+        assert!(constant_turn(&obs, 0.8).iter().all(|p| *p == DVec2::new(1.0, 2.0)));
         assert!(LinearModel::zero().predict(&obs).iter().all(|p| *p == DVec2::new(1.0, 2.0)));
     }
 
