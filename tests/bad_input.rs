@@ -102,3 +102,26 @@ fn track_reads_detections_and_rejects_bad_files() {
     std::fs::write(&f, "t_s,x_m,y_m\n0.1,1\n").unwrap();
     expect_input_error(&["track", fs, "--out", os], "det.csv:2:");
 }
+
+#[test]
+fn predict_and_generated_scenes_refuse_what_they_cannot_use() {
+    let dir = tempfile::tempdir().unwrap();
+    // One short walk: no window of 20 positions, so no scene to leave out.
+    let f = dir.path().join("walk.csv");
+    std::fs::write(&f, "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,0.5,0\n0.8,1,1.0,0\n").unwrap();
+    expect_input_error(&["predict", "--trajectories", f.to_str().unwrap()], "at least two scenes");
+    expect_input_error(&["predict", "--trajectories", "/no/such/dir"], "no such");
+    // An empty directory of scene files, and a corpus without its splits.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    expect_input_error(&["evaluate", "--scene-file", empty.to_str().unwrap()], "no .toml scene files");
+    let out = dir.path().join("t.toml");
+    expect_input_error(
+        &["optimize", "--method", "risk", "--corpus", empty.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        "train",
+    );
+    expect_input_error(
+        &["scenes", "--generate", "1000000", "--out", dir.path().join("g").to_str().unwrap()],
+        "--generate must be 1 to",
+    );
+}
