@@ -92,26 +92,33 @@ fn hysteresis_warnings_follow_raw_counts_in_files() {
     }
 }
 
+/// Runs `evaluate` with `--out` in a fresh directory; returns what it
+/// printed and the bytes of `files` of each of `scenes`, in order.
+fn evaluate_and_read(mut args: EvaluateArgs, scenes: &[&str], files: &[&str]) -> (String, Vec<Vec<u8>>) {
+    let out = tempfile::tempdir().unwrap();
+    args.out = Some(out.path().to_path_buf());
+    let text = evaluate(&args).unwrap();
+    let mut bytes = Vec::new();
+    for scene in scenes {
+        for f in files {
+            bytes.push(std::fs::read(out.path().join(scene).join(f)).unwrap());
+        }
+    }
+    (text, bytes)
+}
+
 #[test]
 fn same_seed_same_bytes_with_one_or_two_threads() {
+    let scenes: Vec<&str> = pedrisk_scenes::catalogue::BUILTIN.iter().map(|(n, _)| *n).collect();
     let run = |threads: usize| {
-        let out = tempfile::tempdir().unwrap();
         let args = EvaluateArgs {
-            out: Some(out.path().to_path_buf()),
             run: pedrisk::batch::RunSetup { threads: Some(threads), config: None },
             noise_sigma: 0.1,
             id_swap: 0.05,
             seed: 42,
             ..Default::default()
         };
-        let text = evaluate(&args).unwrap();
-        let mut files = Vec::new();
-        for scene in pedrisk_scenes::catalogue::BUILTIN.iter().map(|(n, _)| n) {
-            for f in ["truth.csv", "states.csv", "warnings.csv"] {
-                files.push(std::fs::read(out.path().join(scene).join(f)).unwrap());
-            }
-        }
-        (text, files)
+        evaluate_and_read(args, &scenes, &["truth.csv", "states.csv", "warnings.csv"])
     };
     let (t1, f1) = run(1);
     let (t2, f2) = run(2);
@@ -166,24 +173,16 @@ fn cli_prints_table_and_defaults() {
 fn tracker_states_are_deterministic_refuse_id_swaps_and_fill_the_jpdaf_block() {
     use pedrisk::commands::evaluate::VelocityArg;
     let scenes: Vec<String> = ["head_on", "crowd", "side_right"].map(String::from).to_vec();
+    let names: Vec<&str> = scenes.iter().map(String::as_str).collect();
     let run = |threads: usize| {
-        let out = tempfile::tempdir().unwrap();
         let args = EvaluateArgs {
-            out: Some(out.path().to_path_buf()),
             run: pedrisk::batch::RunSetup { threads: Some(threads), config: None },
             noise_sigma: 0.1,
             seed: 5,
             scenes: scenes.clone(),
             ..Default::default()
         };
-        let text = evaluate(&args).unwrap();
-        let mut files = Vec::new();
-        for scene in &scenes {
-            for f in ["states.csv", "warnings.csv", "jpdaf/states.csv", "jpdaf/warnings.csv"] {
-                files.push(std::fs::read(out.path().join(scene).join(f)).unwrap());
-            }
-        }
-        (text, files)
+        evaluate_and_read(args, &names, &["states.csv", "warnings.csv", "jpdaf/states.csv", "jpdaf/warnings.csv"])
     };
     let (t1, f1) = run(1);
     let (t2, f2) = run(2);

@@ -39,20 +39,22 @@ pub fn refuse_colliding_names(inputs: impl IntoIterator<Item = (String, String)>
     Ok(())
 }
 
+/// The entries of directory `dir` that `keep` accepts, in name order (not recursive).
+fn files_in_dir(dir: &Path, keep: impl Fn(&Path) -> bool) -> Result<Vec<PathBuf>, EngineError> {
+    let read = std::fs::read_dir(dir).map_err(|e| EngineError::Usage(format!("{}: {e}", dir.display())))?;
+    let mut files: Vec<PathBuf> = read.filter_map(|e| e.ok().map(|e| e.path())).filter(|f| keep(f)).collect();
+    files.sort();
+    Ok(files)
+}
+
 pub fn trajectory_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
     let mut files = Vec::new();
     for p in paths {
         if p.is_dir() {
-            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
-                .map_err(|e| EngineError::Usage(format!("{}: {e}", p.display())))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| {
-                    f.extension().is_some_and(|x| x == "csv")
-                        && !f.file_stem().is_some_and(|s| s.to_string_lossy().ends_with("_vehicles"))
-                })
-                .collect();
-            found.sort();
-            files.extend(found);
+            files.extend(files_in_dir(p, |f| {
+                f.extension().is_some_and(|x| x == "csv")
+                    && !f.file_stem().is_some_and(|s| s.to_string_lossy().ends_with("_vehicles"))
+            })?);
         } else if p.exists() {
             // A FIFO or a device is refused by the reader, with its kind.
             files.push(p.clone());
@@ -85,15 +87,10 @@ pub fn scene_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, EngineError> {
     let mut out = Vec::new();
     for p in paths {
         if p.is_dir() {
-            let read = std::fs::read_dir(p).map_err(|e| EngineError::Usage(format!("{}: {e}", p.display())))?;
-            let mut files: Vec<PathBuf> = read
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| f.is_file() && f.extension().is_some_and(|x| x == "toml"))
-                .collect();
+            let files = files_in_dir(p, |f| f.is_file() && f.extension().is_some_and(|x| x == "toml"))?;
             if files.is_empty() {
                 return Err(EngineError::Usage(format!("{}: no .toml scene files", p.display())));
             }
-            files.sort();
             out.extend(files);
         } else {
             out.push(p.clone());

@@ -195,6 +195,11 @@ pub fn risk_genes() -> Vec<Gene> {
     ]
 }
 
+/// Each gene's key and its value in `config`.
+pub fn gene_values(genes: &[Gene], config: &Config) -> Vec<(&'static str, f64)> {
+    genes.iter().map(|g| (g.key, (g.get)(config))).collect()
+}
+
 /// The config with gene values `u` (unit scale) applied.
 pub fn apply(base: &Config, genes: &[Gene], u: &[f64]) -> Config {
     let mut c = base.clone();
@@ -320,12 +325,11 @@ pub fn genetic_search(
     }
     let mut fit = eval(&pop);
     progress.inc(1);
-    let best_of = |pop: &[Vec<f64>], fit: &[f64]| {
-        let i =
-            (0..pop.len()).max_by(|&a, &b| fit[a].total_cmp(&fit[b]).then(b.cmp(&a))).expect("non-empty population");
-        pop[i].clone()
+    // The fittest individual; ties go to the earlier one.
+    let best_index = |fit: &[f64]| {
+        (0..fit.len()).max_by(|&a, &b| fit[a].total_cmp(&fit[b]).then(b.cmp(&a))).expect("non-empty population")
     };
-    let mut history = vec![best_of(&pop, &fit)];
+    let mut history = vec![pop[best_index(&fit)].clone()];
     let p_mut = (1.0 / n as f64).max(0.2);
     let mut done = 0;
     for _ in 0..generations {
@@ -379,9 +383,9 @@ pub fn genetic_search(
         pop = next;
         done += 1;
         progress.inc(1);
-        history.push(best_of(&pop, &fit));
+        history.push(pop[best_index(&fit)].clone());
     }
-    let best = (0..pop.len()).max_by(|&a, &b| fit[a].total_cmp(&fit[b]).then(b.cmp(&a))).expect("non-empty population");
+    let best = best_index(&fit);
     GaOutcome { best: pop[best].clone(), fitness: fit[best], generations_run: done, history }
 }
 
@@ -446,7 +450,7 @@ pub fn tune(
     let (train_tuned, done) = (outcome.fitness, outcome.generations_run);
     let config = apply(base, &genes, &outcome.best);
     Ok(Tuned {
-        values: genes.iter().map(|g| (g.key, (g.get)(&config))).collect(),
+        values: gene_values(&genes, &config),
         config,
         train_default,
         train_tuned,
@@ -518,8 +522,7 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
                 candidates.iter().map(|c| score(c, &validation, method, variant)).collect::<Result<_, _>>()?;
             let pick = (0..scores.len()).max_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(b.cmp(&a))).unwrap_or(0);
             t.config = candidates[pick].clone();
-            let g = genes(method, variant);
-            t.values = g.iter().map(|g| (g.key, (g.get)(&t.config))).collect();
+            t.values = gene_values(&genes(method, variant), &t.config);
             selection = format!(
                 "# validation split ({} scenes): defaults {:.2} %, chosen {:.2} % ({})\n",
                 validation.len(),

@@ -196,11 +196,15 @@ pub fn score<'a>(predictor: &Predictor, windows: impl IntoIterator<Item = &'a Wi
     if n == 0 { (f64::NAN, f64::NAN, 0) } else { (ade / n as f64, fde / n as f64, n) }
 }
 
+/// Every window of the scenes other than `held_out`.
+fn training_windows(scenes: &[PredictScene], held_out: usize) -> Vec<&Window> {
+    scenes.iter().enumerate().filter(|(i, _)| *i != held_out).flat_map(|(_, s)| s.windows.iter()).collect()
+}
+
 /// The learned predictor for held-out scene `held_out`: λ chosen on every
 /// fifth training window by ADE, then refitted on all training windows.
 pub fn fit_leave_one_out(scenes: &[PredictScene], held_out: usize) -> Result<(LinearModel, f64), EngineError> {
-    let train: Vec<&Window> =
-        scenes.iter().enumerate().filter(|(i, _)| *i != held_out).flat_map(|(_, s)| s.windows.iter()).collect();
+    let train = training_windows(scenes, held_out);
     let fit_part: Vec<&Window> =
         train.iter().copied().enumerate().filter(|(i, _)| i % 5 != 4).map(|(_, w)| w).collect();
     let val_part: Vec<&Window> =
@@ -233,8 +237,7 @@ pub struct PredictRow {
 /// The turn predictor's damping for held-out scene `held_out`: the grid
 /// point with the lowest ADE on the other scenes' windows.
 pub fn choose_damping(scenes: &[PredictScene], held_out: usize) -> f64 {
-    let train: Vec<&Window> =
-        scenes.iter().enumerate().filter(|(i, _)| *i != held_out).flat_map(|(_, s)| s.windows.iter()).collect();
+    let train = training_windows(scenes, held_out);
     let mut best = (f64::INFINITY, 1.0);
     for &damping in &DAMPING_GRID {
         let (ade, _, _) = score(&Predictor::ConstantTurn { damping }, train.iter().copied());

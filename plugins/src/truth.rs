@@ -222,7 +222,7 @@ pub struct TruthSource {
     pub next_frame: usize,
     noise: NoiseModel,
     reported: Vec<ReportedState>,
-    /// `reported` as (id, state), for the entity sync.
+    /// `reported` as (id, state), for the entity sync (without the tracker).
     pairs: Vec<(u32, ObjectState)>,
     entities: BTreeMap<u32, Entity>,
     /// The device's Track (and Stabilise) stage, in [`StateMode::Tracker`].
@@ -264,14 +264,12 @@ impl DeviceTracking {
     }
 
     /// One frame at time `t` with the wearer's `heading`: the detections
-    /// through the stages, the confirmed tracks (sorted by id) into `out`.
-    fn step(&mut self, t: f64, dt: f64, heading: Option<f64>, out: &mut Vec<(u32, ObjectState)>) {
+    /// through the stages, the confirmed tracks and their covariances
+    /// sorted by id in `self.confirmed`.
+    fn step(&mut self, t: f64, dt: f64, heading: Option<f64>) {
         self.motion.frame_yaw = match (heading, self.last_heading) {
-            (Some(h), Some(last)) if self.params.yaw_compensation => {
-                // The change in (−π, π]: headings are unwrapped angles or not.
-                let d = (h - last).rem_euclid(std::f64::consts::TAU);
-                if d > std::f64::consts::PI { d - std::f64::consts::TAU } else { d }
-            }
+            // Headings may be unwrapped angles or not.
+            (Some(h), Some(last)) if self.params.yaw_compensation => pedrisk_scenes::path::wrap_angle(h - last),
             _ => 0.0,
         };
         self.last_heading = heading;
@@ -279,9 +277,7 @@ impl DeviceTracking {
         if let Some(st) = &mut self.stabiliser {
             st.step(self.motion.frame_yaw, &mut self.confirmed);
         }
-        out.clear();
-        out.extend_from_slice(&self.confirmed.tracks);
-        out.sort_unstable_by_key(|c| c.0);
+        self.confirmed.tracks.sort_unstable_by_key(|c| c.0);
         self.confirmed.covariances.sort_unstable_by_key(|c| c.0);
     }
 }
@@ -336,15 +332,18 @@ impl StateSource for TruthSource {
                 tracking.detections.extend(self.reported.iter().map(|r| r.state.p));
                 let heading = self.episode.user.get(f).map(|u| u.heading);
                 let t = self.episode.frames[f].t_s;
-                tracking.step(t, 1.0 / self.episode.fps, heading, &mut self.pairs);
+                tracking.step(t, 1.0 / self.episode.fps, heading);
             }
         }
         true
     }
 
     fn reported(&mut self) -> ReportedStates<'_> {
-        let covariances = self.tracking.as_ref().map_or(&[][..], |t| &t.confirmed.covariances[..]);
-        ReportedStates { states: &self.pairs, covariances, entities: &mut self.entities }
+        let (states, covariances) = match &self.tracking {
+            Some(t) => (&t.confirmed.tracks[..], &t.confirmed.covariances[..]),
+            None => (&self.pairs[..], &[][..]),
+        };
+        ReportedStates { states, covariances, entities: &mut self.entities }
     }
 }
 

@@ -3,6 +3,11 @@
 
 use glam::DVec2;
 
+/// An angle difference brought into [−π, π), rad.
+pub fn wrap_angle(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
 /// One piece of a path, starting at `t0` and lasting `duration` seconds.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Piece {

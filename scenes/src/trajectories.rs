@@ -277,8 +277,7 @@ fn user_poses(seg: &TrackSegment, times: &[f64]) -> Vec<PathSample> {
         if v.length() >= HEADING_MIN_SPEED {
             let raw = v.y.atan2(v.x);
             // Unwrap so that differences are small.
-            let d = (raw - h + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-            h += d;
+            h += crate::path::wrap_angle(raw - h);
         }
         heading.push(h);
     }
