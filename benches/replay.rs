@@ -93,6 +93,7 @@ fn main() {
     for i in 0..reps {
         let dir = out.path().join(format!("run{i}"));
         let args = ReplayArgs {
+            force: false,
             recordings: vec![bag.clone()],
             single_pass: true,
             out: Some(dir.clone()),

@@ -4,6 +4,8 @@ use clap::Parser;
 
 fn main() {
     let cli = pedrisk::cli::Cli::parse();
+    // Ctrl-C removes the files in flight: nothing is left cut short.
+    pedrisk_output::install_interrupt_handler();
     if let Err(e) = pedrisk::cli::run(cli) {
         if !matches!(e, pedrisk::EngineError::BrokenPipe) {
             // stderr may be closed too: nothing is left to tell then.

@@ -89,24 +89,53 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// Every file below `dir` with its bytes, to show that a failed run left
-/// them alone.
-fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+/// Every file below `dir`, sorted.
+fn files_below(dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
     let mut stack = vec![dir.to_path_buf()];
     while let Some(d) = stack.pop() {
         for e in std::fs::read_dir(&d).unwrap() {
             let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let bytes = std::fs::read(&p).unwrap();
-                out.push((p, bytes));
-            }
+            if p.is_dir() { stack.push(p) } else { out.push(p) }
         }
     }
     out.sort();
     out
+}
+
+/// Every file below `dir` with its bytes, to show that a failed run left
+/// them alone.
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    files_below(dir)
+        .into_iter()
+        .map(|p| {
+            let bytes = std::fs::read(&p).unwrap();
+            (p, bytes)
+        })
+        .collect()
+}
+
+/// The temporaries (`pedrisk_output`'s `.pedrisk-tmp-*`) left below `dir`.
+fn temporaries(dir: &Path) -> Vec<PathBuf> {
+    files_below(dir)
+        .into_iter()
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(pedrisk_output::TEMP_PREFIX))
+        .collect()
+}
+
+/// `run.json` of a run directory.
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("run.json")).expect("run.json")).expect("run.json is JSON")
+}
+
+/// Sends SIGINT to a running child once `ready` holds (or after `max`).
+fn interrupt_when(child: &std::process::Child, ready: impl Fn() -> bool, max: Duration) {
+    let t0 = Instant::now();
+    while !ready() && t0.elapsed() < max {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ok = Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill runs");
+    assert!(ok.success());
 }
 
 const WALK: &str = "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,0.5,0\n0.8,1,1,0\n1.2,1,1.5,0\n1.6,1,2,0\n2,1,2.5,0\n2.4,1,3,0\n\
@@ -297,11 +326,11 @@ fn d4_cues_replace_only_regular_files() {
     }
     assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link is still a link");
     assert_eq!(std::fs::read(&target).unwrap(), b"keep me\n");
-    assert!(!dir.path().join("link.wav.tmp").exists(), "no temporary left behind");
+    assert!(temporaries(dir.path()).is_empty(), "no temporary left behind");
     let ok = dir.path().join("cues.wav");
     let r = run(&["cues", "side_left", "--wav", s(&ok)]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    assert!(ok.is_file() && !dir.path().join("cues.wav.tmp").exists());
+    assert!(ok.is_file() && temporaries(dir.path()).is_empty());
 }
 
 // ---- 8. outputs written whole ------------------------------------------------
@@ -315,7 +344,7 @@ fn d8_track_output_is_renamed_into_place_and_only_over_a_regular_file() {
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.starts_with("t_s,id,") && text.ends_with('\n'), "{text}");
-    assert!(!dir.path().join("tracks.csv.tmp").exists(), "no temporary left");
+    assert!(temporaries(dir.path()).is_empty(), "no temporary left");
     let link = dir.path().join("link.csv");
     std::os::unix::fs::symlink(&d, &link).unwrap();
     let r = run(&["track", s(&d), "--out", s(&link)]);
@@ -326,6 +355,136 @@ fn d8_track_output_is_renamed_into_place_and_only_over_a_regular_file() {
     let before = std::fs::read(&out).unwrap();
     expect_input_error(&["track", s(&bad), "--out", s(&out)], "bad.csv:2:");
     assert_eq!(std::fs::read(&out).unwrap(), before);
+}
+
+#[test]
+fn d8_a_used_run_directory_is_refused_and_force_leaves_no_stale_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let r = run(&["evaluate", "--scene", "head_on", "--out", s(&out)]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let m = manifest(&out);
+    assert_eq!(m["complete"], serde_json::json!(true));
+    assert_eq!(m["command"], serde_json::json!("evaluate"));
+    let listed: Vec<&str> = m["files"].as_array().unwrap().iter().map(|f| f["path"].as_str().unwrap()).collect();
+    assert!(listed.contains(&"head_on/warnings.csv") && listed.contains(&"table.json"), "{listed:?}");
+
+    // A re-run into it is refused, and nothing there changes.
+    let before = snapshot(&out);
+    let r =
+        expect_input_error(&["evaluate", "--scene", "side_left", "--out", s(&out)], "holds an earlier run (complete");
+    assert!(r.stderr.contains("--force"), "{}", r.stderr);
+    assert_eq!(snapshot(&out), before);
+    // --force replaces it whole: the earlier episode is not left beside the new table.
+    let r = run(&["evaluate", "--scene", "side_left", "--out", s(&out), "--force"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(!out.join("head_on").exists(), "the stale episode is gone");
+    assert!(out.join("side_left/warnings.csv").is_file());
+
+    // A directory of someone else's files is never written into, not even with --force.
+    let mine = dir.path().join("mine");
+    std::fs::create_dir_all(&mine).unwrap();
+    write(&mine, "notes.txt", b"mine\n");
+    for force in [false, true] {
+        let mut args = vec!["evaluate", "--scene", "head_on", "--out", s(&mine)];
+        if force {
+            args.push("--force");
+        }
+        expect_input_error(&args, "holds no pedrisk run.json");
+    }
+    assert_eq!(snapshot(&mine), vec![(mine.join("notes.txt"), b"mine\n".to_vec())]);
+
+    // simulate into an existing bag folder, replay and perceive into a used directory: the same.
+    let bag = dir.path().join("bag");
+    let r = run(&["simulate", "stops_short", "--out", s(&bag)]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let recorded = snapshot(&bag);
+    expect_input_error(&["simulate", "head_on", "--out", s(&bag)], "holds an earlier run");
+    let runs = dir.path().join("runs");
+    let r = run(&["replay", s(&bag), "--out", s(&runs), "--single-pass"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    expect_input_error(&["replay", s(&bag), "--out", s(&runs)], "holds an earlier run");
+    assert_eq!(snapshot(&bag), recorded, "the recording is untouched");
+    let cloud = dir.path().join("cloud");
+    assert_eq!(run(&["perceive", "crowd", "--repeats", "1", "--out", s(&cloud)]).code, Some(0));
+    expect_input_error(&["perceive", "crowd", "--repeats", "1", "--out", s(&cloud)], "holds an earlier run");
+    assert!(temporaries(dir.path()).is_empty());
+}
+
+#[test]
+fn d8_ctrl_c_leaves_no_file_cut_short_and_the_run_marked_unfinished() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pedrisk"))
+        .args(["evaluate", "--experiment", "3", "--threads", "2", "--out", s(&out)])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Interrupted once some episode files are in place and others are being written.
+    interrupt_when(&child, || out.read_dir().is_ok_and(|d| d.count() > 2), Duration::from_secs(60));
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "exit status of an interrupted run");
+    assert!(temporaries(&out).is_empty(), "no temporary left: {:?}", temporaries(&out));
+    assert_eq!(manifest(&out)["complete"], serde_json::json!(false));
+    // Every CSV that is there is whole: a header and rows of as many fields, ending in a newline.
+    for (path, bytes) in snapshot(&out) {
+        if path.extension().is_some_and(|e| e == "csv") {
+            let text = String::from_utf8(bytes).unwrap();
+            assert!(text.ends_with('\n'), "{}: cut short", path.display());
+            let fields = text.lines().next().unwrap().split(',').count();
+            assert!(text.lines().all(|l| l.split(',').count() == fields), "{}: a row cut short", path.display());
+        }
+    }
+    assert!(!out.join("table.json").exists(), "no table of an unfinished run");
+    expect_input_error(&["evaluate", "--scene", "head_on", "--out", s(&out)], "holds an earlier run (unfinished");
+
+    // An interrupted simulate leaves no partial recording.
+    let bag = dir.path().join("bag");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pedrisk"))
+        .args(["simulate", "crowd", "--out", s(&bag)])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    interrupt_when(&child, || !temporaries(dir.path()).is_empty(), Duration::from_secs(30));
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    assert!(temporaries(&bag).is_empty());
+    let mcaps = std::fs::read_dir(&bag)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "mcap"))
+        .count();
+    assert_eq!(mcaps, 0, "no partial .mcap");
+}
+
+#[test]
+fn d8_a_killed_track_leaves_the_old_output_or_none() {
+    let dir = tempfile::tempdir().unwrap();
+    // Long enough to be killed mid-write (about a second): 300 000 frames of 3 walkers.
+    let mut text = String::from("t_s,x_m,y_m\n");
+    for k in 0..300_000 {
+        let t = k as f64 * 0.1;
+        for j in 0..3 {
+            text.push_str(&format!("{t},{},{}\n", 2.0 + (t * 0.3).sin() + j as f64 * 2.0, j as f64 - 1.0));
+        }
+    }
+    let d = write(dir.path(), "dets.csv", text.as_bytes());
+    let out = write(dir.path(), "tracks.csv", b"t_s,id,px_m,py_m,vx_mps,vy_mps\n0,1,2,0,0,0\n");
+    let before = std::fs::read(&out).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pedrisk"))
+        .args(["track", s(&d), "--out", s(&out), "--tracker", "kalman"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while temporaries(dir.path()).is_empty() && t0.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "killed while writing");
+    assert_eq!(std::fs::read(&out).unwrap(), before, "a killed run leaves the old file as it was");
 }
 
 // ---- 9. exit codes ---------------------------------------------------------

@@ -261,7 +261,7 @@ pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
     text.push_str(&format!("wall {:.1} s (rendering included)\n", wall_s));
     if let Some(path) = &args.json {
         let json = serde_json::to_string_pretty(&figures).expect("figures serialize");
-        std::fs::write(path, json + "\n").map_err(|e| EngineError::Output(format!("{}: {e}", path.display())))?;
+        pedrisk_output::write_atomic(path, (json + "\n").as_bytes())?;
     }
     let mut ok = true;
     if let Some(max) = args.max_rss_mb

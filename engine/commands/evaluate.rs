@@ -45,9 +45,12 @@ pub struct EvaluateArgs {
     pub velocity: VelocityArg,
     #[command(flatten)]
     pub run: pedrisk_lab::batch::RunSetup,
-    /// Write truth.csv, states.csv, warnings.csv and report.json per episode, and table.json.
+    /// Write truth.csv, states.csv, warnings.csv and report.json per episode, table.json and run.json (a new or empty directory).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// With --out: replace the earlier run in DIR (everything in it); a directory pedrisk did not write is never replaced.
+    #[arg(long, requires = "out")]
+    pub force: bool,
     /// Also print IoU per episode.
     #[arg(long)]
     pub per_scene: bool,
@@ -77,6 +80,7 @@ impl Default for EvaluateArgs {
             velocity: VelocityArg::Auto,
             run: Default::default(),
             out: None,
+            force: false,
             per_scene: false,
             no_jpdaf: false,
             table_json: None,
@@ -177,9 +181,14 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
             )));
         }
     }
-    if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).map_err(|e| EngineError::Output(format!("{}: {e}", out.display())))?;
-    }
+    let run_dir = match &args.out {
+        Some(out) => {
+            let mut inputs: Vec<String> = scenes.iter().map(|s| format!("scene {}", s.name)).collect();
+            inputs.extend(files.iter().map(|f| f.display().to_string()));
+            Some(pedrisk_lab::batch::begin_run_dir(out, args.force, "evaluate", inputs, &config)?)
+        }
+        None => None,
+    };
 
     let workers = worker_pool(args.run.threads)?;
 
@@ -247,8 +256,9 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         text.push('\n');
         text.push_str(&report::format_episodes(&all));
     }
-    if let Some(out) = &args.out {
-        report::write_table_json(&out.join("table.json"), &rows, &all, &config, &opts)?;
+    if let Some(run_dir) = run_dir {
+        report::write_table_json(&run_dir.path().join("table.json"), &rows, &all, &config, &opts)?;
+        run_dir.finish()?;
     }
     if let Some(path) = &args.table_json {
         report::write_table_json(path, &rows, &all, &config, &opts)?;

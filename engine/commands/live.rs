@@ -28,9 +28,12 @@ pub struct LiveArgs {
     /// Run without sound even when the `audio` feature is built in.
     #[arg(long)]
     pub no_audio: bool,
-    /// Write truth-less states/warnings CSV into DIR.
+    /// Write truth-less states/warnings CSV and run.json into DIR (a new or empty directory); Ctrl-C ends the run and writes them.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// With --out: replace the earlier run in DIR (everything in it); a directory pedrisk did not write is never replaced.
+    #[arg(long, requires = "out")]
+    pub force: bool,
 }
 
 /// The live run's app without its source: the configured pipeline on
@@ -59,13 +62,21 @@ pub fn live(args: &LiveArgs) -> Result<String, EngineError> {
     if !missing.is_empty() {
         eprintln!("live: degraded: camera(s) {} not attached; running on the others", missing.join(", "));
     }
+    // Ctrl-C ends the loop after the frame in flight; the files are then
+    // renamed into place and run.json marked complete.
+    pedrisk_output::finish_step_on_interrupt();
+    let run_dir = match &args.out {
+        Some(out) => Some(crate::batch::begin_run_dir(out, args.force, "live", Vec::new(), &config)?),
+        None => None,
+    };
     let mut app = live_app(&config, args.out.as_deref())?;
     app.insert_resource(RealSenseSource::new(source));
     app.add_plugins(RealSenseSourcePlugin::default());
     let _audio = if args.no_audio { None } else { super::cues::open_audio(&mut app, &config) };
     let frames = crate::app::run_headless(&mut app, args.frames.unwrap_or(u64::MAX), false);
-    if args.out.is_some() {
+    if let Some(run_dir) = run_dir {
         app.world_mut().resource_mut::<pedrisk_plugins::RunFiles>().finish()?;
+        run_dir.finish()?;
     }
     Ok(format!("live: {frames} frames\n"))
 }

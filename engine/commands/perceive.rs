@@ -28,6 +28,9 @@ pub struct PerceiveArgs {
     /// Folder for cloud_full.f32, cloud_voxels.f32 (little-endian f32 x, y, z per point) and perception.json.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Replace the earlier run in DIR (everything in it); a directory pedrisk did not write is never replaced.
+    #[arg(long)]
+    pub force: bool,
     #[command(flatten)]
     pub sim: SimOptions,
     /// Timed repetitions; the medians are reported.
@@ -37,7 +40,7 @@ pub struct PerceiveArgs {
 
 fn write_f32(path: &Path, points: &[Vec3]) -> Result<(), EngineError> {
     let bytes: Vec<u8> = points.iter().flat_map(|p| p.to_array()).flat_map(f32::to_le_bytes).collect();
-    std::fs::write(path, bytes).map_err(|e| EngineError::Output(format!("{}: {e}", path.display())))
+    Ok(pedrisk_output::write_atomic(path, &bytes)?)
 }
 
 fn median_ms(mut v: Vec<f64>) -> f64 {
@@ -60,7 +63,7 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
     let models: Vec<_> = sim.ego_from_camera().iter().map(|e| k.depth_camera(*e)).collect();
     let p = &config.perception;
     let range = (p.min_depth_m, p.max_depth_m);
-    std::fs::create_dir_all(&args.out).map_err(|e| EngineError::Output(format!("{}: {e}", args.out.display())))?;
+    let run_dir = crate::batch::begin_run_dir(&args.out, args.force, "perceive", vec![args.scene.clone()], &config)?;
     let mut full = Vec::new();
     for (m, d) in models.iter().zip(&frame.depth) {
         deproject_into(m, d, 1, range, &mut full);
@@ -117,7 +120,8 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
     });
     let path = args.out.join("perception.json");
     let text = serde_json::to_string_pretty(&value).expect("json values serialize");
-    std::fs::write(&path, text + "\n").map_err(|e| EngineError::Output(format!("{}: {e}", path.display())))?;
+    pedrisk_output::write_atomic(&path, (text + "\n").as_bytes())?;
+    run_dir.finish()?;
     Ok(format!(
         "{} frame {f}: {} points ({} after the voxel grid), ground {}, {} clusters\n\
          median of {}: fuse {fuse:.2} ms, ground {ground:.2} ms, clusters {cluster:.2} ms, total {:.2} ms (one thread)\n{}\n",

@@ -26,9 +26,12 @@ pub struct ReplayArgs {
     /// Group points by the recording's instance masks (`/camera/<name>/instances`) instead of clustering.
     #[arg(long)]
     pub masks: bool,
-    /// Write truth/states/warnings CSV and report.json per recording into DIR/<name>/.
+    /// Write truth/states/warnings CSV and report.json per recording into DIR/<name>/, table.json and run.json (a new or empty directory).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// With --out: replace the earlier run in DIR (everything in it); a directory pedrisk did not write is never replaced.
+    #[arg(long, requires = "out")]
+    pub force: bool,
     #[command(flatten)]
     pub run: pedrisk_lab::batch::RunSetup,
     /// One pass per file: skip the stabilised second run (no Hyst+JPDAF block), for speed.
@@ -58,12 +61,13 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
     crate::inputs::refuse_colliding_names(args.recordings.iter().map(|path| {
         (EpisodeSource::Recorded { path: path.clone(), segmentation }.name(), path.display().to_string())
     }))?;
-    if let Some(out) = &args.out
-        && out.exists()
-        && !out.is_dir()
-    {
-        return Err(EngineError::Output(format!("{}: exists and is not a directory", out.display())));
-    }
+    let run_dir = match &args.out {
+        Some(out) => {
+            let inputs = args.recordings.iter().map(|p| p.display().to_string()).collect();
+            Some(crate::batch::begin_run_dir(out, args.force, "replay", inputs, &config)?)
+        }
+        None => None,
+    };
     let opts = RunOptions {
         out: args.out.clone(),
         experiment: if args.masks { 2 } else { 3 },
@@ -150,12 +154,18 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
         text.push('\n');
         text.push_str(&report::format_table(&rows));
         text.push_str(&report::format_tracking(&rows));
-        if let Some(out) = &args.out {
-            report::write_table_json(&out.join("table.json"), &rows, &ok, &config, &opts)?;
+        if let Some(run_dir) = &run_dir {
+            report::write_table_json(&run_dir.path().join("table.json"), &rows, &ok, &config, &opts)?;
         }
     }
     if failed > 0 {
         text.push_str(&format!("\n{failed} of {} recordings failed\n", args.recordings.len()));
+    }
+    // Marked complete only when every recording was written.
+    if let Some(run_dir) = run_dir
+        && failed == 0
+    {
+        run_dir.finish()?;
     }
     let error = (failed > 0).then(|| {
         if output_failed {

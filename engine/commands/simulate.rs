@@ -22,9 +22,12 @@ pub struct SimulateArgs {
     /// With --trajectories: the id of the pedestrian who wears the vest (one who walks at least 4 m).
     #[arg(long, value_name = "ID")]
     pub wearer: Option<u32>,
-    /// The bag folder to write (metadata.yaml and one .mcap file).
+    /// The bag folder to write (metadata.yaml, one .mcap file, truth.csv, poses.csv and run.json; a new or empty directory).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Replace the earlier recording in DIR (everything in it); a directory pedrisk did not write is never replaced.
+    #[arg(long)]
+    pub force: bool,
     #[command(flatten)]
     pub sim: SimOptions,
     /// Also write DIR/preview.png: the three depth images and a top view.
@@ -106,6 +109,14 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
         }
     };
     let name = scene.name.clone();
+    let input = args.scene.clone().unwrap_or_else(|| {
+        format!(
+            "{} wearer {}",
+            args.trajectories.as_deref().unwrap_or(std::path::Path::new("")).display(),
+            args.wearer.unwrap_or_default()
+        )
+    });
+    let run_dir = crate::batch::begin_run_dir(&args.out, args.force, "simulate", vec![input], &config)?;
     let started = std::time::Instant::now();
     let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.sim.seed)?;
     let opts = RecordOptions {
@@ -138,6 +149,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
         pedrisk_plugins::preview::write_preview(&mut sim, frame, &path)?;
         text.push_str(&format!("{}\n", path.display()));
     }
+    run_dir.finish()?;
     Ok(text)
 }
 

@@ -86,26 +86,12 @@ fn read_frames(path: &std::path::Path) -> Result<Vec<(f64, Vec<DVec2>)>, EngineE
 pub fn track(args: &TrackArgs) -> Result<String, EngineError> {
     let config = Config::load_or_default(args.config.as_deref())?;
     let frames = read_frames(&args.detections)?;
-    if let Ok(meta) = std::fs::symlink_metadata(&args.out)
-        && !meta.is_file()
-    {
-        return Err(EngineError::Output(format!(
-            "{}: exists and is not a regular file; not replaced",
-            args.out.display()
-        )));
-    }
-    // Written to a temporary beside the output and renamed into place, so
-    // that a killed run never leaves half a file (or half a line).
-    let tmp = args.out.with_extension("csv.tmp");
-    let result = write_tracks(args, &config, &frames, &tmp).and_then(|summary| {
-        std::fs::rename(&tmp, &args.out)
-            .map(|()| summary)
-            .map_err(|e| EngineError::Output(format!("{}: {e}", args.out.display())))
-    });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    // Renamed into place when whole, and only over a regular file
+    // (pedrisk_output): a killed run never leaves half a line.
+    let mut out = pedrisk_output::AtomicFile::create(&args.out)?;
+    let summary = write_tracks(args, &config, &frames, &mut out)?;
+    out.commit()?;
+    Ok(summary)
 }
 
 /// Tracks `frames` and writes the rows to `path`; returns the summary.
@@ -113,12 +99,11 @@ fn write_tracks(
     args: &TrackArgs,
     config: &Config,
     frames: &[(f64, Vec<DVec2>)],
-    path: &std::path::Path,
+    w: &mut pedrisk_output::AtomicFile,
 ) -> Result<String, EngineError> {
     let mut kalman = Tracker::new(config.perception.tracker);
     let mut particle = ParticleTracker::new(config.perception.particle);
-    let file = std::fs::File::create(path).map_err(|e| EngineError::Output(format!("{}: {e}", path.display())))?;
-    let mut w = std::io::BufWriter::new(file);
+    let path = args.out.as_path();
     let io = |e: std::io::Error| EngineError::Output(format!("{}: {e}", path.display()));
     writeln!(w, "t_s,id,px_m,py_m,vx_mps,vy_mps").map_err(io)?;
     let (mut last, mut rows) = (None, 0usize);

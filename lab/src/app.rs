@@ -39,7 +39,7 @@ pub fn run_headless(app: &mut App, max_frames: u64, realtime: bool) -> u64 {
                 None => {}
             }
         }
-        if app.world().get_resource::<StreamEnd>().is_some_and(|e| e.0) {
+        if app.world().get_resource::<StreamEnd>().is_some_and(|e| e.0) || pedrisk_output::stop_requested() {
             break;
         }
     }

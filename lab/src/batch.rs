@@ -35,3 +35,23 @@ pub struct RunSetup {
     #[arg(long)]
     pub threads: Option<usize>,
 }
+
+/// Claims `dir` for a command's run files (`pedrisk_output::RunDir`): a new
+/// or empty directory, or with `force` an earlier run's; `run.json` records
+/// the command, the version, the inputs and the config's fingerprint.
+pub fn begin_run_dir(
+    dir: &std::path::Path,
+    force: bool,
+    command: &str,
+    inputs: Vec<String>,
+    config: &crate::config::Config,
+) -> Result<pedrisk_output::RunDir, EngineError> {
+    let config_json = serde_json::to_vec(config).unwrap_or_default();
+    let info = pedrisk_output::RunInfo {
+        command: command.to_string(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        inputs,
+        config_fingerprint: pedrisk_output::fingerprint(&config_json),
+    };
+    Ok(pedrisk_output::RunDir::begin(dir, force, &info)?)
+}

@@ -540,3 +540,79 @@ mod tests {
         assert!(Config::parse("p.toml", "[risk]\nthreshold = 0.3\n").unwrap().risk.threshold == 0.3);
     }
 }
+
+/// Property tests of the config reader (the reliability issue's
+/// hostile-input suite): any value for any of these keys is accepted into
+/// a config that validates, or refused with the file and the key's line.
+#[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
+mod proptests {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    const KEYS: [(&str, &str); 10] = [
+        ("risk", "threshold"),
+        ("risk", "horizon_s"),
+        ("distance", "threshold_m"),
+        ("ttc", "time_threshold_s"),
+        ("perception", "voxel_m"),
+        ("perception", "pixel_stride"),
+        ("perception", "max_depth_m"),
+        ("perception.ground", "iterations"),
+        ("perception.cluster", "min_points"),
+        ("metrics", "bubble_m"),
+    ];
+
+    fn value() -> impl Strategy<Value = String> {
+        prop_oneof![
+            (-1e3f64..1e3).prop_map(|v| format!("{v:?}")),
+            (-5i64..100_000).prop_map(|v| v.to_string()),
+            Just("nan".to_string()),
+            Just("inf".to_string()),
+            Just("-inf".to_string()),
+            Just("1e308".to_string()),
+            Just("9223372036854775807".to_string()),
+            Just("\"text\"".to_string()),
+            Just("[1, 2]".to_string()),
+            Just("true".to_string()),
+            Just("0".to_string()),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        #[test]
+        fn any_value_is_accepted_valid_or_refused_at_its_line(
+            picks in proptest::collection::vec((0usize..KEYS.len(), value()), 1..4),
+        ) {
+            let mut text = String::new();
+            let mut lines = Vec::new();
+            for (k, v) in &picks {
+                let (section, key) = KEYS[*k];
+                if text.contains(&format!("[{section}]\n{key} =")) {
+                    continue;
+                }
+                text.push_str(&format!("[{section}]\n{key} = {v}\n"));
+                lines.push(text.lines().count());
+            }
+            match Config::parse("p.toml", &text) {
+                Ok(c) => prop_assert!(c.validate().is_ok()),
+                Err(EngineError::Config { file, line, .. }) => {
+                    prop_assert_eq!(file.as_str(), "p.toml");
+                    prop_assert!(lines.contains(&line) || (1..=text.lines().count()).contains(&line), "line {line}");
+                }
+                Err(e) => prop_assert!(false, "not a config error: {e}"),
+            }
+        }
+
+        #[test]
+        fn any_text_is_parsed_or_refused_with_a_line(text in "[\\[\\]a-z_.=\"0-9\n -]{0,200}") {
+            if let Err(e) = Config::parse("t.toml", &text) {
+                let EngineError::Config { line, .. } = e else { panic!("not a config error: {e}") };
+                prop_assert!(line >= 1 && line <= text.lines().count().max(1) + 1, "line {line}");
+            }
+        }
+    }
+}

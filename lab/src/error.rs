@@ -39,6 +39,14 @@ impl From<pedrisk_plugins::OutputError> for EngineError {
     }
 }
 
+/// A used run directory is the user's to fix (exit 2); anything else that
+/// stopped a write is a write failure (exit 1).
+impl From<pedrisk_output::OutputError> for EngineError {
+    fn from(e: pedrisk_output::OutputError) -> Self {
+        if e.is_usage() { EngineError::Usage(e.to_string()) } else { EngineError::Output(e.to_string()) }
+    }
+}
+
 impl EngineError {
     pub fn exit_code(&self) -> i32 {
         match self {

@@ -402,34 +402,19 @@ pub struct GaOutcome {
     pub history: Vec<Vec<f64>>,
 }
 
-/// Set by Ctrl-C: long commands finish the step they are in, write what they have, and stop.
+/// Set by Ctrl-C: long commands finish the step they are in, write what they
+/// have, and stop (a second Ctrl-C quits at once; `pedrisk_output`).
 pub fn interrupt_flag() -> &'static AtomicBool {
-    static FLAG: AtomicBool = AtomicBool::new(false);
-    static INSTALL: std::sync::Once = std::sync::Once::new();
-    INSTALL.call_once(|| {
-        let _ = ctrlc::set_handler(|| {
-            if FLAG.swap(true, Ordering::SeqCst) {
-                // A second Ctrl-C: stop now.
-                std::process::exit(130);
-            }
-            eprintln!(
-                "\ninterrupted: finishing the current step, then writing what is done (Ctrl-C again to quit now)"
-            );
-        });
-    });
-    &FLAG
+    pedrisk_output::finish_step_on_interrupt()
 }
 
-/// Writes `text` to `path` through a temporary file and a rename, so that an
-/// interrupted run never leaves half a file.
+/// Writes `text` to `path` whole or not at all, making its directory
+/// (`pedrisk_output`).
 pub fn write_atomic(path: &Path, text: &[u8]) -> Result<(), EngineError> {
-    let err = |e: std::io::Error| EngineError::Output(format!("{}: {e}", path.display()));
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(err)?;
+        std::fs::create_dir_all(dir).map_err(|e| EngineError::Output(format!("{}: {e}", dir.display())))?;
     }
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
-    std::fs::write(&tmp, text).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(err)
+    Ok(pedrisk_output::write_atomic(path, text)?)
 }
 
 /// Tunes on the training split; returns the tuned config and the report text.

@@ -117,10 +117,15 @@ pub fn band_plot(stem: &Path, p: &BandPlot) -> Result<(), PlotError> {
     register_font();
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    draw_bands(BitMapBackend::new(&png, (1100, 700)).into_drawing_area(), p)
-        .map_err(|e| format!("{}: {e}", png.display()))?;
-    Ok(draw_bands(SVGBackend::new(&svg, (1100, 700)).into_drawing_area(), p)
-        .map_err(|e| format!("{}: {e}", svg.display()))?)
+    // Each file whole or not at all (pedrisk_output).
+    pedrisk_output::write_via(&png, |tmp| {
+        draw_bands(BitMapBackend::new(tmp, (1100, 700)).into_drawing_area(), p)
+            .map_err(|e| PlotError(format!("{}: {e}", png.display())))
+    })?;
+    pedrisk_output::write_via(&svg, |tmp| {
+        draw_bands(SVGBackend::new(tmp, (1100, 700)).into_drawing_area(), p)
+            .map_err(|e| PlotError(format!("{}: {e}", svg.display())))
+    })
 }
 
 /// A square matrix of values in [−1, 1], with names.
@@ -191,8 +196,12 @@ pub fn heatmap(stem: &Path, h: &Heatmap) -> Result<(), PlotError> {
     let size = (330 + n * 78 + 140, 90 + n * 78 + 60);
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    draw_heatmap(BitMapBackend::new(&png, size).into_drawing_area(), h)
-        .map_err(|e| format!("{}: {e}", png.display()))?;
-    Ok(draw_heatmap(SVGBackend::new(&svg, size).into_drawing_area(), h)
-        .map_err(|e| format!("{}: {e}", svg.display()))?)
+    pedrisk_output::write_via(&png, |tmp| {
+        draw_heatmap(BitMapBackend::new(tmp, size).into_drawing_area(), h)
+            .map_err(|e| PlotError(format!("{}: {e}", png.display())))
+    })?;
+    pedrisk_output::write_via(&svg, |tmp| {
+        draw_heatmap(SVGBackend::new(tmp, size).into_drawing_area(), h)
+            .map_err(|e| PlotError(format!("{}: {e}", svg.display())))
+    })
 }

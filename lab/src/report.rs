@@ -41,7 +41,7 @@ fn scores_json(s: &WarningScores) -> Value {
 #[allow(clippy::expect_used, reason = "invariants: json values serialize")]
 fn write_json(path: &Path, value: &Value) -> Result<(), EngineError> {
     let text = serde_json::to_string_pretty(value).expect("json values serialize");
-    std::fs::write(path, text + "\n").map_err(|e| EngineError::Output(format!("{}: {e}", path.display())))
+    Ok(pedrisk_output::write_atomic(path, (text + "\n").as_bytes())?)
 }
 
 pub fn write_episode_report(

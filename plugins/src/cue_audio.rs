@@ -209,22 +209,21 @@ pub fn render_wav(
     let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let spec =
         hound::WavSpec { channels: 2, sample_rate, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
-    // Only a regular file is replaced: a device, a FIFO or a symlink named
-    // as the output is refused, not turned into a file.
-    if let Ok(meta) = std::fs::symlink_metadata(path)
-        && !meta.is_file()
-    {
-        return Err(format!("{}: exists and is not a regular file; not replaced", path.display()));
+    // Only a regular file is replaced, whole or not at all, and a failed
+    // write leaves nothing behind (pedrisk_output).
+    pedrisk_output::write_via(path, |tmp| {
+        write_wav(tmp, spec, commands, beep_ms, interaural_delay_us, sample_rate).map_err(|e| WavError(err(&e)))
+    })
+    .map_err(|e: WavError| e.0)
+}
+
+/// A failed render, as its message.
+struct WavError(String);
+
+impl From<pedrisk_output::OutputError> for WavError {
+    fn from(e: pedrisk_output::OutputError) -> Self {
+        WavError(e.to_string())
     }
-    let tmp = path.with_extension("wav.tmp");
-    let result = write_wav(&tmp, spec, commands, beep_ms, interaural_delay_us, sample_rate)
-        .map_err(|e| err(&e))
-        .and_then(|summary| std::fs::rename(&tmp, path).map(|()| summary).map_err(|e| err(&e)));
-    if result.is_err() {
-        // A failed write leaves nothing behind.
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 /// The body of [`render_wav`], into `tmp`.

@@ -23,3 +23,10 @@ impl From<String> for OutputError {
         Self(message)
     }
 }
+
+/// Every file a source or sink writes goes through `pedrisk_output`.
+impl From<pedrisk_output::OutputError> for OutputError {
+    fn from(e: pedrisk_output::OutputError) -> Self {
+        Self(e.to_string())
+    }
+}

@@ -92,6 +92,8 @@ pub struct FoxgloveRecorder {
     _context: std::sync::Arc<Context>,
     channels: Channels,
     file: Option<McapWriterHandle<BufWriter<File>>>,
+    /// Where the recording goes when it is whole.
+    pending: Option<pedrisk_output::PendingFile>,
     #[cfg(feature = "live")]
     server: Option<foxglove::WebSocketServerHandle>,
     options: RecorderOptions,
@@ -102,13 +104,21 @@ pub struct FoxgloveRecorder {
 }
 
 impl FoxgloveRecorder {
-    /// Creates `path` (which must not exist) and, with `live_port`, starts the server.
+    /// Creates `path` (which must not exist) and, with `live_port`, starts the
+    /// server. The recording is written to a temporary beside `path` and
+    /// renamed into place by [`FoxgloveRecorder::finish`].
     pub fn create(path: &Path, options: RecorderOptions) -> Result<Self, crate::OutputError> {
+        if std::fs::symlink_metadata(path).is_ok() {
+            return Err(format!("{}: exists; a Foxglove recording is never written over a file", path.display()).into());
+        }
+        let pending = pedrisk_output::PendingFile::reserve(path)?;
+        // The writer creates its file itself and insists it is new.
+        let _ = std::fs::remove_file(pending.tmp());
         let ctx = Context::new();
         let write = McapWriteOptions::new().compression(Some(McapCompression::Zstd)).chunk_size(Some(4 << 20));
         let file = ctx
             .mcap_writer_with_options(write)
-            .create_new_buffered_file(path)
+            .create_new_buffered_file(pending.tmp())
             .map_err(|e| format!("{}: {e}", path.display()))?;
         #[cfg(feature = "live")]
         let server = match options.live_port {
@@ -140,6 +150,7 @@ impl FoxgloveRecorder {
             _context: ctx,
             channels,
             file: Some(file),
+            pending: Some(pending),
             #[cfg(feature = "live")]
             server,
             options,
@@ -168,7 +179,11 @@ impl FoxgloveRecorder {
         {
             self.error.get_or_insert(format!("Foxglove recording: {e}"));
         }
-        self.error.take().map_or(Ok(()), |e| Err(crate::OutputError(e)))
+        let pending = self.pending.take();
+        if let Some(e) = self.error.take() {
+            return Err(crate::OutputError(e));
+        }
+        Ok(pending.map_or(Ok(()), pedrisk_output::PendingFile::publish)?)
     }
 
     fn cloud(&mut self, points: &[Vec3], t: Timestamp) -> PointCloud {

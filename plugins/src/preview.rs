@@ -150,10 +150,14 @@ pub fn write_preview(sim: &mut Simulator, frame: usize, path: &Path) -> Result<(
             canvas.set((cw * n_cam + x) as i64, y as i64, [top.px[i], top.px[i + 1], top.px[i + 2]]);
         }
     }
-    let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), canvas.w as u32, canvas.h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header().map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(writer.write_image_data(&canvas.px).map_err(|e| format!("{}: {e}", path.display()))?)
+    let mut file = pedrisk_output::AtomicFile::create(path)?;
+    {
+        let mut enc = png::Encoder::new(&mut file, canvas.w as u32, canvas.h as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header().map_err(|e| format!("{}: {e}", path.display()))?;
+        writer.write_image_data(&canvas.px).map_err(|e| format!("{}: {e}", path.display()))?;
+        writer.finish().map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(file.commit()?)
 }

@@ -6,9 +6,10 @@
 //! Numbers are printed in Rust's shortest round-trip form, so a reader gets
 //! back exactly the value the engine used.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
+
+use pedrisk_output::AtomicFile;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
@@ -22,14 +23,16 @@ pub const TRUTH_HEADER: &str = "t_s,id,px_m,py_m";
 pub const STATES_HEADER: &str = "t_s,id,px_m,py_m,vx_mps,vy_mps";
 pub const WARNINGS_HEADER: &str = "t_s,id,method,variant,warn,value,px_m,py_m";
 
-/// Open writers of one run's CSV files. The first write error is kept and
-/// writing stops; the host reports it once at the end of the run.
+/// Open writers of one run's CSV files, each a temporary renamed into place
+/// by [`RunFiles::finish`] (an interrupted run leaves none of them half
+/// written). The first write error is kept and writing stops; the host
+/// reports it once at the end of the run.
 #[derive(Resource)]
 pub struct RunFiles {
     pub dir: PathBuf,
-    truth: BufWriter<File>,
-    states: BufWriter<File>,
-    warnings: BufWriter<File>,
+    truth: Option<AtomicFile>,
+    states: Option<AtomicFile>,
+    warnings: Option<AtomicFile>,
     pub error: Option<String>,
     rows: Vec<Row>,
 }
@@ -45,11 +48,11 @@ struct Row {
 impl RunFiles {
     pub fn create(dir: &Path) -> Result<RunFiles, crate::OutputError> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        let open = |name: &str, header: &str| -> Result<BufWriter<File>, String> {
+        let open = |name: &str, header: &str| -> Result<Option<AtomicFile>, crate::OutputError> {
             let path = dir.join(name);
-            let mut w = BufWriter::new(File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?);
+            let mut w = AtomicFile::create(&path)?;
             writeln!(w, "{header}").map_err(|e| format!("{}: {e}", path.display()))?;
-            Ok(w)
+            Ok(Some(w))
         };
         Ok(RunFiles {
             dir: dir.to_path_buf(),
@@ -61,35 +64,39 @@ impl RunFiles {
         })
     }
 
-    /// Flushes the files; returns the first error of the run, if any.
+    /// Renames the files into place; returns the first error of the run, if
+    /// any (then none of them is published).
     pub fn finish(&mut self) -> Result<(), crate::OutputError> {
-        for (name, w) in
-            [("truth.csv", &mut self.truth), ("states.csv", &mut self.states), ("warnings.csv", &mut self.warnings)]
-        {
-            if let Err(e) = w.flush()
-                && self.error.is_none()
-            {
-                self.error = Some(format!("{}: {e}", self.dir.join(name).display()));
-            }
+        let files = [self.truth.take(), self.states.take(), self.warnings.take()];
+        if let Some(e) = self.error.take() {
+            return Err(crate::OutputError(e));
         }
-        self.error.take().map_or(Ok(()), |e| Err(crate::OutputError(e)))
+        for w in files.into_iter().flatten() {
+            w.commit()?;
+        }
+        Ok(())
     }
 
     fn write_frame(&mut self, t: f64, truth: &GroundTruthFrame, variant: Variant) -> std::io::Result<()> {
+        let (Some(truth_csv), Some(states_csv), Some(warnings_csv)) =
+            (self.truth.as_mut(), self.states.as_mut(), self.warnings.as_mut())
+        else {
+            return Err(std::io::Error::other("written after the run finished"));
+        };
         if truth.available {
             for o in &truth.objects {
-                writeln!(self.truth, "{t},{},{},{}", o.id, o.p.x, o.p.y)?;
+                writeln!(truth_csv, "{t},{},{},{}", o.id, o.p.x, o.p.y)?;
             }
         }
         self.rows.sort_by_key(|r| r.id);
         for r in &self.rows {
             let s = r.state;
-            writeln!(self.states, "{t},{},{},{},{},{}", r.id, s.p.x, s.p.y, s.v.x, s.v.y)?;
+            writeln!(states_csv, "{t},{},{},{},{},{}", r.id, s.p.x, s.p.y, s.v.x, s.v.y)?;
             for m in Method::ALL {
                 let i = m.index();
                 for (v, warn) in [(Variant::Plain, r.warning.raw[i]), (variant, r.warning.hysteresis[i].on)] {
                     writeln!(
-                        self.warnings,
+                        warnings_csv,
                         "{t},{},{},{},{},{},{},{}",
                         r.id,
                         m.as_str(),

@@ -96,15 +96,27 @@ struct Channels {
     gt: u16,
 }
 
-/// Renders every frame of `sim` and writes the bag folder `dir`. On an error
-/// the partial file is left for inspection and the error says where.
-#[allow(clippy::expect_used, reason = "invariants: channel registered above")]
+/// Renders every frame of `sim` and writes the bag folder `dir`. Each file
+/// is written to a temporary and renamed into place when whole
+/// (`pedrisk_output`), the MCAP last: an error or an interrupt leaves no
+/// partial recording.
 pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Recording, crate::OutputError> {
-    let io = |what: &str, e: &dyn std::fmt::Display| format!("{}: {what}: {e}", dir.display());
-    std::fs::create_dir_all(dir).map_err(|e| io("create", &e))?;
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: create: {e}", dir.display()))?;
     let name = dir.file_name().map_or_else(|| "bag".to_string(), |n| n.to_string_lossy().into_owned());
     let mcap_path = dir.join(format!("{name}_0.mcap"));
-    let file = File::create(&mcap_path).map_err(|e| io("create mcap", &e))?;
+    pedrisk_output::write_via(&mcap_path, |tmp| record_into(sim, dir, &mcap_path, tmp, opts))
+}
+
+#[allow(clippy::expect_used, reason = "invariants: channel registered above")]
+fn record_into(
+    sim: &mut Simulator,
+    dir: &Path,
+    mcap_path: &Path,
+    tmp: &Path,
+    opts: RecordOptions,
+) -> Result<Recording, crate::OutputError> {
+    let io = |what: &str, e: &dyn std::fmt::Display| format!("{}: {what}: {e}", dir.display());
+    let file = File::create(tmp).map_err(|e| io("create mcap", &e))?;
     let compression = match opts.compression {
         ChunkCompression::Zstd => Some(Compression::Zstd),
         ChunkCompression::Lz4 => Some(Compression::Lz4),
@@ -193,8 +205,8 @@ pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Re
         })
         .collect();
     let csv_err = |e: std::io::Error| io("csv", &e);
-    let mut truth_csv = BufWriter::new(File::create(dir.join("truth.csv")).map_err(csv_err)?);
-    let mut poses_csv = BufWriter::new(File::create(dir.join("poses.csv")).map_err(csv_err)?);
+    let mut truth_csv = pedrisk_output::AtomicFile::create(&dir.join("truth.csv"))?;
+    let mut poses_csv = pedrisk_output::AtomicFile::create(&dir.join("poses.csv"))?;
     writeln!(truth_csv, "{}", crate::run_files::TRUTH_HEADER).map_err(csv_err)?;
     writeln!(poses_csv, "{POSES_HEADER}").map_err(csv_err)?;
     let mut frame = SimFrame::default();
@@ -260,18 +272,18 @@ pub fn record(sim: &mut Simulator, dir: &Path, opts: RecordOptions) -> Result<Re
         write(&mut out, ch.gt, *t, data)?;
     }
     out.finish().map_err(m)?;
-    truth_csv.flush().map_err(csv_err)?;
-    poses_csv.flush().map_err(csv_err)?;
+    truth_csv.commit()?;
+    poses_csv.commit()?;
     let duration_ns = t_ns(sim.episode.frames.last().map_or(0.0, |f| f.t_s));
     let rec = Recording {
-        mcap: mcap_path.clone(),
+        mcap: mcap_path.to_path_buf(),
         frames: n,
         imu_samples,
         messages: topics.values().map(|(t, _, c)| (t.clone(), *c)).collect(),
         duration_ns,
     };
     let meta = metadata_yaml(&rec, &topics.into_values().collect::<Vec<_>>());
-    std::fs::write(dir.join("metadata.yaml"), meta).map_err(|e| io("metadata.yaml", &e))?;
+    pedrisk_output::write_atomic(&dir.join("metadata.yaml"), meta.as_bytes())?;
     Ok(rec)
 }
 

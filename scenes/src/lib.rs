@@ -11,6 +11,8 @@ pub mod episode;
 pub mod generate;
 pub mod input;
 pub mod path;
+#[cfg(test)]
+mod proptests;
 pub mod scene;
 pub mod sim;
 pub mod trajectories;

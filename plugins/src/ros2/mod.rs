@@ -3,3 +3,5 @@
 pub mod cdr;
 pub mod decode;
 pub mod msgs;
+#[cfg(test)]
+mod proptests;
