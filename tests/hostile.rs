@@ -280,6 +280,34 @@ fn d10_scenes_and_detection_frames_have_a_size_cap() {
     assert!(!out.exists(), "no output for refused input");
 }
 
+#[test]
+fn d10_the_particle_tracker_on_crowded_frames_is_bounded() {
+    use rand::{Rng, SeedableRng};
+    // 150 frames of 100 detections spread over 60 m × 60 m: far detections
+    // have wide gates, so every frame is one JPDA cluster of many tracks.
+    // The m-best search used to take about 0.23 s a frame here (35 s in
+    // all) and grew without bound with the cluster; now the frame's work
+    // budget degrades the cluster to fewer events.
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let mut text = String::from("t_s,x_m,y_m\n");
+    for k in 0..150 {
+        for _ in 0..100 {
+            let (x, y): (f64, f64) = (rng.random_range(-30.0..30.0), rng.random_range(-30.0..30.0));
+            text.push_str(&format!("{:.4},{x:.3},{y:.3}\n", k as f64 / 15.0));
+        }
+    }
+    let d = write(dir.path(), "spread.csv", text.as_bytes());
+    let out = dir.path().join("tracks.csv");
+    let t0 = Instant::now();
+    let o = common::pedrisk(&["track", s(&d), "--out", s(&out), "--tracker", "particle"]);
+    let took = t0.elapsed();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("degraded:"), "the degraded mode is reported: {stdout}");
+    assert!(took < Duration::from_secs(20), "150 crowded frames took {took:?}");
+}
+
 // ---- 7. empty work --------------------------------------------------------
 
 #[test]

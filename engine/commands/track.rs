@@ -128,8 +128,14 @@ fn write_tracks(
     }
     w.flush().map_err(io)?;
     let ms = started.elapsed().as_secs_f64() * 1e3 / frames.len().max(1) as f64;
+    let degraded = match particle.degraded_clusters() {
+        0 => String::new(),
+        n => format!(
+            "degraded: {n} JPDA cluster(s) used fewer than m_best events for the frame's work budget (jpda.max_frame_work)\n"
+        ),
+    };
     Ok(format!(
-        "{} frames, {rows} track rows ({:?}): {ms:.3} ms per frame\n{}\n",
+        "{} frames, {rows} track rows ({:?}): {ms:.3} ms per frame\n{degraded}{}\n",
         frames.len(),
         args.tracker,
         args.out.display()

@@ -204,6 +204,11 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ("perception.particle.jpda", "gate_chi2", "Mahalanobis² gate (9.21: P_G = 0.99)"),
     ("perception.particle.jpda", "m_best", "joint events kept per cluster (Murty's m-best)"),
     ("perception.particle.jpda", "exact_events", "clusters with at most this many joint events are enumerated exactly"),
+    (
+        "perception.particle.jpda",
+        "max_frame_work",
+        "budget of one frame's m-best searches (Hungarian cells); a cluster beyond it uses fewer events, down to the best one",
+    ),
     ("perception.ground", "iterations", "most RANSAC hypotheses per frame"),
     ("perception.ground", "confidence", "RANSAC stops when a better plane would have been found with this probability"),
     ("perception.ground", "inlier_m", "RANSAC inlier distance to the plane, m"),

@@ -28,11 +28,25 @@ pub struct JpdaParams {
     /// Clusters with at most this many joint events are enumerated (exact
     /// marginals, cheaper than Murty there); larger ones use the m best.
     pub exact_events: usize,
+    /// Most assignment work (cells visited by the Hungarian solves, about
+    /// m · rows³ · (rows + columns) for a cluster) of one frame's m-best
+    /// searches. A cluster that would exceed what is left uses fewer events,
+    /// down to the single best assignment (nearest neighbour), and is
+    /// counted in [`JpdaScratch::degraded_clusters`]: the particle tracker's
+    /// cost per frame stays bounded however crowded the gates get.
+    pub max_frame_work: f64,
 }
 
 impl Default for JpdaParams {
     fn default() -> Self {
-        Self { p_detect: 0.9, clutter_density: 0.05, gate_chi2: 9.21, m_best: 50, exact_events: 1000 }
+        Self {
+            p_detect: 0.9,
+            clutter_density: 0.05,
+            gate_chi2: 9.21,
+            m_best: 50,
+            exact_events: 1000,
+            max_frame_work: 2e8,
+        }
     }
 }
 
@@ -48,6 +62,8 @@ impl JpdaParams {
 pub struct JpdaScratch {
     murty: MurtyScratch,
     parent: Vec<usize>,
+    /// (cluster root, node), sorted.
+    members: Vec<(usize, usize)>,
     rows: Vec<usize>,
     cols: Vec<usize>,
     cost: Vec<f64>,
@@ -58,6 +74,9 @@ pub struct JpdaScratch {
     event_cols: Vec<usize>,
     sol: Vec<usize>,
     used: Vec<bool>,
+    /// Clusters so far that used fewer than `m_best` events for the frame's
+    /// work budget (`JpdaParams::max_frame_work`).
+    pub degraded_clusters: u64,
 }
 
 fn find(p: &mut [usize], mut i: usize) -> usize {
@@ -96,17 +115,27 @@ pub fn marginals(lik: &[f64], t: usize, m: usize, params: &JpdaParams, s: &mut J
     let pd = params.p_detect.clamp(1e-9, 1.0 - 1e-9);
     let miss_cost = -(1.0 - pd * params.gate_probability()).max(1e-300).ln();
     let lambda = params.clutter_density.max(1e-300);
-    for root in 0..t {
-        if find(&mut s.parent, root) != root {
-            continue;
-        }
+    let mut work_left = params.max_frame_work;
+    // Nodes grouped by cluster root (sorted once, not a scan of every node
+    // per cluster); a cluster's root is its smallest node, a track.
+    s.members.clear();
+    for node in 0..t + m {
+        let root = find(&mut s.parent, node);
+        s.members.push((root, node));
+    }
+    s.members.sort_unstable();
+    let mut at = 0;
+    while at < s.members.len() {
+        let root = s.members[at].0;
+        let end = at + s.members[at..].iter().take_while(|(r, _)| *r == root).count();
         s.rows.clear();
-        s.rows.extend((0..t).filter(|&i| find(&mut s.parent, i) == root));
         s.cols.clear();
-        for j in 0..m {
-            if find(&mut s.parent, t + j) == root {
-                s.cols.push(j);
-            }
+        for &(_, node) in &s.members[at..end] {
+            if node < t { s.rows.push(node) } else { s.cols.push(node - t) }
+        }
+        at = end;
+        if root >= t {
+            continue; // detections no track gates
         }
         let (nr, nc) = (s.rows.len(), s.cols.len());
         let width = nc + nr;
@@ -129,7 +158,15 @@ pub fn marginals(lik: &[f64], t: usize, m: usize, params: &JpdaParams, s: &mut J
         let exact = bound.is_some() && enumerate(&cost, nr, width, params.exact_events, s);
         s.cost = cost;
         if !exact {
-            m_best(&s.cost, nr, width, params.m_best.max(1), &mut s.murty, &mut s.events);
+            // Each event found costs up to `nr` Hungarian solves of nr² · width.
+            let per_event = (nr as f64).powi(3) * width as f64;
+            let affordable = (work_left / per_event).floor().max(1.0);
+            let m = (params.m_best.max(1) as f64).min(affordable) as usize;
+            if m < params.m_best.max(1) {
+                s.degraded_clusters += 1;
+            }
+            work_left -= m as f64 * per_event;
+            m_best(&s.cost, nr, width, m, &mut s.murty, &mut s.events);
             s.event_cost.clear();
             s.event_cols.clear();
             for (c, sol) in &s.events {

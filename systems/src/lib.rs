@@ -14,6 +14,7 @@ pub mod imu;
 pub mod jpda;
 pub mod metrics;
 pub mod murty;
+pub mod neighbours;
 pub mod perception;
 pub mod pf;
 pub mod predict;

@@ -26,6 +26,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::jpda::{JpdaParams, JpdaScratch, marginals};
+use crate::neighbours::{NeighbourGrid, gate_radius};
 
 /// The particle filter's motion and measurement models, track logic and JPDA.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -74,6 +75,11 @@ impl Default for ParticleParams {
 }
 
 impl ParticleParams {
+    /// σ(r) = σ0 + k·r² of a detection at `z`, m.
+    pub fn meas_sigma(&self, z: DVec2) -> f64 {
+        self.meas_sigma0_m + self.meas_sigma_per_m2 * z.length_squared()
+    }
+
     /// Rejects values the filter cannot work with; messages start with `prefix`'s keys.
     pub fn validate(&self, prefix: &str) -> Result<(), pedrisk_components::ParamError> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
@@ -112,6 +118,11 @@ impl ParticleParams {
             ),
             ((1..=100_000).contains(&j.m_best), "jpda.m_best", "jpda.m_best must be in 1..=100000"),
             (j.exact_events <= 1_000_000, "jpda.exact_events", "jpda.exact_events must be at most 1000000"),
+            (
+                j.max_frame_work.is_finite() && j.max_frame_work >= 0.0,
+                "jpda.max_frame_work",
+                "jpda.max_frame_work must be finite and non-negative",
+            ),
         ];
         for (ok, key, msg) in checks {
             if !ok {
@@ -202,6 +213,7 @@ pub struct ParticleTracker {
     lik: Vec<f64>,
     beta: Vec<f64>,
     jpda: JpdaScratch,
+    grid: NeighbourGrid,
     /// Per track: predicted mean position and the gate's inverse covariance parts.
     gate: Vec<(DVec2, f64, f64, f64)>,
     resample: ParticleSet,
@@ -245,6 +257,7 @@ impl ParticleTracker {
             lik: Vec::new(),
             beta: Vec::new(),
             jpda: JpdaScratch::default(),
+            grid: NeighbourGrid::default(),
             gate: Vec::new(),
             resample: ParticleSet::default(),
             cdf: Vec::new(),
@@ -273,7 +286,7 @@ impl ParticleTracker {
     }
 
     fn sigma(&self, z: DVec2) -> f64 {
-        self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z.length_squared()
+        self.params.meas_sigma(z)
     }
 
     /// Re-expresses every track after the ego frame turned by `yaw` (rad,
@@ -315,16 +328,26 @@ impl ParticleTracker {
         }
         self.lik.clear();
         self.lik.resize(t * m, 0.0);
+        // Candidates through a grid over the detections: a detection is in
+        // the χ² gate only within √(γ (λmax(P) + σmax²)) of the cloud's mean.
+        let sigma_max = valid.iter().map(|z| self.sigma(*z)).fold(0.0, f64::max);
+        let gamma = self.params.jpda.gate_chi2;
+        let radius = |&(_, xx, xy, yy): &(DVec2, f64, f64, f64)| gate_radius(gamma, xx, xy, yy, sigma_max);
+        let cell = self.gate.iter().map(radius).fold(0.0, f64::max);
+        self.grid.build(valid.iter().copied(), cell);
         for (i, tr) in self.tracks.iter().enumerate() {
             let (mean, xx, xy, yy) = self.gate[i];
-            for (j, z) in valid.iter().enumerate() {
-                let r = self.sigma(*z);
+            let lik = &mut self.lik;
+            let params = &self.params;
+            self.grid.for_each_candidate(mean, radius(&self.gate[i]), |j| {
+                let z = valid[j];
+                let r = params.meas_sigma(z);
                 let (a, b, d) = (xx + r * r, xy, yy + r * r);
                 let det = a * d - b * b;
-                let y = *z - mean;
+                let y = z - mean;
                 let d2 = (d * y.x * y.x - 2.0 * b * y.x * y.y + a * y.y * y.y) / det;
-                if !(det > 0.0 && d2 <= self.params.jpda.gate_chi2) {
-                    continue;
+                if !(det > 0.0 && d2 <= gamma) {
+                    return;
                 }
                 let inv = 1.0 / (r * r);
                 let s = &tr.set;
@@ -332,8 +355,8 @@ impl ParticleTracker {
                 for n in 0..s.w.len() {
                     l += s.w[n] * gauss2(z.x - s.px[n], z.y - s.py[n], inv);
                 }
-                self.lik[i * m + j] = l;
-            }
+                lik[i * m + j] = l;
+            });
         }
         marginals(&self.lik, t, m, &self.params.jpda, &mut self.jpda, &mut self.beta);
         for i in 0..t {
@@ -393,7 +416,7 @@ impl ParticleTracker {
         let assoc = &mut self.assoc;
         assoc.clear();
         assoc.extend((0..m).filter(|&j| beta[1 + j] > 1e-12 && self.lik[i * m + j] > 0.0).map(|j| {
-            let r = self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z[j].length_squared();
+            let r = self.params.meas_sigma(z[j]);
             (j, beta[1 + j] / self.lik[i * m + j], 1.0 / (r * r))
         }));
         if assoc.is_empty() {
@@ -476,6 +499,12 @@ impl ParticleTracker {
             confirmed: self.params.confirm_hits <= 1,
         });
         self.next_id = self.next_id.wrapping_add(1).max(1);
+    }
+
+    /// JPDA clusters so far whose m-best search was cut short by the
+    /// frame's work budget (`jpda.max_frame_work`): the degraded mode.
+    pub fn degraded_clusters(&self) -> u64 {
+        self.jpda.degraded_clusters
     }
 
     /// The confirmed tracks' particle covariances, in the order of [`Self::confirmed`].

@@ -12,7 +12,8 @@
 use glam::{DMat2, DVec2};
 use pedrisk_components::{ObjectState, PosVelCovariance, StateCovariance};
 
-use crate::assign::{self, AssignScratch, FORBIDDEN};
+use crate::assign::{FORBIDDEN, SparseScratch, solve_sparse};
+use crate::neighbours::{NeighbourGrid, gate_radius};
 
 /// The Kalman tracker's motion and measurement noise, gate and track logic.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -109,6 +110,13 @@ impl KalmanTrack {
     }
 }
 
+impl TrackerParams {
+    /// σ(r) = σ0 + k·r² of a detection at `z`, m.
+    pub fn meas_sigma(&self, z: DVec2) -> f64 {
+        self.meas_sigma0_m + self.meas_sigma_per_m2 * z.length_squared()
+    }
+}
+
 /// All tracks and the buffers of one tracker.
 #[derive(Clone, Debug, Default)]
 pub struct Tracker {
@@ -117,10 +125,11 @@ pub struct Tracker {
     /// Live tracks.
     pub tracks: Vec<KalmanTrack>,
     next_id: u32,
-    cost: Vec<f64>,
+    grid: NeighbourGrid,
+    edges: Vec<(u32, u32, f64)>,
     assigned: Vec<Option<usize>>,
     det_used: Vec<bool>,
-    scratch: AssignScratch,
+    scratch: SparseScratch,
 }
 
 impl Tracker {
@@ -130,7 +139,7 @@ impl Tracker {
     }
 
     fn sigma(&self, z: DVec2) -> f64 {
-        self.params.meas_sigma0_m + self.params.meas_sigma_per_m2 * z.length_squared()
+        self.params.meas_sigma(z)
     }
 
     /// Re-expresses every track in the ego frame after it has turned by
@@ -161,24 +170,38 @@ impl Tracker {
             t.predict(dt, q);
         }
         let (n, m) = (self.tracks.len(), detections.len());
-        self.cost.clear();
-        for t in &self.tracks {
-            for z in detections {
-                let cost = if z.is_finite() {
-                    let y = *z - t.p;
-                    let d2 = y.dot(t.innovation_cov(self.sigma(*z)).inverse() * y);
-                    if d2 <= self.params.gate_chi2 { d2 } else { FORBIDDEN }
-                } else {
-                    FORBIDDEN
-                };
-                self.cost.push(cost);
-            }
+        // Only detections within a track's gate can be assigned to it: a grid
+        // over the detections finds them, and the assignment runs per group
+        // of tracks that share candidates, so that many tracks and many
+        // detections cost about n log n, not n²m. A detection is inside the
+        // χ² gate only if it lies within √(χ² λmax(S)) of the track, with S at
+        // the largest measurement σ of the frame: that radius bounds the search.
+        let sigma_max = detections.iter().filter(|z| z.is_finite()).map(|z| self.sigma(*z)).fold(0.0, f64::max);
+        let gamma = self.params.gate_chi2;
+        let radius = |t: &KalmanTrack| {
+            let c = t.cov_pp;
+            gate_radius(gamma, c.x_axis.x, 0.5 * (c.x_axis.y + c.y_axis.x), c.y_axis.y, sigma_max)
+        };
+        let cell = self.tracks.iter().map(radius).fold(0.0, f64::max);
+        self.grid.build(detections.iter().copied(), cell);
+        self.edges.clear();
+        for (ti, t) in self.tracks.iter().enumerate() {
+            let edges = &mut self.edges;
+            let (params, gate) = (&self.params, self.params.gate_chi2);
+            self.grid.for_each_candidate(t.p, radius(t), |di| {
+                let z = detections[di];
+                let y = z - t.p;
+                let d2 = y.dot(t.innovation_cov(params.meas_sigma(z)).inverse() * y);
+                if d2 <= gate {
+                    edges.push((ti as u32, di as u32, d2));
+                }
+            });
         }
-        assign::solve(&self.cost, n, m, &mut self.scratch, &mut self.assigned);
+        solve_sparse(n, m, &self.edges, FORBIDDEN, &mut self.scratch, &mut self.assigned);
         self.det_used.clear();
         self.det_used.resize(m, false);
         for ti in 0..n {
-            match self.assigned[ti].filter(|&di| self.cost[ti * m + di] < FORBIDDEN) {
+            match self.assigned[ti] {
                 Some(di) => {
                     let z = detections[di];
                     let r = self.sigma(z);

@@ -21,7 +21,8 @@ use std::collections::BTreeMap;
 use glam::DVec2;
 use serde::Serialize;
 
-use crate::assign::{self, AssignScratch, FORBIDDEN};
+use crate::assign::{FORBIDDEN, SparseScratch, solve_sparse};
+use crate::neighbours::NeighbourGrid;
 
 /// Totals of one run.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -86,9 +87,14 @@ pub struct MotAccumulator {
     together: BTreeMap<(u32, u32), u64>,
     truth_frames: BTreeMap<u32, u64>,
     track_frames: BTreeMap<u32, u64>,
-    cost: Vec<f64>,
-    scratch: AssignScratch,
+    grid: NeighbourGrid,
+    edges: Vec<(u32, u32, f64)>,
+    scratch: SparseScratch,
     rows: Vec<Option<usize>>,
+    /// This frame's tracks as (id, index), sorted: the continuation's lookup.
+    track_index: Vec<(u32, usize)>,
+    free_o: Vec<usize>,
+    free_h: Vec<usize>,
     truth_used: Vec<bool>,
     track_used: Vec<bool>,
     now: Vec<(u32, u32)>,
@@ -107,13 +113,18 @@ impl MotAccumulator {
         self.s.frames += 1;
         self.s.truth_detections += n as u64;
         self.s.track_detections += m as u64;
+        // Pairs in the gate, through a grid over the tracks: a crowd costs
+        // about n log n, not n × m.
+        self.grid.build(tracks.iter().map(|t| t.1), gate);
         for (o, po) in truth {
             *self.truth_frames.entry(*o).or_default() += 1;
-            for (h, ph) in tracks {
-                if po.distance(*ph) <= gate {
-                    *self.together.entry((*o, *h)).or_default() += 1;
+            let together = &mut self.together;
+            self.grid.for_each_candidate(*po, gate, |j| {
+                let (h, ph) = tracks[j];
+                if po.distance(ph) <= gate {
+                    *together.entry((*o, h)).or_default() += 1;
                 }
-            }
+            });
         }
         for (h, _) in tracks {
             *self.track_frames.entry(*h).or_default() += 1;
@@ -123,10 +134,22 @@ impl MotAccumulator {
         self.track_used.clear();
         self.track_used.resize(m, false);
         self.now.clear();
+        self.track_index.clear();
+        self.track_index.extend(tracks.iter().enumerate().map(|(j, (h, _))| (*h, j)));
+        self.track_index.sort_unstable();
+        // `prev` is sorted by truth id (below): looked up by binary search.
         // Continue last frame's pairs that are still in the gate.
         for (i, (o, po)) in truth.iter().enumerate() {
-            let Some(&(_, h)) = self.prev.iter().find(|(po_id, _)| po_id == o) else { continue };
-            if let Some(j) = tracks.iter().position(|(hid, ph)| *hid == h && po.distance(*ph) <= gate)
+            let k = self.prev.partition_point(|p| p.0 < *o);
+            let Some(&(po_id, h)) = self.prev.get(k) else { continue };
+            if po_id != *o {
+                continue;
+            }
+            // The first track of that id, as a scan in order would find.
+            let at = self.track_index.partition_point(|(id, _)| *id < h);
+            if let Some(&(id, j)) = self.track_index.get(at)
+                && id == h
+                && po.distance(tracks[j].1) <= gate
                 && !self.track_used[j]
             {
                 self.truth_used[i] = true;
@@ -135,27 +158,32 @@ impl MotAccumulator {
             }
         }
         // The rest by minimum total distance.
-        let free_o: Vec<usize> = (0..n).filter(|i| !self.truth_used[*i]).collect();
-        let free_h: Vec<usize> = (0..m).filter(|j| !self.track_used[*j]).collect();
-        self.cost.clear();
-        for &i in &free_o {
-            for &j in &free_h {
-                let d = truth[i].1.distance(tracks[j].1);
-                self.cost.push(if d <= gate { d } else { FORBIDDEN });
-            }
+        self.free_o.clear();
+        self.free_o.extend((0..n).filter(|i| !self.truth_used[*i]));
+        self.free_h.clear();
+        self.free_h.extend((0..m).filter(|j| !self.track_used[*j]));
+        let free_h = &self.free_h;
+        self.grid.build(free_h.iter().map(|&j| tracks[j].1), gate);
+        self.edges.clear();
+        for (r, &i) in self.free_o.iter().enumerate() {
+            let po = truth[i].1;
+            let edges = &mut self.edges;
+            self.grid.for_each_candidate(po, gate, |c| {
+                let d = po.distance(tracks[free_h[c]].1);
+                if d <= gate {
+                    edges.push((r as u32, c as u32, d));
+                }
+            });
         }
-        assign::solve(&self.cost, free_o.len(), free_h.len(), &mut self.scratch, &mut self.rows);
+        solve_sparse(self.free_o.len(), self.free_h.len(), &self.edges, FORBIDDEN, &mut self.scratch, &mut self.rows);
         for (r, c) in self.rows.iter().enumerate() {
             let Some(c) = *c else { continue };
-            if self.cost[r * free_h.len() + c] >= FORBIDDEN {
-                continue;
-            }
-            let (o, h) = (truth[free_o[r]].0, tracks[free_h[c]].0);
+            let (o, h) = (truth[self.free_o[r]].0, tracks[self.free_h[c]].0);
             if self.last_match.get(&o).is_some_and(|last| *last != h) {
                 self.s.id_switches += 1;
             }
-            self.truth_used[free_o[r]] = true;
-            self.track_used[free_h[c]] = true;
+            self.truth_used[self.free_o[r]] = true;
+            self.track_used[self.free_h[c]] = true;
             self.now.push((o, h));
         }
         for &(o, h) in &self.now {
@@ -165,6 +193,9 @@ impl MotAccumulator {
         self.s.misses += self.truth_used.iter().filter(|u| !**u).count() as u64;
         self.s.false_positives += self.track_used.iter().filter(|u| !**u).count() as u64;
         std::mem::swap(&mut self.prev, &mut self.now);
+        // Sorted by truth id, stably: with duplicate ids the first pair
+        // found wins, as the linear search it replaces did.
+        self.prev.sort_by_key(|p| p.0);
     }
 
     /// The totals so far, with MOTA and IDF1.
@@ -173,13 +204,19 @@ impl MotAccumulator {
         let truth_ids: Vec<u32> = self.truth_frames.keys().copied().collect();
         let track_ids: Vec<u32> = self.track_frames.keys().copied().collect();
         let top = self.together.values().copied().max().unwrap_or(0) as f64;
-        let cost: Vec<f64> = truth_ids
+        // Only pairs that were ever together can add to IDTP: the assignment
+        // runs on those (a pair never together costs `top`, worth nothing).
+        let edges: Vec<(u32, u32, f64)> = self
+            .together
             .iter()
-            .flat_map(|o| track_ids.iter().map(move |h| (*o, *h)))
-            .map(|k| top - self.together.get(&k).copied().unwrap_or(0) as f64)
+            .filter_map(|(&(o, h), &n)| {
+                let r = truth_ids.binary_search(&o).ok()?;
+                let c = track_ids.binary_search(&h).ok()?;
+                Some((r as u32, c as u32, top - n as f64))
+            })
             .collect();
         let mut rows = Vec::new();
-        assign::solve(&cost, truth_ids.len(), track_ids.len(), &mut AssignScratch::default(), &mut rows);
+        solve_sparse(truth_ids.len(), track_ids.len(), &edges, top, &mut SparseScratch::default(), &mut rows);
         s.idtp = rows
             .iter()
             .enumerate()

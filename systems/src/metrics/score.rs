@@ -6,7 +6,8 @@
 use glam::DVec2;
 use pedrisk_components::{Confusion, Method, TruthObject, Variant, WarningScores};
 
-use crate::assign::{self, AssignScratch, FORBIDDEN};
+use crate::assign::{FORBIDDEN, SparseScratch, solve_sparse};
+use crate::neighbours::NeighbourGrid;
 
 /// What scoring needs of one track in one frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -22,8 +23,9 @@ pub struct TrackSample {
 /// The assignment's reused buffers.
 #[derive(Clone, Debug, Default)]
 pub struct ScoreScratch {
-    cost: Vec<f64>,
-    assign: AssignScratch,
+    grid: NeighbourGrid,
+    edges: Vec<(u32, u32, f64)>,
+    assign: SparseScratch,
     truth_to_track: Vec<Option<usize>>,
     track_matched: Vec<bool>,
 }
@@ -36,22 +38,20 @@ pub fn attribute<'a>(
     gate_m: f64,
     s: &'a mut ScoreScratch,
 ) -> &'a [Option<usize>] {
-    let (n, m) = (truth.len(), tracks.len());
-    s.cost.clear();
-    for o in truth {
-        for t in tracks {
-            let d = o.p.distance(t.p);
-            s.cost.push(if d <= gate_m { d } else { FORBIDDEN });
-        }
+    // Only pairs within the gate can match: found through a grid, and the
+    // assignment solved per group of pairs that share objects or tracks, so
+    // that a crowd costs about n log n rather than n³.
+    s.grid.build(tracks.iter().map(|t| t.p), gate_m);
+    s.edges.clear();
+    for (i, o) in truth.iter().enumerate() {
+        s.grid.for_each_candidate(o.p, gate_m, |j| {
+            let d = o.p.distance(tracks[j].p);
+            if d <= gate_m {
+                s.edges.push((i as u32, j as u32, d));
+            }
+        });
     }
-    assign::solve(&s.cost, n, m, &mut s.assign, &mut s.truth_to_track);
-    for (o, slot) in s.truth_to_track.iter_mut().enumerate() {
-        if let Some(t) = *slot
-            && s.cost[o * m + t] >= FORBIDDEN
-        {
-            *slot = None;
-        }
-    }
+    solve_sparse(truth.len(), tracks.len(), &s.edges, FORBIDDEN, &mut s.assign, &mut s.truth_to_track);
     &s.truth_to_track
 }
 
@@ -140,5 +140,29 @@ mod tests {
         // Greedy nearest would give both objects the track at 0.5.
         let k = [track(0.5, false), track(1.3, false)];
         assert_eq!(attribute(&t, &k, 1.0, &mut s), &[Some(0), Some(1)]);
+    }
+
+    /// The reliability issue's defect 10: a crowd once cost a dense
+    /// assignment over every object and track (2 000 × 2 000 here, O(n³)
+    /// per frame). Now only gated groups are solved densely, and the answer
+    /// still pairs every object with its own track.
+    #[test]
+    fn a_spread_crowd_is_matched_in_small_groups() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let truth: Vec<TruthObject> = (0..2000)
+            .map(|i| TruthObject {
+                id: i,
+                p: DVec2::new(rng.random_range(-100.0..100.0), rng.random_range(-100.0..100.0)),
+                ideal: false,
+            })
+            .collect();
+        let tracks: Vec<TrackSample> =
+            truth.iter().map(|o| TrackSample { p: o.p + DVec2::new(0.05, -0.03), ..TrackSample::default() }).collect();
+        let mut s = ScoreScratch::default();
+        let matched = attribute(&truth, &tracks, 1.0, &mut s).to_vec();
+        assert!(matched.iter().enumerate().all(|(i, m)| *m == Some(i)));
+        let (r, c) = s.assign.largest_solved();
+        assert!(r * c <= 36, "largest dense problem {r} × {c}");
     }
 }
