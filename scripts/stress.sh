@@ -39,25 +39,26 @@ scene("scene_500_3600s", 500, 3600)
 scene("scene_500_60s", 500, 60)
 
 # A trajectory file at the size cap (MAX_CSV_BYTES = 256 MiB) less a little:
-# ETH/UCY's 0.4 s step, 25 walkers at a time, each walking 2000 s (so the
-# 3600 s piece cap is not what splits them) before the next 25 start.
+# 0.4 s steps (ETH/UCY's rate), people standing about for 20 s each, 25 at a
+# time. Nobody walks 4 m, so `evaluate` reads and checks all of it and then
+# refuses it (exit 2, no wearer): the cost of the size limit itself. What an
+# evaluation then costs grows with wearers × their span × the objects around
+# them (README: about 41 s for the 7 ETH/UCY files).
 with open("trajectories_256mib.csv", "w") as f:
     f.write("t_s,id,x_m,y_m\n")
-    size, k, pid = 0, 0, 0
-    done = False
-    while not done:
-        group = [(pid + j, random.uniform(-5, 5)) for j in range(25)]
+    size, pid, t0 = 0, 0, 0.0
+    while size < 256 * MiB - 8192:
+        rows = []
+        for j in range(25):
+            x, y = random.uniform(-20, 20), random.uniform(-20, 20)
+            rows += [f"{t0 + k * 0.4:.1f},{pid + j},{x + 0.01 * k:.3f},{y:.3f}\n" for k in range(50)]
+        block = "".join(rows)
+        if size + len(block) > 256 * MiB - 8192:
+            break
+        f.write(block)
+        size += len(block)
         pid += 25
-        t0 = k * 2000.0
-        for step in range(5000):
-            t = t0 + step * 0.4
-            rows = "".join(f"{t:.1f},{i},{(step * 0.4 * 1.2) % 40 - 20:.3f},{y:.3f}\n" for i, y in group)
-            if size + len(rows) > 256 * MiB - 4096:
-                done = True
-                break
-            f.write(rows)
-            size += len(rows)
-        k += 1
+        t0 += 20.0
 
 # Detections for `track`: 100 walkers in a 10 × 10 grid (MAX_DETECTIONS_PER_FRAME
 # per frame), 15 Hz; at the size cap for the Kalman tracker, and 3000 frames
@@ -94,8 +95,8 @@ row "evaluate, scene of 500 objects × 3600 s (MAX_SCENE_ITEMS, duration cap), e
   "$bin" evaluate --scene-file scene_500_3600s.toml --no-jpdaf --threads 1
 row "evaluate, scene of 500 objects × 60 s, experiment 3 (rendered, Kalman)" \
   "$bin" evaluate --experiment 3 --scene-file scene_500_60s.toml --no-jpdaf --threads 1
-row "evaluate, 256 MiB trajectory file (MAX_CSV_BYTES), tracker, Kalman only" \
-  "$bin" evaluate --trajectories trajectories_256mib.csv --noise-sigma 0.1 --no-jpdaf
+row "evaluate, 256 MiB trajectory file (MAX_CSV_BYTES): read, checked, refused (no wearer)" \
+  "$bin" evaluate --trajectories trajectories_256mib.csv
 row "track, 256 MiB of detections, 100 per frame (MAX_DETECTIONS_PER_FRAME), Kalman" \
   "$bin" track detections_256mib.csv --out tracks.csv --tracker kalman
 row "track, 3000 frames of 100 detections, particle filter + JPDA" \

@@ -213,6 +213,20 @@ fn d3_trajectory_spans_and_gaps_are_bounded() {
     assert!(r.took < Duration::from_secs(10), "{:?}", r.took);
     let f = write(dir.path(), "late.csv", b"t_s,id,x_m,y_m\n0,1,0,0\n1e12,1,1,0\n");
     expect_input_error(&["evaluate", "--trajectories", s(&f)], "late.csv:3:");
+    // The gap limit is configurable: a walk sampled every 8 s is no
+    // trajectory at the default 5 s, and is one with --max-gap-s 10.
+    let mut slow = String::from("t_s,id,x_m,y_m\n");
+    for k in 0..8 {
+        slow.push_str(&format!("{},1,{},0\n{},2,{},0.3\n", k * 8, k * 6, k * 8, 40 - k * 5));
+    }
+    let f = write(dir.path(), "slow.csv", slow.as_bytes());
+    expect_input_error(&["evaluate", "--trajectories", s(&f)], "gap limit");
+    let r = run(&["evaluate", "--trajectories", s(&f), "--max-gap-s", "10"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    for bad in ["0", "nan", "-1", "1e9"] {
+        let arg = format!("--max-gap-s={bad}");
+        expect_input_error(&["evaluate", "--trajectories", s(&f), &arg], "--max-gap-s");
+    }
 }
 
 // ---- 5. unbounded reads ---------------------------------------------------

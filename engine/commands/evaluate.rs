@@ -28,6 +28,9 @@ pub struct EvaluateArgs {
     /// Real trajectory CSV files or directories of them (`t_s,id,x_m,y_m`); each pedestrian who walks ≥ 4 m is the wearer in turn.
     #[arg(long, value_name = "FILE", num_args = 1..)]
     pub trajectories: Vec<PathBuf>,
+    /// With --trajectories: a step between two samples of one pedestrian longer than this is a gap that splits the track (also any step over 1.5× the file's median), s.
+    #[arg(long, value_name = "S", default_value_t = pedrisk_scenes::trajectories::MAX_STEP_S)]
+    pub max_gap_s: f64,
     /// With --trajectories, evaluate the built-in scenes as well.
     #[arg(long)]
     pub builtin: bool,
@@ -73,6 +76,7 @@ impl Default for EvaluateArgs {
             scenes: Vec::new(),
             scene_files: Vec::new(),
             trajectories: Vec::new(),
+            max_gap_s: pedrisk_scenes::trajectories::MAX_STEP_S,
             builtin: false,
             noise_sigma: 0.0,
             id_swap: 0.0,
@@ -166,7 +170,15 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
         Vec::new()
     };
     let files = trajectory_files(&args.trajectories)?;
-    let sets: Vec<TrajectorySet> = files.iter().map(|f| TrajectorySet::load(f)).collect::<Result<_, _>>()?;
+    let max_gap = args.max_gap_s;
+    if !(max_gap.is_finite() && max_gap > 0.0 && max_gap <= pedrisk_scenes::trajectories::MAX_SEGMENT_S) {
+        return Err(EngineError::Usage(format!(
+            "--max-gap-s {max_gap}: must be a positive number of seconds up to {}",
+            pedrisk_scenes::trajectories::MAX_SEGMENT_S
+        )));
+    }
+    let sets: Vec<TrajectorySet> =
+        files.iter().map(|f| TrajectorySet::load_with_gap(f, max_gap)).collect::<Result<_, _>>()?;
     refuse_colliding_names(scenes.iter().enumerate().map(|(i, scene)| {
         let input = scene_files.get(i).map_or_else(|| format!("--scene {}", scene.name), |p| p.display().to_string());
         (scene.name.clone(), input)

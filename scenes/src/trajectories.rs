@@ -31,7 +31,8 @@ pub const HEADING_HALF_WINDOW_S: f64 = 0.5;
 pub const HEADING_MIN_SPEED: f64 = 0.2;
 const GAP_FACTOR: f64 = 1.5;
 /// A step between two samples of one pedestrian longer than this is always
-/// a gap, s (ETH/UCY sample at 0.4 s, CITR at 0.033 s).
+/// a gap, s (ETH/UCY sample at 0.4 s, CITR at 0.033 s): the default of
+/// `evaluate --max-gap-s` ([`TrajectorySet::load_with_gap`]).
 pub const MAX_STEP_S: f64 = 5.0;
 /// Longest gap-free piece of a track, s (scenes have the same cap); a
 /// longer one continues as a new piece.
@@ -110,14 +111,27 @@ fn invalid(file: &str, line: usize, msg: impl Into<String>) -> SceneError {
 
 impl TrajectorySet {
     pub fn load(path: &FsPath) -> Result<TrajectorySet, SceneError> {
+        Self::load_with_gap(path, MAX_STEP_S)
+    }
+
+    /// [`TrajectorySet::load`] with the longest step that is not a gap,
+    /// `max_gap_s` (a step over it splits the track; a file whose median
+    /// step is over it is refused).
+    pub fn load_with_gap(path: &FsPath, max_gap_s: f64) -> Result<TrajectorySet, SceneError> {
         let file = path.display().to_string();
         let text = crate::input::read_text(path, "trajectory file", crate::input::MAX_CSV_BYTES)?;
         let name = path.file_stem().map_or_else(|| file.clone(), |s| s.to_string_lossy().into_owned());
-        Self::parse(&file, &name, &text)
+        Self::parse_with_gap(&file, &name, &text, max_gap_s)
+    }
+
+    pub fn parse(file: &str, name: &str, text: &str) -> Result<TrajectorySet, SceneError> {
+        Self::parse_with_gap(file, name, text, MAX_STEP_S)
     }
 
     #[allow(clippy::expect_used, reason = "invariants: continues implies a segment")]
-    pub fn parse(file: &str, name: &str, text: &str) -> Result<TrajectorySet, SceneError> {
+    pub fn parse_with_gap(file: &str, name: &str, text: &str, max_gap_s: f64) -> Result<TrajectorySet, SceneError> {
+        let max_gap_s =
+            if max_gap_s.is_finite() && max_gap_s > 0.0 { max_gap_s.min(MAX_SEGMENT_S) } else { MAX_STEP_S };
         let mut reader = csv::ReaderBuilder::new().has_headers(true).flexible(true).from_reader(text.as_bytes());
         let header = reader.headers().map_err(|e| invalid(file, 1, e.to_string()))?.clone();
         if header.iter().map(str::trim).collect::<Vec<_>>() != ["t_s", "id", "x_m", "y_m"] {
@@ -182,12 +196,12 @@ impl TrajectorySet {
         }
         steps.sort_by(f64::total_cmp);
         let median_step = steps.get(steps.len() / 2).copied().unwrap_or(1.0 / DEVICE_FPS);
-        if median_step > MAX_STEP_S {
+        if median_step > max_gap_s {
             return Err(invalid(
                 file,
                 1,
                 format!(
-                    "the median step between samples is {median_step} s, longer than {MAX_STEP_S} s: not a trajectory"
+                    "the median step between samples is {median_step} s, longer than the {max_gap_s} s gap limit: not a trajectory (--max-gap-s)"
                 ),
             ));
         }
@@ -196,7 +210,7 @@ impl TrajectorySet {
         for (k, &(id, t, p, _)) in rows.iter().enumerate() {
             let continues = k > 0
                 && rows[k - 1].0 == id
-                && t - rows[k - 1].1 <= (GAP_FACTOR * median_step).min(MAX_STEP_S)
+                && t - rows[k - 1].1 <= (GAP_FACTOR * median_step).min(max_gap_s)
                 && segments.last().is_some_and(|s| s.t_end() + median_step - s.t0 <= MAX_SEGMENT_S);
             if continues {
                 segments.last_mut().expect("continues implies a segment").points.push(p);
