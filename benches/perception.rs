@@ -64,12 +64,17 @@ fn stages(c: &mut Criterion) {
             }
         })
     });
+    let sampling = pedrisk_systems::perception::fusion::FuseSampling {
+        stride: p.pixel_stride,
+        samples_per_voxel: p.samples_per_voxel,
+        voxel_m: p.voxel_m,
+    };
     c.bench_function("perception/deproject_and_voxel_grid_5cm", |b| {
         b.iter(|| {
             buf.clear();
             grid.begin(p.voxel_m, raw / 3);
             for (m, d) in models.iter().zip(&frame.depth) {
-                fuse_image(m, d, p.pixel_stride, range, glam::Quat::IDENTITY, &mut grid, &mut fs);
+                fuse_image(m, d, sampling, range, glam::Quat::IDENTITY, &mut grid, &mut fs);
             }
             grid.finish_into(&mut buf);
         })

@@ -76,12 +76,17 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
     let (mut cs, mut clusters) = (ClusterScratch::default(), Vec::new());
     let (mut t_fuse, mut t_ground, mut t_cluster) = (Vec::new(), Vec::new(), Vec::new());
     let mut plane = None;
+    let sampling = pedrisk_systems::perception::fusion::FuseSampling {
+        stride: p.pixel_stride,
+        samples_per_voxel: p.samples_per_voxel,
+        voxel_m: p.voxel_m,
+    };
     for _ in 0..args.repeats {
         let t0 = Instant::now();
         voxels.clear();
         grid.begin(p.voxel_m, full.len() / p.pixel_stride.pow(2) / 3);
         for (m, d) in models.iter().zip(&frame.depth) {
-            fuse_image(m, d, p.pixel_stride, range, glam::Quat::IDENTITY, &mut grid, &mut fs);
+            fuse_image(m, d, sampling, range, glam::Quat::IDENTITY, &mut grid, &mut fs);
         }
         grid.finish_into(&mut voxels);
         let t1 = Instant::now();

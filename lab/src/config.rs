@@ -166,6 +166,11 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ("sim.imu", "accel_sigma", "accelerometer white noise per sample, m/s²"),
     ("sim.imu", "accel_bias_walk", "accelerometer bias random walk, m/s²/√s"),
     ("perception", "pixel_stride", "deproject every n-th pixel in each direction"),
+    (
+        "perception",
+        "samples_per_voxel",
+        "near surfaces are thinned to about this many samples per voxel edge (0: every pixel_stride-th pixel)",
+    ),
     ("perception", "voxel_m", "voxel grid of the fused cloud, m"),
     ("perception", "min_depth_m", "closest depth used, m"),
     ("perception", "max_depth_m", "farthest depth used, m"),
@@ -556,7 +561,8 @@ mod proptests {
 
     use super::*;
 
-    const KEYS: [(&str, &str); 10] = [
+    const KEYS: [(&str, &str); 11] = [
+        ("perception", "samples_per_voxel"),
         ("risk", "threshold"),
         ("risk", "horizon_s"),
         ("distance", "threshold_m"),

@@ -53,19 +53,63 @@ pub fn deproject_each(
 }
 
 /// Reused buffers of [`fuse_image`]: one sample row's valid columns and
-/// depths, and each sample column's normalised x.
+/// depths, and per sample column its normalised x and which thinning
+/// factors it is a multiple of.
 #[derive(Clone, Debug, Default)]
 pub struct FuseScratch {
     cols: Vec<u32>,
     z: Vec<f32>,
     xn: Vec<f32>,
+    multiples: Vec<u8>,
 }
 
-/// Deprojects one depth image at `stride` (the pixels of
-/// [`deproject_each`]), rotated by `level` after `ego_from_camera`, and adds
-/// the points to `grid`. Returns how many points were added.
+/// Largest depth-adaptive thinning, in sample steps along each axis.
+pub const MAX_THINNING: usize = 4;
+
+/// How [`fuse_image`] samples an image: every `stride`-th pixel, and near
+/// surfaces thinned further so that a voxel of `voxel_m` still gets about
+/// `samples_per_voxel` samples along each image axis. At depth z one voxel
+/// spans f·v/z pixels, so a surface at 1 m gets 21 pixels per 5 cm voxel
+/// with a 424 px focal length: at stride 3 that is 7 samples along each
+/// axis, 49 per voxel face, all averaged into one centroid. Thinning by t
+/// keeps a sample when its row and column indices (in stride steps) are both
+/// multiples of t, with t the largest (up to [`MAX_THINNING`]) that keeps
+/// `samples_per_voxel`; `samples_per_voxel = 0` keeps every stride-th pixel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FuseSampling {
+    /// Every n-th pixel in each direction.
+    pub stride: usize,
+    /// Samples per voxel edge kept at least when thinning (0: no thinning).
+    pub samples_per_voxel: f32,
+    /// The voxel edge the samples feed, m.
+    pub voxel_m: f32,
+}
+
+impl FuseSampling {
+    /// Every `stride`-th pixel, no thinning.
+    pub fn uniform(stride: usize) -> Self {
+        Self { stride, samples_per_voxel: 0.0, voxel_m: 0.05 }
+    }
+
+    /// Depths at or below which the thinning is at least 2, 3, 4, m, for a
+    /// focal length `f_px`.
+    fn thresholds(&self, f_px: f32) -> [f32; MAX_THINNING - 1] {
+        // Zero, negative or NaN: no thinning.
+        if self.samples_per_voxel.is_nan() || self.samples_per_voxel <= 0.0 {
+            return [f32::NEG_INFINITY; MAX_THINNING - 1];
+        }
+        // Samples per voxel edge at depth z and thinning t: f·v / (z·stride·t).
+        let k = f_px * self.voxel_m / (self.samples_per_voxel * self.stride.max(1) as f32);
+        std::array::from_fn(|i| k / (i + 2) as f32)
+    }
+}
+
+/// Deprojects one depth image sampled as `sampling` says (with no thinning,
+/// the pixels of [`deproject_each`]), rotated by `level` after
+/// `ego_from_camera`, and adds the points to `grid`. Returns how many points
+/// were added.
 ///
-/// Two things make it faster than `deproject_each` feeding
+/// Three things make it faster than `deproject_each` feeding
 /// `grid.add(level * p)`, measured with `cargo bench --bench perception`:
 /// - `level` is folded into the camera's transform once per image instead
 ///   of a quaternion rotation per point (a fifth of fusion's time). The
@@ -74,10 +118,14 @@ pub struct FuseScratch {
 ///   branch per pixel: about half the pixels are invalid or out of range,
 ///   in no predictable pattern, and the mispredicted branch on the depth
 ///   value was the hottest instruction of fusion (perf annotate).
+/// - Near surfaces are thinned ([`FuseSampling`]): most of their samples
+///   only add to a voxel that already has several, and the voxel insertion
+///   is what fusion spends its time on. The thinning is decided in the same
+///   branch-free compaction (three depth comparisons and a bit test).
 pub fn fuse_image(
     cam: &DepthCameraModel,
     depth: &[u16],
-    stride: usize,
+    sampling: FuseSampling,
     range_m: (f32, f32),
     level: glam::Quat,
     grid: &mut VoxelGrid,
@@ -87,22 +135,28 @@ pub fn fuse_image(
     if !cam.is_valid() || depth.len() != w * h {
         return 0;
     }
-    let stride = stride.max(1);
+    let stride = sampling.stride.max(1);
     let ncols = w.div_ceil(stride);
-    let FuseScratch { cols, z: zs, xn } = scratch;
+    let FuseScratch { cols, z: zs, xn, multiples } = scratch;
     cols.clear();
     cols.resize(ncols, 0);
     zs.clear();
     zs.resize(ncols, 0.0);
     xn.clear();
     xn.extend((0..w).step_by(stride).map(|u| (u as f32 - cam.cx) / cam.fx));
+    // Bit t set when the index is a multiple of t (t = 1..=MAX_THINNING).
+    let multiple_bits = |i: usize| (1..=MAX_THINNING).fold(0u8, |b, t| b | ((i.is_multiple_of(t) as u8) << t));
+    multiples.clear();
+    multiples.extend((0..ncols).map(multiple_bits));
+    let [t2, t3, t4] = sampling.thresholds(cam.fx.min(cam.fy));
     let level_from_camera = glam::Affine3A::from_quat(level) * cam.ego_from_camera;
     let m = level_from_camera.matrix3;
     let t: Vec3A = level_from_camera.translation;
     let (lo, hi, scale) = (range_m.0, range_m.1, cam.depth_scale);
     let mut total = 0;
-    for v in (0..h).step_by(stride) {
+    for (r, v) in (0..h).step_by(stride).enumerate() {
         let line = &depth[v * w..(v + 1) * w];
+        let row_bits = multiple_bits(r);
         let mut n = 0;
         for (c, &d) in line.iter().step_by(stride).enumerate() {
             let z = d as f32 * scale;
@@ -110,8 +164,10 @@ pub fn fuse_image(
             zs[n] = z;
             // The test of deproject_each: depth 0 is invalid, and a depth
             // outside the range is skipped (z, from a u16 and a finite
-            // scale, is never NaN).
-            n += (d != 0 && z >= lo && z <= hi) as usize;
+            // scale, is never NaN). Then the thinning of a near sample.
+            let thinning = 1 + (z <= t2) as u32 + (z <= t3) as u32 + (z <= t4) as u32;
+            let kept = (row_bits & multiples[c]) >> thinning & 1;
+            n += (d != 0 && z >= lo && z <= hi && kept == 1) as usize;
         }
         let yn = (v as f32 - cam.cy) / cam.fy;
         let row: Vec3A = m.y_axis * yn + m.z_axis;
@@ -391,5 +447,48 @@ mod tests {
         assert_eq!(floor_i64(-0.5), -1);
         assert_eq!(floor_i64(-1.0), -1);
         assert_eq!(floor_i64(2.7), 2);
+    }
+
+    /// A wall facing the camera at 0.8, 1.5 and 4 m through a 424 px lens
+    /// (the D430's at 848 × 480): thinning keeps every occupied voxel and
+    /// far fewer samples where they crowd, and none fewer far away.
+    #[test]
+    fn thinning_keeps_the_voxels_and_drops_crowded_samples() {
+        let mut cam = forward_camera(848, 480);
+        (cam.fx, cam.fy) = (424.0, 424.0);
+        let mut thin = FuseSampling { stride: 3, samples_per_voxel: 2.0, voxel_m: 0.05 };
+        let uniform = FuseSampling::uniform(3);
+        let mut scratch = FuseScratch::default();
+        let mut counts = Vec::new();
+        for (z_mm, expect_thinning) in [(800u16, 4), (1500, 2), (4000, 1)] {
+            let depth = vec![z_mm; 848 * 480];
+            let mut voxels = |sampling| {
+                let mut grid = VoxelGrid::default();
+                grid.begin(0.05, 1000);
+                let n = fuse_image(&cam, &depth, sampling, (0.2, 8.0), glam::Quat::IDENTITY, &mut grid, &mut scratch);
+                let mut keys: Vec<u64> = grid.voxels.iter().map(|v| v.0).collect();
+                keys.sort_unstable();
+                (n, keys)
+            };
+            let (n_all, all) = voxels(uniform);
+            let (n_thin, thinned) = voxels(thin);
+            assert_eq!(thinned, all, "{z_mm} mm: the same voxels occupied");
+            let ratio = n_all as f64 / n_thin as f64;
+            let t = expect_thinning as f64;
+            assert!(
+                (ratio - t * t).abs() < 0.2 * t * t,
+                "{z_mm} mm: {n_all} → {n_thin} samples, expected about 1/{}",
+                t * t
+            );
+            counts.push(n_thin);
+        }
+        // Off is the uniform stride.
+        thin.samples_per_voxel = 0.0;
+        let depth = vec![800u16; 848 * 480];
+        let mut grid = VoxelGrid::default();
+        grid.begin(0.05, 1000);
+        let n = fuse_image(&cam, &depth, thin, (0.2, 8.0), glam::Quat::IDENTITY, &mut grid, &mut scratch);
+        assert_eq!(n, 283 * 160);
+        assert!(counts[0] < counts[2]);
     }
 }

@@ -23,7 +23,7 @@ use pedrisk_components::{FrameClock, ObjectState, PosVelCovariance, StateCovaria
 use serde::{Deserialize, Serialize};
 
 use super::cluster::{Cluster, ClusterAcc, ClusterParams, ClusterScratch, cluster_points};
-use super::fusion::{FuseScratch, VoxelGrid, deproject_each, fuse_image};
+use super::fusion::{FuseSampling, FuseScratch, VoxelGrid, deproject_each, fuse_image};
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
 use crate::PedriskSet;
 use crate::imu::{AttitudeFilter, AttitudeParams};
@@ -40,6 +40,10 @@ pub const FIRST_INSTANCE_LABEL: u16 = 3;
 pub struct PerceptionParams {
     /// Deproject every n-th pixel in each direction.
     pub pixel_stride: usize,
+    /// Near surfaces are sampled more sparsely, keeping about this many
+    /// samples per voxel edge (`fusion::FuseSampling`); 0 samples every
+    /// `pixel_stride`-th pixel at every depth.
+    pub samples_per_voxel: f32,
     /// Voxel grid of the fused cloud, m.
     pub voxel_m: f32,
     /// Depth range used, m.
@@ -95,6 +99,10 @@ impl Default for PerceptionParams {
     fn default() -> Self {
         Self {
             pixel_stride: 3,
+            // Off: measured faster (Fuse 0.74× at 2), but it moves the
+            // experiment 3/5 table by more than the speed issue's 0.5 points
+            // (README, "Depth-adaptive thinning").
+            samples_per_voxel: 0.0,
             voxel_m: 0.05,
             min_depth_m: 0.2,
             max_depth_m: 8.0,
@@ -124,6 +132,11 @@ impl PerceptionParams {
             (1..=16).contains(&self.pixel_stride),
             "perception.pixel_stride",
             "perception.pixel_stride must be in 1..=16",
+        )?;
+        ok(
+            self.samples_per_voxel.is_finite() && (0.0..=100.0).contains(&self.samples_per_voxel),
+            "perception.samples_per_voxel",
+            "perception.samples_per_voxel must be in [0, 100] (0: no thinning)",
         )?;
         ok(
             self.voxel_m.is_finite() && self.voxel_m >= 0.005 && self.voxel_m <= 1.0,
@@ -390,7 +403,9 @@ pub fn fuse(
         };
         let range = (params.min_depth_m, params.max_depth_m);
         if voxels {
-            fuse_image(&model, &cam.depth, stride, range, level, &mut state.voxel, &mut state.scratch);
+            let sampling =
+                FuseSampling { stride, samples_per_voxel: params.samples_per_voxel, voxel_m: params.voxel_m };
+            fuse_image(&model, &cam.depth, sampling, range, level, &mut state.voxel, &mut state.scratch);
             continue;
         }
         let with_labels = cam.labels.len() == cam.depth.len();
