@@ -20,21 +20,23 @@ fi
 data="${PEDRISK_DATA:-$(dirname "$0")/../../shared/data}"
 mkdir -p "$out"
 for e in 1 2 3 4 5; do
-  "$bin" evaluate --experiment "$e" --out "$out/exp$e" > "$out/exp$e.txt"
+  "$bin" evaluate --experiment "$e" --out "$out/exp$e" --force > "$out/exp$e.txt"
 done
 if [ -d "$data/pedestrians" ]; then
-  "$bin" evaluate --trajectories "$data/pedestrians" --noise-sigma 0.1 --seed 1 --out "$out/eth_ucy" > "$out/eth_ucy.txt"
+  "$bin" evaluate --trajectories "$data/pedestrians" --noise-sigma 0.1 --seed 1 --out "$out/eth_ucy" --force > "$out/eth_ucy.txt"
 else
   echo "note: no shared data at $data: trajectory runs left out" >&2
 fi
 # report.json holds the run's own timings (timing_us_per_frame, wall_s),
-# which differ on every run: those two keys are left out of its hash.
+# which differ on every run: those two keys are left out of its hash. The
+# run.json manifests are left out, so that totals compare with runs made
+# before pedrisk wrote them (--force: a second run into OUT_DIR replaces it).
 python3 - "$out" > "$out/hashes.txt" <<'PY'
 import hashlib, json, os, sys
 root = sys.argv[1]
 files = sorted(
     os.path.relpath(os.path.join(d, f), root)
-    for d, _, fs in os.walk(root) for f in fs if f != "hashes.txt"
+    for d, _, fs in os.walk(root) for f in fs if f not in ("hashes.txt", "run.json")
 )
 for rel in files:
     data = open(os.path.join(root, rel), "rb").read()
