@@ -94,6 +94,7 @@ fn main() {
         let dir = out.path().join(format!("run{i}"));
         let args = ReplayArgs {
             force: false,
+            base_frame: pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME.to_string(),
             recordings: vec![bag.clone()],
             single_pass: true,
             out: Some(dir.clone()),

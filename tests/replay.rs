@@ -67,6 +67,16 @@ fn damaged_recordings_fail_alone_and_clearly() {
     let o = pedrisk(&["replay", bag.to_str().unwrap(), "--single-pass", "--out", runs.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(runs.join("bag/warnings.csv").is_file() && !runs.join("bag/jpdaf").exists());
+    // Camera poses are the /tf_static chain from the base frame: asked for
+    // a base frame the recording does not have, the replay says which chain
+    // ends where instead of running with wrong (or no) poses.
+    let o = pedrisk(&["replay", bag.to_str().unwrap(), "--single-pass", "--base-frame", "vest_mount"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(2), "{out}");
+    assert!(
+        out.contains("no transform from vest_mount to left_depth_optical_frame") && out.contains("ends at base_link"),
+        "{out}"
+    );
 }
 
 /// A recording written by an independent writer (the Python `rosbags`

@@ -43,6 +43,9 @@ pub struct ReplayArgs {
     /// Serve the outputs live to the Foxglove app on ws://127.0.0.1:PORT (one recording; needs --out; implies --foxglove).
     #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765", requires = "out")]
     pub live: Option<u16>,
+    /// The tf frame that is the ego frame: each camera's pose is the /tf_static chain from it to the camera's optical frame.
+    #[arg(long, value_name = "FRAME", default_value = pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME)]
+    pub base_frame: String,
     /// Replay at the recording's own rate (default: as fast as the machine allows).
     #[arg(long)]
     pub realtime: bool,
@@ -75,6 +78,7 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
         foxglove: args.foxglove || args.live.is_some(),
         live_port: args.live,
         realtime: args.realtime,
+        base_frame: Some(args.base_frame.clone()),
         // Drawn on stderr when it is a terminal, hidden otherwise.
         progress: Some(indicatif::MultiProgress::new()),
         ..Default::default()

@@ -32,6 +32,9 @@ use crate::report;
 /// How to run a batch of episodes.
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {
+    /// The tf frame that is the ego frame of a replayed recording
+    /// (default `base_link`).
+    pub base_frame: Option<String>,
     pub noise: StateNoise,
     /// Write each episode's files under this directory.
     pub out: Option<PathBuf>,
@@ -259,6 +262,10 @@ pub fn run_episode(
             let topics = ReplayTopics {
                 cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
                 imu_camera: rig.cameras.iter().find(|c| c.imu).map_or_else(String::new, |c| c.name.clone()),
+                base_frame: opts
+                    .base_frame
+                    .clone()
+                    .unwrap_or_else(|| pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME.to_string()),
             };
             let replay = ReplaySource::open(path, topics, rig.fps as f64, &config.metrics)?;
             let name = source.name();

@@ -27,7 +27,7 @@ use pedrisk_systems::metrics::ideal_warning;
 
 use crate::bag_reader::{BagMessage, mcap_file, read_messages, read_summary, read_topic_indexed, topics as bag_topics};
 use crate::ros2::decode::{self, CameraInfo, ImageU16, camera_model, stamp_s};
-use crate::ros2::msgs::Transform;
+use crate::ros2::tf_tree::TfTree;
 use crate::sim_record::{GROUND_TRUTH_TOPIC, TF_STATIC_TOPIC, camera_info_topic, depth_topic, imu_topic, mask_topic};
 
 /// Topic names: realsense-ros defaults for the cameras named in the rig.
@@ -35,7 +35,13 @@ use crate::sim_record::{GROUND_TRUTH_TOPIC, TF_STATIC_TOPIC, camera_info_topic, 
 pub struct ReplayTopics {
     pub cameras: Vec<String>,
     pub imu_camera: String,
+    /// The tf frame that is the ego frame: each camera's pose is the
+    /// `/tf_static` chain from it to the camera's optical frame.
+    pub base_frame: String,
 }
+
+/// The tf frame taken as the ego frame unless told otherwise (REP 105).
+pub const DEFAULT_BASE_FRAME: &str = "base_link";
 
 impl ReplayTopics {
     /// The schema a topic of the rig must have, or `None` for topics the replay ignores.
@@ -86,18 +92,30 @@ pub struct ReplayIssues {
 struct Reader {
     topics: ReplayTopics,
     infos: Vec<Option<CameraInfo>>,
-    tf: BTreeMap<String, Transform>,
+    tf: TfTree,
+    /// A camera pose that cannot be resolved: the replay stops with it.
+    fatal: Option<String>,
     cur: Option<ReplayFrame>,
     img: ImageU16,
     issues: ReplayIssues,
 }
 
 impl Reader {
-    fn models(&self, frame: &mut ReplayFrame, frame_ids: &[Option<String>]) {
+    /// Each camera's model from its CameraInfo and its pose from the tf
+    /// tree; a broken chain is an error naming the missing link (an image
+    /// before any `/tf_static` has no model yet, as before).
+    fn models(&self, frame: &mut ReplayFrame, frame_ids: &[Option<String>]) -> Result<(), String> {
         for (c, cam) in frame.cameras.iter_mut().enumerate() {
-            let pose = frame_ids[c].as_ref().and_then(|f| self.tf.get(f));
+            let pose = match frame_ids[c].as_ref() {
+                Some(f) if !self.tf.is_empty() => Some(
+                    self.tf
+                        .resolve(&self.topics.base_frame, f)
+                        .map_err(|e| format!("camera {}: {e}", self.topics.cameras[c]))?,
+                ),
+                _ => None,
+            };
             cam.model = match (&self.infos[c], pose) {
-                (Some(info), Some(pose)) => Some(camera_model(info, pose)),
+                (Some(info), Some(pose)) => Some(camera_model(info, &pose)),
                 _ => None,
             };
             // An image whose size disagrees with its CameraInfo is unusable.
@@ -108,8 +126,9 @@ impl Reader {
         let imu = format!("{}_imu_optical_frame", self.topics.imu_camera);
         frame.imu_camera = self.topics.cameras.iter().position(|c| *c == self.topics.imu_camera).filter(|_| {
             // The IMU shares that camera's optical frame (realsense-ros and the simulator).
-            self.tf.contains_key(&imu) || self.tf.is_empty()
+            self.tf.contains(&imu) || self.tf.is_empty()
         });
+        Ok(())
     }
 }
 
@@ -124,15 +143,28 @@ fn spawn_reader(
     let (tx, rx): (SyncSender<Result<(ReplayFrame, ReplayIssues), String>>, _) = sync_channel(2);
     std::thread::spawn(move || {
         let n = topics.cameras.len();
-        let mut r =
-            Reader { topics, infos: vec![None; n], tf: BTreeMap::new(), cur: None, img: ImageU16::default(), issues };
+        let mut r = Reader {
+            topics,
+            infos: vec![None; n],
+            tf: TfTree::default(),
+            fatal: None,
+            cur: None,
+            img: ImageU16::default(),
+            issues,
+        };
         let mut wrong_schema: Option<String> = None;
         let mut frame_ids: Vec<Option<String>> = vec![None; n];
         let imu_topic = imu_topic(&r.topics.imu_camera);
         let mut closed = false;
         let mut emit = |r: &mut Reader, frame: ReplayFrame, ids: &[Option<String>]| {
             let mut frame = frame;
-            r.models(&mut frame, ids);
+            if r.fatal.is_some() {
+                return;
+            }
+            if let Err(e) = r.models(&mut frame, ids) {
+                r.fatal = Some(e);
+                return;
+            }
             if frame.cameras.iter().any(|c| !c.present) {
                 r.issues.frames_missing_a_camera += 1;
             }
@@ -141,7 +173,7 @@ fn spawn_reader(
             }
         };
         let result = read_messages(&file, |m| {
-            if wrong_schema.is_some() {
+            if wrong_schema.is_some() || r.fatal.is_some() {
                 return;
             }
             // Files without a summary were not checked when opened.
@@ -159,7 +191,7 @@ fn spawn_reader(
             }
             if m.topic == TF_STATIC_TOPIC {
                 match decode::tf_message(m.data) {
-                    Ok(ts) => r.tf.extend(ts.into_iter().map(|(_, child, t)| (child, t))),
+                    Ok(ts) => ts.into_iter().for_each(|(parent, child, t)| r.tf.insert(parent, child, t)),
                     Err(_) => r.issues.undecodable += 1,
                 }
             } else if m.topic == imu_topic {
@@ -216,7 +248,7 @@ fn spawn_reader(
         if let Some(done) = r.cur.take().filter(|_| wrong_schema.is_none()) {
             emit(&mut r, done, &frame_ids);
         }
-        let result = match wrong_schema {
+        let result = match wrong_schema.or_else(|| r.fatal.take().map(|e| format!("{}: {e}", file.display()))) {
             Some(e) => Err(e),
             None => result.map_err(|e| e.0),
         };

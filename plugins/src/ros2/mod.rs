@@ -5,3 +5,4 @@ pub mod decode;
 pub mod msgs;
 #[cfg(test)]
 mod proptests;
+pub mod tf_tree;
