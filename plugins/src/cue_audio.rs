@@ -212,18 +212,10 @@ pub fn render_wav(
     // Only a regular file is replaced, whole or not at all, and a failed
     // write leaves nothing behind (pedrisk_output).
     pedrisk_output::write_via(path, |tmp| {
-        write_wav(tmp, spec, commands, beep_ms, interaural_delay_us, sample_rate).map_err(|e| WavError(err(&e)))
+        write_wav(tmp, spec, commands, beep_ms, interaural_delay_us, sample_rate)
+            .map_err(|e| crate::OutputError(err(&e)))
     })
-    .map_err(|e: WavError| e.0)
-}
-
-/// A failed render, as its message.
-struct WavError(String);
-
-impl From<pedrisk_output::OutputError> for WavError {
-    fn from(e: pedrisk_output::OutputError) -> Self {
-        WavError(e.to_string())
-    }
+    .map_err(|e: crate::OutputError| e.0)
 }
 
 /// The body of [`render_wav`], into `tmp`.

@@ -187,12 +187,12 @@ impl Tracker {
         self.edges.clear();
         for (ti, t) in self.tracks.iter().enumerate() {
             let edges = &mut self.edges;
-            let (params, gate) = (&self.params, self.params.gate_chi2);
+            let params = &self.params;
             self.grid.for_each_candidate(t.p, radius(t), |di| {
                 let z = detections[di];
                 let y = z - t.p;
                 let d2 = y.dot(t.innovation_cov(params.meas_sigma(z)).inverse() * y);
-                if d2 <= gate {
+                if d2 <= gamma {
                     edges.push((ti as u32, di as u32, d2));
                 }
             });
