@@ -31,6 +31,8 @@ pub enum Command {
     Perceive(perceive::PerceiveArgs),
     /// Replay recordings (rosbag2 MCAP) through the pipeline, several in parallel; scored where they carry ground truth.
     Replay(replay::ReplayArgs),
+    /// Pool the shards of a sharded run (--shard K/N of evaluate, replay or noise) into the unsharded run's table, byte for byte.
+    Merge(merge::MergeArgs),
     /// Run a tracker (particle filter + JPDA, or Kalman) on a CSV of 2D detections; write its tracks.
     Track(track::TrackArgs),
     /// Render a scene through the simulated vest (three depth cameras and an IMU) into a rosbag2 MCAP bag with ground truth.
@@ -77,6 +79,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::DepthStats(args) => depth_stats::depth_stats(&args)?,
         Command::Perceive(args) => perceive::perceive(&args)?,
         Command::Track(args) => track::track(&args)?,
+        Command::Merge(args) => merge::merge(&args)?,
         Command::Optimize(args) => optimize::optimize(&args)?,
         Command::Noise(args) => noise::noise(&args)?,
         Command::Predict(args) => predict::predict(&args)?,

@@ -19,5 +19,5 @@ pub mod commands;
 
 pub use pedrisk_lab::{
     Config, EngineError, analysis, app, batch, config, engine_app, error, experiment, inputs, optimize, plot, report,
-    results, run_headless,
+    results, run_headless, summary,
 };

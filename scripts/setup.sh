@@ -30,6 +30,7 @@ if [ ${#apt_need[@]} -gt 0 ]; then
 fi
 need python3 "install Python 3 (Debian: python3 python3-pip)"
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r "$here/requirements-ci.txt"
-python3 -c "import mcap, mcap_ros2, numpy, motmetrics, open3d, stonesoup, rosbags; print('python tools:', 'mcap', mcap.__version__, 'numpy', numpy.__version__, 'motmetrics', motmetrics.__version__, 'open3d', open3d.__version__, 'stonesoup', stonesoup.__version__)"
+python3 -c "import mcap, mcap_ros2, numpy, motmetrics, open3d, stonesoup, rosbags, dask, distributed, pytest; print('python tools:', 'mcap', mcap.__version__, 'numpy', numpy.__version__, 'motmetrics', motmetrics.__version__, 'open3d', open3d.__version__, 'stonesoup', stonesoup.__version__, 'dask', dask.__version__)"
+python3 -m maturin --version
 # librealsense 2.56.5 for the `realsense` feature (from the pyrealsense2 wheel).
 bash "$here/setup_realsense.sh"

@@ -90,7 +90,7 @@ impl Confusion {
 }
 
 /// Warning scores of a run, per method and variant, accumulated per frame.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct WarningScores {
     /// Counts by method and variant (`Method::index`, `Variant` order).
     pub counts: [[Confusion; 3]; 3],

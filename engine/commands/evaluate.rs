@@ -10,9 +10,11 @@ use pedrisk_scenes::{Episode, Scene, TrajectorySet, catalogue};
 use crate::batch::worker_pool;
 use crate::config::Config;
 use crate::error::EngineError;
-use crate::experiment::{EpisodeSource, RunOptions, pool, pool_tracking, pool_tracking_stabilised, run_batch};
+use crate::experiment::{EpisodeSource, RunOptions, run_batch};
 use crate::inputs::{refuse_colliding_names, trajectory_files};
-use crate::report::{self, TableRow};
+use crate::report;
+use crate::summary::{self, EpisodeCounts, RowPlan, RunIdentity, Shard, Summary};
+use serde_json::{Value, json};
 
 #[derive(Args, Debug)]
 pub struct EvaluateArgs {
@@ -66,6 +68,9 @@ pub struct EvaluateArgs {
     /// Also write <out>/<episode>/foxglove.mcap (needs --out): cloud, ground, clusters, tracks, warnings in Foxglove schemas.
     #[arg(long, requires = "out")]
     pub foxglove: bool,
+    /// Run only shard K of N of the episodes (every N-th from the K-th, in the unsharded order; needs --out), or `auto` from an array job's environment (Slurm, Kubernetes Indexed Job); `pedrisk merge` pools the shards.
+    #[arg(long, value_name = "K/N", requires = "out")]
+    pub shard: Option<String>,
 }
 
 impl Default for EvaluateArgs {
@@ -89,6 +94,7 @@ impl Default for EvaluateArgs {
             no_jpdaf: false,
             table_json: None,
             foxglove: false,
+            shard: None,
         }
     }
 }
@@ -104,6 +110,14 @@ pub enum VelocityArg {
 
 /// Runs `evaluate` and returns what it prints.
 pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
+    let config = Config::load_or_default(args.run.config.as_deref())?;
+    Ok(evaluate_with(args, &config)?.0)
+}
+
+/// Runs `evaluate` with a loaded config (the Python package passes its
+/// own); returns what it prints and the run's summary of counts.
+pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Summary), EngineError> {
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
     if !(1..=5).contains(&args.experiment) {
         return Err(EngineError::Usage(format!("--experiment must be 1 to 5, got {}", args.experiment)));
     }
@@ -124,7 +138,6 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
             "--velocity tracker assigns its own ids, so --id-swap would be undone; use --velocity differenced".into(),
         ));
     }
-    let config = Config::load_or_default(args.run.config.as_deref())?;
     let opts = RunOptions {
         noise: StateNoise {
             position_sigma_m: args.noise_sigma,
@@ -193,87 +206,107 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
             )));
         }
     }
+    let mut inputs: Vec<String> = scenes.iter().map(|s| format!("scene {}", s.name)).collect();
+    inputs.extend(files.iter().map(|f| f.display().to_string()));
     let run_dir = match &args.out {
         Some(out) => {
-            let mut inputs: Vec<String> = scenes.iter().map(|s| format!("scene {}", s.name)).collect();
-            inputs.extend(files.iter().map(|f| f.display().to_string()));
-            Some(pedrisk_lab::batch::begin_run_dir(out, args.force, "evaluate", inputs, &config)?)
+            let command =
+                shard.map_or_else(|| "evaluate".into(), |s| format!("evaluate --shard {}/{}", s.index, s.count));
+            Some(pedrisk_lab::batch::begin_run_dir(out, args.force, &command, inputs.clone(), config)?)
         }
         None => None,
     };
+    let units = scenes.len() + sets.iter().map(|s| s.users.len()).sum::<usize>();
+    let mut summary = Summary::begin(RunIdentity {
+        command: "evaluate",
+        inputs,
+        settings: summary::settings(&[
+            ("experiment", json!(args.experiment)),
+            ("noise_sigma", json!(args.noise_sigma)),
+            ("id_swap", json!(args.id_swap)),
+            ("seed", json!(args.seed)),
+            ("velocity", json!(format!("{:?}", args.velocity))),
+            ("no_jpdaf", json!(args.no_jpdaf)),
+            ("max_gap_s", json!(args.max_gap_s)),
+            ("scene_files", json!(!args.scene_files.is_empty())),
+        ]),
+        config,
+        noise: serde_json::to_value(opts.noise).unwrap_or(Value::Null),
+        units,
+        shard,
+    });
 
     let workers = worker_pool(args.run.threads)?;
 
-    let mut rows = Vec::new();
     let mut all = Vec::new();
     let mut text = String::new();
     workers.install(|| -> Result<(), EngineError> {
         if !scenes.is_empty() {
             let e = args.experiment;
-            let make = |i: usize| {
+            let owned = summary::units_of(shard, scenes.len());
+            let make = |j: usize| {
+                let i = owned[j];
                 Ok(if e == 1 {
                     EpisodeSource::Truth(Episode::from_scene(&scenes[i]))
                 } else {
                     EpisodeSource::Simulated { scene: scenes[i].clone(), experiment: e }
                 })
             };
-            let results = run_batch(&config, scenes.len(), make, &opts)?;
+            let results = run_batch(config, owned.len(), make, &opts)?;
             let name = report::EXPERIMENT_NAMES[e as usize - 1];
             let label = if args.scene_files.is_empty() {
-                format!("{e} {name} ({} scenes)", results.len())
+                format!("{e} {name} ({{n}} scenes)")
             } else {
-                format!("{e} {name}, scene files ({})", results.len())
+                format!("{e} {name}, scene files ({{n}})")
             };
-            rows.push(TableRow {
-                label,
-                scores: pool(&results),
-                tracking: pool_tracking(&results),
-                tracking_stabilised: pool_tracking_stabilised(&results),
-                paper: Some(e as usize - 1),
-            });
+            summary.rows.push(RowPlan { label, groups: vec![0], with_truth_only: false, paper: Some(e as usize - 1) });
+            summary.episodes.extend(owned.iter().zip(&results).map(|(&u, r)| EpisodeCounts::new(u, 0, r)));
             all.extend(results);
         }
-        for set in &sets {
-            let results = run_batch(&config, set.users.len(), |k| Ok(EpisodeSource::Truth(set.episode(k))), &opts)?;
-            rows.push(TableRow {
-                label: format!("1 {} ({} wearers)", set.name, results.len()),
-                scores: pool(&results),
-                tracking: pool_tracking(&results),
-                tracking_stabilised: pool_tracking_stabilised(&results),
+        let mut first_unit = scenes.len();
+        for (s, set) in sets.iter().enumerate() {
+            let group = s as u32 + 1;
+            let owned: Vec<usize> = (0..set.users.len()).filter(|k| summary::owns(shard, first_unit + k)).collect();
+            let results = run_batch(config, owned.len(), |j| Ok(EpisodeSource::Truth(set.episode(owned[j]))), &opts)?;
+            summary.rows.push(RowPlan {
+                label: format!("1 {} ({{n}} wearers)", set.name),
+                groups: vec![group],
+                with_truth_only: false,
                 paper: None,
             });
+            summary
+                .episodes
+                .extend(owned.iter().zip(&results).map(|(&k, r)| EpisodeCounts::new(first_unit + k, group, r)));
             all.extend(results);
+            first_unit += set.users.len();
         }
         Ok(())
     })?;
     if sets.len() > 1 {
-        let real: Vec<_> = all.iter().filter(|r| r.name.contains('/')).cloned().collect();
-        rows.push(TableRow {
-            label: format!("1 real trajectories, pooled ({} wearers)", real.len()),
-            scores: pool(&real),
-            tracking: pool_tracking(&real),
-            tracking_stabilised: pool_tracking_stabilised(&real),
+        summary.rows.push(RowPlan {
+            label: "1 real trajectories, pooled ({n} wearers)".into(),
+            groups: (1..=sets.len() as u32).collect(),
+            with_truth_only: false,
             paper: None,
         });
     }
     if args.noise_sigma > 0.0 || args.id_swap > 0.0 {
-        text.push_str(&format!(
-            "noise: σ = {} m, id-swap p = {}, seed {}\n",
-            args.noise_sigma, args.id_swap, args.seed
-        ));
+        summary.preamble =
+            format!("noise: σ = {} m, id-swap p = {}, seed {}\n", args.noise_sigma, args.id_swap, args.seed);
     }
-    text.push_str(&report::format_table(&rows));
-    text.push_str(&report::format_tracking(&rows));
+    text.push_str(&summary.printed());
     if args.per_scene {
         text.push('\n');
         text.push_str(&report::format_episodes(&all));
     }
     if let Some(run_dir) = run_dir {
-        report::write_table_json(&run_dir.path().join("table.json"), &rows, &all, &config, &opts)?;
+        summary.write(run_dir.path())?;
         run_dir.finish()?;
     }
-    if let Some(path) = &args.table_json {
-        report::write_table_json(path, &rows, &all, &config, &opts)?;
+    if let Some(path) = &args.table_json
+        && let Some(table) = summary.table_json()
+    {
+        report::write_json(path, &table)?;
     }
-    Ok(text)
+    Ok((text, summary))
 }

@@ -9,6 +9,7 @@ pub mod cues;
 pub mod depth_stats;
 pub mod evaluate;
 pub mod live;
+pub mod merge;
 pub mod noise;
 pub mod optimize;
 pub mod perceive;

@@ -15,8 +15,9 @@ use rayon::prelude::*;
 
 use crate::config::Config;
 use crate::error::EngineError;
-use crate::experiment::{EpisodeSource, RunOptions, pool, pool_tracking, pool_tracking_stabilised, run_batch};
-use crate::report::{self, TableRow};
+use crate::experiment::{EpisodeSource, RunOptions, run_batch};
+use crate::summary::{self, EpisodeCounts, FailedUnit, RowPlan, RunIdentity, Shard, Summary};
+use serde_json::{Value, json};
 
 #[derive(Args, Debug, Default)]
 pub struct ReplayArgs {
@@ -49,12 +50,23 @@ pub struct ReplayArgs {
     /// Replay at the recording's own rate (default: as fast as the machine allows).
     #[arg(long)]
     pub realtime: bool,
+    /// Replay only shard K of N of the recordings (every N-th from the K-th, in the order given; needs --out), or `auto` from an array job's environment (Slurm, Kubernetes Indexed Job); `pedrisk merge` pools the shards.
+    #[arg(long, value_name = "K/N", requires = "out")]
+    pub shard: Option<String>,
 }
 
 /// Runs `replay`; returns what it prints and, when some recordings failed,
 /// the error to exit with (an output error when any failure was one).
 pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), EngineError> {
     let config = Config::load_or_default(args.run.config.as_deref())?;
+    let (text, error, _) = replay_with(args, &config)?;
+    Ok((text, error))
+}
+
+/// Runs `replay` with a loaded config (the Python package passes its own);
+/// returns also the run's summary of counts.
+pub fn replay_with(args: &ReplayArgs, config: &Config) -> Result<(String, Option<EngineError>, Summary), EngineError> {
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
     if args.live.is_some() && args.recordings.len() != 1 {
         return Err(EngineError::Usage("--live serves one recording at a time".into()));
     }
@@ -64,10 +76,11 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
     crate::inputs::refuse_colliding_names(args.recordings.iter().map(|path| {
         (EpisodeSource::Recorded { path: path.clone(), segmentation }.name(), path.display().to_string())
     }))?;
+    let inputs: Vec<String> = args.recordings.iter().map(|p| p.display().to_string()).collect();
     let run_dir = match &args.out {
         Some(out) => {
-            let inputs = args.recordings.iter().map(|p| p.display().to_string()).collect();
-            Some(crate::batch::begin_run_dir(out, args.force, "replay", inputs, &config)?)
+            let command = shard.map_or_else(|| "replay".into(), |s| format!("replay --shard {}/{}", s.index, s.count));
+            Some(crate::batch::begin_run_dir(out, args.force, &command, inputs.clone(), config)?)
         }
         None => None,
     };
@@ -85,12 +98,33 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
     };
     let workers = crate::batch::worker_pool(args.run.threads)?;
     let fps = config.sim.rig.fps as f64;
+    let mut summary = Summary::begin(RunIdentity {
+        command: "replay",
+        inputs,
+        settings: summary::settings(&[
+            ("masks", json!(args.masks)),
+            ("single_pass", json!(args.single_pass)),
+            ("base_frame", json!(args.base_frame)),
+        ]),
+        config,
+        noise: serde_json::to_value(opts.noise).unwrap_or(Value::Null),
+        units: args.recordings.len(),
+        shard,
+    });
+    summary.rows.push(RowPlan {
+        label: "replay ({n} recordings with ground truth)".into(),
+        groups: vec![0],
+        with_truth_only: true,
+        paper: None,
+    });
+    let owned: Vec<(usize, &PathBuf)> =
+        args.recordings.iter().enumerate().filter(|(u, _)| summary::owns(shard, *u)).collect();
     let results: Vec<_> = workers.install(|| {
-        args.recordings
+        owned
             .par_iter()
-            .map(|path| {
-                let make = |_| Ok(EpisodeSource::Recorded { path: path.clone(), segmentation });
-                run_batch(&config, 1, make, &opts).map(|mut r| r.remove(0))
+            .map(|(_, path)| {
+                let make = |_| Ok(EpisodeSource::Recorded { path: path.to_path_buf(), segmentation });
+                run_batch(config, 1, make, &opts).map(|mut r| r.remove(0))
             })
             .collect()
     });
@@ -98,12 +132,12 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
         "{:<28} {:>7} {:>8} {:>8} {:>9} {:>9} | IoU % risk: {:>6} {:>6} {:>6} | dropped msgs, frames missing a camera\n",
         "recording", "frames", "data s", "wall s", "× real", "warnings", "plain", "hyst", "jpdaf"
     );
-    let mut ok = Vec::new();
     let mut failed = 0;
     let mut output_failed = false;
-    for (path, r) in args.recordings.iter().zip(results) {
+    for (&(unit, path), r) in owned.iter().zip(results) {
         match r {
             Ok(r) => {
+                summary.episodes.push(EpisodeCounts::new(unit, 0, &r));
                 let data_s = r.frames as f64 / fps;
                 let iou = |v| {
                     let c = r.scores.get(Method::Risk, v);
@@ -137,33 +171,25 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
                         "", issues.out_of_order
                     ));
                 }
-                ok.push(r);
             }
             Err(e) => {
+                summary.failed.push(FailedUnit { unit, input: path.display().to_string(), error: e.to_string() });
                 failed += 1;
                 output_failed |= e.exit_code() == 1;
                 text.push_str(&format!("{:<28} FAILED: {e}\n", path.display()));
             }
         }
     }
-    let scored: Vec<_> = ok.iter().filter(|r| r.tracking.truth_detections > 0).cloned().collect();
-    if !scored.is_empty() {
-        let rows = vec![TableRow {
-            label: format!("replay ({} recordings with ground truth)", scored.len()),
-            scores: pool(&scored),
-            tracking: pool_tracking(&scored),
-            tracking_stabilised: pool_tracking_stabilised(&scored),
-            paper: None,
-        }];
+    let table = summary.printed();
+    if !table.is_empty() {
         text.push('\n');
-        text.push_str(&report::format_table(&rows));
-        text.push_str(&report::format_tracking(&rows));
-        if let Some(run_dir) = &run_dir {
-            report::write_table_json(&run_dir.path().join("table.json"), &rows, &ok, &config, &opts)?;
-        }
+        text.push_str(&table);
+    }
+    if let Some(run_dir) = &run_dir {
+        summary.write(run_dir.path())?;
     }
     if failed > 0 {
-        text.push_str(&format!("\n{failed} of {} recordings failed\n", args.recordings.len()));
+        text.push_str(&format!("\n{failed} of {} recordings failed\n", owned.len()));
     }
     // Marked complete only when every recording was written.
     if let Some(run_dir) = run_dir
@@ -178,5 +204,5 @@ pub fn replay(args: &ReplayArgs) -> Result<(String, Option<EngineError>), Engine
             EngineError::Usage("some recordings failed (listed above)".into())
         }
     });
-    Ok((text, error))
+    Ok((text, error, summary))
 }

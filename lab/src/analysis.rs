@@ -4,7 +4,7 @@
 //! and on Ctrl-C finish the step they are in and write what is done.
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 
 use clap::Args;
@@ -21,6 +21,7 @@ use crate::error::EngineError;
 use crate::experiment::{EpisodeSource, RunOptions, pool, run_batch};
 use crate::optimize::{Gene, apply, capture, interrupt_flag, risk_genes, score, write_atomic};
 use crate::plot::{BandPlot, Curve, Heatmap, band_plot, heatmap};
+use crate::summary::{RunIdentity, Shard, Summary, SweepCell, SweepPlan};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum NoiseKind {
@@ -57,6 +58,9 @@ pub struct NoiseArgs {
     pub tracker: bool,
     #[command(flatten)]
     pub run: crate::batch::RunSetup,
+    /// Run only shard K of N of the sweep's (dataset, level, seed) cells, or `auto` from an array job's environment; the shard writes DIR/summary.json and `pedrisk merge` writes the CSVs and plots.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
 }
 
 /// A dataset of the noise sweep: named episodes built on demand.
@@ -135,27 +139,66 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
         }
     }
     let levels: Vec<f64> = (0..args.levels).map(|i| max * i as f64 / (args.levels - 1) as f64).collect();
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+    let reps = args.reps as usize;
+    // Work units: (dataset, level, seed) in the unsharded loop order.
+    let unit_of = |d: usize, l: usize, rep: usize| (d * levels.len() + l) * reps + rep;
+    let plan = SweepPlan {
+        unit: unit.into(),
+        x_label: label.into(),
+        what_noise: what_noise.into(),
+        levels: levels.clone(),
+        reps: args.reps,
+        datasets: datasets
+            .iter()
+            .map(|data| {
+                let what = if data.name == "scenes" {
+                    format!("{} built-in scenes", data.scenes.len())
+                } else {
+                    format!("{} real wearers (ETH/UCY, CITR)", data.real.len())
+                };
+                (data.name.clone(), what)
+            })
+            .collect(),
+    };
+    let mut summary = Summary::begin(RunIdentity {
+        command: "noise",
+        inputs: datasets.iter().map(|d| format!("{} ({} episodes)", d.name, d.len())).collect(),
+        settings: crate::summary::settings(&[
+            ("kind", serde_json::json!(unit)),
+            ("reps", serde_json::json!(args.reps)),
+            ("levels", serde_json::json!(args.levels)),
+            ("real_sample", serde_json::json!(args.real_sample)),
+            ("tracker", serde_json::json!(args.tracker)),
+        ]),
+        config: &config,
+        noise: serde_json::Value::Null,
+        units: datasets.len() * levels.len() * reps,
+        shard,
+    });
+    summary.sweep = Some(plan);
     let workers = crate::batch::worker_pool(args.run.threads)?;
     let stop = interrupt_flag();
     let bar = crate::batch::progress_bar(
         (levels.len() * datasets.len()) as u64,
         "noise level {pos}/{len} [{bar:30}] {eta} left",
     );
-    // (dataset, level index) → per rep, per method and variant, IoU.
-    let mut runs: Vec<(usize, usize, Vec<RepScores>)> = Vec::new();
+    let mut cells: Vec<SweepCell> = Vec::new();
     workers.install(|| -> Result<(), EngineError> {
         for (d, data) in datasets.iter().enumerate() {
             for (l, &level) in levels.iter().enumerate() {
                 if stop.load(Ordering::Relaxed) {
                     return Ok(());
                 }
-                let reps: Vec<RepScores> = (0..args.reps)
+                let owned: Vec<usize> =
+                    (0..reps).filter(|&rep| crate::summary::owns(shard, unit_of(d, l, rep))).collect();
+                let done: Vec<SweepCell> = owned
                     .into_par_iter()
                     .map(|rep| {
                         let noise = StateNoise {
                             position_sigma_m: if args.kind == NoiseKind::Position { level } else { 0.0 },
                             id_swap_p: if args.kind == NoiseKind::Idswap { level } else { 0.0 },
-                            seed: rep,
+                            seed: rep as u64,
                             velocity: match (level > 0.0, args.tracker) {
                                 (false, _) => VelocitySource::Truth,
                                 (true, true) => VelocitySource::Tracker,
@@ -165,11 +208,10 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
                         let opts = RunOptions { noise, experiment: 1, ..Default::default() };
                         let results =
                             run_batch(&config, data.len(), |i| Ok(EpisodeSource::Truth(data.episode(i))), &opts)?;
-                        let scores = pool(&results);
-                        Ok(Method::ALL.map(|m| VARIANTS.map(|v| scores.get(m, v).iou() * 100.0)))
+                        Ok(SweepCell { unit: unit_of(d, l, rep), dataset: d, level: l, rep, scores: pool(&results) })
                     })
                     .collect::<Result<_, EngineError>>()?;
-                runs.push((d, l, reps));
+                cells.extend(done);
                 bar.inc(1);
             }
         }
@@ -177,17 +219,51 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
     })?;
     bar.finish_and_clear();
     let interrupted = stop.load(Ordering::Relaxed);
+    summary.cells = cells;
+    if let Some(s) = shard {
+        std::fs::create_dir_all(&args.out).map_err(|e| EngineError::Output(format!("{}: {e}", args.out.display())))?;
+        summary.write(&args.out)?;
+        return Ok(format!(
+            "shard {}/{}: {} of {} cells{}; wrote {} (pedrisk merge pools the shards into the CSVs and plots)\n",
+            s.index,
+            s.count,
+            summary.cells.len(),
+            crate::summary::units_of(shard, summary.units).len(),
+            if interrupted { " (interrupted)" } else { "" },
+            args.out.join(crate::summary::SUMMARY_FILE).display()
+        ));
+    }
+    write_sweep(&args.out, &summary, interrupted)
+}
 
-    let mut summary = String::from("dataset,kind,level,method,variant,mean_iou,std_iou,reps\n");
+/// Writes a sweep's noise_<kind>.csv, noise_<kind>_runs.csv and plots from
+/// its cells (the unsharded run and `pedrisk merge` both end here).
+pub fn write_sweep(out: &Path, summary: &Summary, interrupted: bool) -> Result<String, EngineError> {
+    let Some(plan) = &summary.sweep else {
+        return Err(EngineError::Usage("not a noise sweep's summary".into()));
+    };
+    let unit = &plan.unit;
+    let levels = &plan.levels;
+    // (dataset, level index) → per rep, per method and variant, IoU, in loop order.
+    let mut runs: Vec<(usize, usize, Vec<RepScores>)> = Vec::new();
+    for c in &summary.cells {
+        let scores = Method::ALL.map(|m| VARIANTS.map(|v| c.scores.get(m, v).iou() * 100.0));
+        match runs.last_mut() {
+            Some((d, l, reps)) if *d == c.dataset && *l == c.level => reps.push(scores),
+            _ => runs.push((c.dataset, c.level, vec![scores])),
+        }
+    }
+
+    let mut summary_csv = String::from("dataset,kind,level,method,variant,mean_iou,std_iou,reps\n");
     let mut raw = String::from("dataset,kind,level,rep,method,variant,iou\n");
     for (d, l, reps) in &runs {
         for (mi, m) in Method::ALL.iter().enumerate() {
             for (vi, v) in VARIANTS.iter().enumerate() {
                 let vals: Vec<f64> = reps.iter().map(|r| r[mi][vi]).collect();
                 let (mean, std) = mean_std(&vals);
-                let (name, level) = (&datasets[*d].name, levels[*l]);
+                let (name, level) = (&plan.datasets[*d].0, levels[*l]);
                 let _ = writeln!(
-                    summary,
+                    summary_csv,
                     "{name},{unit},{level},{},{},{mean:.6},{std:.6},{}",
                     m.as_str(),
                     v.as_str(),
@@ -199,10 +275,10 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
             }
         }
     }
-    write_atomic(&args.out.join(format!("noise_{unit}.csv")), summary.as_bytes())?;
-    write_atomic(&args.out.join(format!("noise_{unit}_runs.csv")), raw.as_bytes())?;
+    write_atomic(&out.join(format!("noise_{unit}.csv")), summary_csv.as_bytes())?;
+    write_atomic(&out.join(format!("noise_{unit}_runs.csv")), raw.as_bytes())?;
     let mut text = String::new();
-    for (d, data) in datasets.iter().enumerate() {
+    for (d, (name, what)) in plan.datasets.iter().enumerate() {
         let mut curves = Vec::new();
         for (mi, m) in Method::ALL.iter().enumerate() {
             for (vi, v) in VARIANTS.iter().enumerate() {
@@ -229,25 +305,20 @@ pub fn noise(args: &NoiseArgs) -> Result<String, EngineError> {
         if curves.is_empty() {
             continue;
         }
-        let what = if data.name == "scenes" {
-            format!("{} built-in scenes", data.scenes.len())
-        } else {
-            format!("{} real wearers (ETH/UCY, CITR)", data.real.len())
-        };
         let plot = BandPlot {
-            title: format!("Warning IoU under {what_noise}: {what}, {} seeds per level", args.reps),
-            x_label: label.into(),
+            title: format!("Warning IoU under {}: {what}, {} seeds per level", plan.what_noise, plan.reps),
+            x_label: plan.x_label.clone(),
             y_label: "warning IoU (%), mean ± 1 s.d.".into(),
             curves,
         };
-        let stem = args.out.join(format!("noise_{unit}_{}", data.name));
+        let stem = out.join(format!("noise_{unit}_{name}"));
         band_plot(&stem, &plot)?;
-        let _ = writeln!(text, "{}: {}.png and .svg", data.name, stem.display());
+        let _ = writeln!(text, "{name}: {}.png and .svg", stem.display());
     }
     let _ = writeln!(
         text,
         "wrote {} and noise_{unit}_runs.csv{}",
-        args.out.join(format!("noise_{unit}.csv")).display(),
+        out.join(format!("noise_{unit}.csv")).display(),
         if interrupted { " (interrupted: the levels done so far)" } else { "" }
     );
     Ok(text)

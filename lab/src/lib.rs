@@ -10,6 +10,7 @@
 //! * [`analysis`]: the noise sweeps and the parameter correlations.
 //! * [`results`]: the full results (table, tuning, analyses, plots).
 //! * [`plot`]: the band plots and heatmaps.
+//! * [`summary`]: sharded batch runs and their exact merge.
 //! * [`inputs`], [`batch`]: finding inputs; worker pools and progress bars.
 //! * [`error`]: [`EngineError`], the error of every entry point.
 //!
@@ -32,6 +33,7 @@ pub mod plot;
 pub mod predict;
 pub mod report;
 pub mod results;
+pub mod summary;
 
 pub use app::{engine_app, run_headless};
 pub use config::Config;

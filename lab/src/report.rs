@@ -10,6 +10,7 @@ use serde_json::{Value, json};
 use crate::config::Config;
 use crate::error::EngineError;
 use crate::experiment::{EpisodeResult, RunOptions};
+use crate::summary::EpisodeCounts;
 
 /// The paper's Table I (IoU %), rows = experiments 1–5, columns =
 /// {Plain, Hysteresis, Hyst+JPDAF} × {Risk, TTC, Distance}.
@@ -38,10 +39,14 @@ fn scores_json(s: &WarningScores) -> Value {
     Value::Array(rows)
 }
 
+/// A JSON file's text as pedrisk writes it: pretty, with a final newline.
 #[allow(clippy::expect_used, reason = "invariants: json values serialize")]
-fn write_json(path: &Path, value: &Value) -> Result<(), EngineError> {
-    let text = serde_json::to_string_pretty(value).expect("json values serialize");
-    Ok(pedrisk_output::write_atomic(path, (text + "\n").as_bytes())?)
+pub fn json_text(value: &Value) -> String {
+    serde_json::to_string_pretty(value).expect("json values serialize") + "\n"
+}
+
+pub fn write_json(path: &Path, value: &Value) -> Result<(), EngineError> {
+    Ok(pedrisk_output::write_atomic(path, json_text(value).as_bytes())?)
 }
 
 pub fn write_episode_report(
@@ -81,13 +86,10 @@ pub struct TableRow {
     pub paper: Option<usize>,
 }
 
-pub fn write_table_json(
-    path: &Path,
-    rows: &[TableRow],
-    per_episode: &[EpisodeResult],
-    config: &Config,
-    opts: &RunOptions,
-) -> Result<(), EngineError> {
+/// table.json's value: the pooled rows, every episode's counts, the state
+/// noise and the config. Built only from counts, so that a merge of shards
+/// ([`crate::summary::merge`]) gives the unsharded file byte for byte.
+pub fn table_json(rows: &[TableRow], per_episode: &[EpisodeCounts], noise: &Value, config: &Value) -> Value {
     let rows_json: Vec<Value> = rows
         .iter()
         .map(|r| {
@@ -120,7 +122,7 @@ pub fn write_table_json(
             })
         })
         .collect();
-    write_json(path, &json!({"rows": rows_json, "episodes": episodes, "noise": opts.noise, "config": config}))
+    json!({"rows": rows_json, "episodes": episodes, "noise": noise, "config": config})
 }
 
 /// Tracking quality per table row (truth objects in the vest's view).

@@ -260,8 +260,9 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
             no_real: false,
             real_sample: if q { 10 } else { args.real_sample },
             out: out.clone(),
-            tracker: false,
             run: RunSetup { config: None, threads: args.threads },
+            shard: None,
+            tracker: false,
         })?);
     }
     if !stop.load(Ordering::Relaxed) {

@@ -19,13 +19,13 @@
 use std::collections::BTreeMap;
 
 use glam::DVec2;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::assign::{FORBIDDEN, SparseScratch, solve_sparse};
 use crate::neighbours::NeighbourGrid;
 
 /// Totals of one run.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct MotScores {
     /// Frames scored.
     pub frames: u64,
@@ -44,9 +44,17 @@ pub struct MotScores {
     /// Identity true positives (the ID measure's global matching).
     pub idtp: u64,
     /// 1 − (misses + false positives + id switches) / objects.
+    #[serde(deserialize_with = "nan_if_null")]
     pub mota: f64,
     /// 2·IDTP / (objects + tracks).
+    #[serde(deserialize_with = "nan_if_null")]
     pub idf1: f64,
+}
+
+/// JSON has no NaN: serde_json writes a score of no objects as null, and
+/// reading it back (a shard's summary) must give the NaN again.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl MotScores {
