@@ -33,6 +33,8 @@ pub enum Command {
     Replay(replay::ReplayArgs),
     /// Pool the shards of a sharded run (--shard K/N of evaluate, replay or noise) into the unsharded run's table, byte for byte.
     Merge(merge::MergeArgs),
+    /// List what a recording holds (topics, types, rates, the /tf_static tree) and what a replay would use, without running it.
+    Inspect(inspect::InspectArgs),
     /// Run a tracker (particle filter + JPDA, or Kalman) on a CSV of 2D detections; write its tracks.
     Track(track::TrackArgs),
     /// Render a scene through the simulated vest (three depth cameras and an IMU) into a rosbag2 MCAP bag with ground truth.
@@ -80,6 +82,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::Perceive(args) => perceive::perceive(&args)?,
         Command::Track(args) => track::track(&args)?,
         Command::Merge(args) => merge::merge(&args)?,
+        Command::Inspect(args) => inspect::inspect(&args)?,
         Command::Optimize(args) => optimize::optimize(&args)?,
         Command::Noise(args) => noise::noise(&args)?,
         Command::Predict(args) => predict::predict(&args)?,

@@ -182,3 +182,47 @@ fn missing_camera_wrong_schema_and_out_of_order_stamps() {
     assert_eq!(r["frames"], 27);
     assert!(text.contains("9 depth image(s) older than the frame being read were dropped"), "{text}");
 }
+
+/// `pedrisk inspect` lists what is in a recording and what a replay would
+/// take from it: on the simulator's bag, on one written by rosbags, and on
+/// one whose tf chain does not reach the base frame.
+#[test]
+fn inspect_lists_topics_the_tf_tree_and_what_a_replay_would_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("side_left");
+    let o = pedrisk(&["simulate", "side_left", "--out", bag.to_str().unwrap(), "--no-masks"]);
+    assert!(o.status.success());
+    let o = pedrisk(&["inspect", bag.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}");
+    for want in [
+        "base_link\n    center_depth_optical_frame",
+        "camera right\n    depth     /camera/right/depth/image_rect_raw: 166 images, 480 × 848 16UC1",
+        "frame     right_depth_optical_frame: xyz (-0.068, -0.126, 1.300) m",
+        "truth      /pedrisk/ground_truth: 166 frames",
+    ] {
+        assert!(text.contains(want), "expected {want:?} in\n{text}");
+    }
+    let line = |topic: &str| text.lines().find(|l| l.trim_start().starts_with(topic)).unwrap_or_default().to_string();
+    let cols = |l: String| l.split_whitespace().map(str::to_string).collect::<Vec<_>>();
+    assert_eq!(cols(line("/camera/left/depth/image_rect_raw"))[1..4], ["sensor_msgs/msg/Image", "166", "15.0"]);
+    assert_eq!(cols(line("/camera/center/imu"))[1..4], ["sensor_msgs/msg/Imu", "2214", "200.0"]);
+    // Another base frame: the chain is named, nothing runs.
+    let o = pedrisk(&["inspect", bag.to_str().unwrap(), "--base-frame", "vest_mount"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success());
+    assert!(text.contains("ERROR no transform from vest_mount to left_depth_optical_frame"), "{text}");
+    // Not a recording.
+    let o = pedrisk(&["inspect", dir.path().join("absent").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    if have_rosbags() {
+        let rec = dir.path().join("rec");
+        rosbags_recording(&rec, 10, &["--drop-camera", "right"]);
+        let o = pedrisk(&["inspect", rec.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{text}");
+        assert!(text.contains("/camera/right/depth/image_rect_raw: absent"), "{text}");
+        assert!(text.contains("camera left\n    depth     /camera/left/depth/image_rect_raw: 10 images"), "{text}");
+        assert!(!text.contains("ERROR"), "{text}");
+    }
+}

@@ -8,6 +8,7 @@ pub mod correlate;
 pub mod cues;
 pub mod depth_stats;
 pub mod evaluate;
+pub mod inspect;
 pub mod live;
 pub mod merge;
 pub mod noise;

@@ -35,6 +35,8 @@ pub mod depth_stats;
 pub mod error;
 #[cfg(feature = "foxglove")]
 pub mod foxglove_sink;
+#[cfg(feature = "mcap")]
+pub mod inspect;
 pub mod preview;
 #[cfg(feature = "realsense")]
 pub mod realsense_source;

@@ -60,6 +60,20 @@ impl TfTree {
         self.links.is_empty()
     }
 
+    /// Frames that are some transform's parent and no transform's child.
+    pub fn roots(&self) -> Vec<String> {
+        let mut roots: Vec<String> =
+            self.links.values().map(|(p, _)| p.clone()).filter(|p| !self.links.contains_key(p)).collect();
+        roots.sort();
+        roots.dedup();
+        roots
+    }
+
+    /// The children of `parent`, with `parent_from_child`, by name.
+    pub fn children<'a>(&'a self, parent: &'a str) -> impl Iterator<Item = (&'a str, &'a Transform)> + 'a {
+        self.links.iter().filter(move |(_, (p, _))| p == parent).map(|(c, (_, t))| (c.as_str(), t))
+    }
+
     /// Whether `frame` is the child of some transform.
     pub fn contains(&self, frame: &str) -> bool {
         self.links.contains_key(frame)

@@ -1,0 +1,44 @@
+//! `pedrisk inspect FILE_OR_DIR...`: what a recording holds and what a
+//! replay would take from it (topics, types, rates, the `/tf_static` tree,
+//! each camera's topics and resolved pose), without running the pipeline.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use pedrisk_plugins::inspect::{format, inspect as read};
+use pedrisk_plugins::replay_source::ReplayTopics;
+
+use crate::config::Config;
+use crate::error::EngineError;
+
+#[derive(Args, Debug)]
+pub struct InspectArgs {
+    /// Bag folders (metadata.yaml + .mcap) or .mcap files.
+    #[arg(required = true)]
+    pub recordings: Vec<PathBuf>,
+    /// The tf frame the replay would take as the ego frame.
+    #[arg(long, value_name = "FRAME", default_value = pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME)]
+    pub base_frame: String,
+    /// Config file (its `[sim.rig]` names the cameras the replay looks for); defaults otherwise.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+/// Runs `inspect` and returns what it prints.
+pub fn inspect(args: &InspectArgs) -> Result<String, EngineError> {
+    let config = Config::load_or_default(args.config.as_deref())?;
+    let rig = &config.sim.rig;
+    let topics = ReplayTopics {
+        cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
+        imu_camera: rig.cameras.iter().find(|c| c.imu).map_or_else(String::new, |c| c.name.clone()),
+        base_frame: args.base_frame.clone(),
+    };
+    let mut text = String::new();
+    for (i, path) in args.recordings.iter().enumerate() {
+        if i > 0 {
+            text.push('\n');
+        }
+        text.push_str(&format(&read(path)?, &topics));
+    }
+    Ok(text)
+}
