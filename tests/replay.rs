@@ -161,7 +161,7 @@ fn missing_camera_wrong_schema_and_out_of_order_stamps() {
         text.lines().any(|l| l.contains("compressed")
             && l.contains("FAILED")
             && l.contains("/camera/center/depth/image_rect_raw")
-            && l.contains("sensor_msgs/msg/CompressedImage")
+            && l.contains("sensor_msgs/msg/CameraInfo")
             && l.contains("expected sensor_msgs/msg/Image")),
         "{text}"
     );
@@ -225,4 +225,101 @@ fn inspect_lists_topics_the_tf_tree_and_what_a_replay_would_use() {
         assert!(text.contains("camera left\n    depth     /camera/left/depth/image_rect_raw: 10 images"), "{text}");
         assert!(!text.contains("ERROR"), "{text}");
     }
+}
+
+/// The positions of the box ahead in a run's states.csv, by frame.
+fn box_track(states: &std::path::Path) -> std::collections::BTreeMap<String, Vec<(f64, f64)>> {
+    let (_, rows) = common::read_csv(states);
+    let mut by = std::collections::BTreeMap::new();
+    for r in rows {
+        let (x, y): (f64, f64) = (r[2].parse().unwrap(), r[3].parse().unwrap());
+        if (0.3..2.4).contains(&x) && y.abs() < 0.5 {
+            by.entry(r[0].to_string()).or_insert_with(Vec::new).push((x, y));
+        }
+    }
+    by
+}
+
+/// A vest recorded the way realsense-ros 4.x records it (cameras found by
+/// their topics' suffix in another namespace and under other names,
+/// landscape 848 × 480 sensors mounted rolled 90°, tf chains in several
+/// messages) replays with no config and puts the box where the flat layout
+/// of the same world puts it; `--camera` picks cameras by hand.
+#[test]
+fn a_realsense_ros_layout_replays_with_no_config() {
+    if !have_rosbags() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n);
+    rosbags_recording(&p("flat"), 45, &[]);
+    rosbags_recording(&p("ros"), 45, &["--layout", "realsense-ros"]);
+    rosbags_recording(&p("ros_png"), 45, &["--layout", "realsense-ros", "--compressed-depth"]);
+    let out = p("out");
+    let o = pedrisk(&[
+        "replay",
+        p("flat").to_str().unwrap(),
+        p("ros").to_str().unwrap(),
+        p("ros_png").to_str().unwrap(),
+        "--single-pass",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("ros/report.json")).unwrap()).unwrap();
+    assert_eq!(report["frames"], 45);
+    assert_eq!(report["replay"]["frames_missing_a_camera"], 0, "{report}");
+    let (flat, ros) = (box_track(&out.join("flat/states.csv")), box_track(&out.join("ros/states.csv")));
+    let mut compared = 0;
+    for (t, a) in &flat {
+        let Some(b) = ros.get(t) else { continue };
+        let d = a.iter().flat_map(|p| b.iter().map(move |q| ((p.0 - q.0).powi(2) + (p.1 - q.1).powi(2)).sqrt()));
+        let d = d.fold(f64::INFINITY, f64::min);
+        assert!(d < 0.10, "t = {t}: the box is {d} m from where the flat layout puts it");
+        compared += 1;
+    }
+    assert!(compared >= 30, "the box was tracked in both ({compared} frames)");
+    // compressedDepth (PNG by Pillow) decodes to the same depth: the same states.
+    let states = |n: &str| std::fs::read(out.join(n).join("states.csv")).unwrap();
+    assert!(states("ros") == states("ros_png"), "compressedDepth gives other states than raw depth");
+    let o = pedrisk(&["inspect", p("ros_png").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("depth     /vest/left_cam/depth/image_rect_raw/compressedDepth: 45 images, 848 × 480 16UC1"),
+        "{text}"
+    );
+    assert!(text.contains("info      /vest/left_cam/depth/camera_info: 848 × 480"), "{text}");
+    let o = pedrisk(&["inspect", p("ros").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("cameras: discovered by topic name"), "{text}");
+    assert!(text.contains("camera left_cam\n    depth     /vest/left_cam/depth/image_rect_raw: 45 images, 848 × 480"));
+    assert!(
+        text.contains(
+            "imu        /vest/center_cam/gyro/sample + /vest/center_cam/accel/sample (united by interpolation)"
+        ),
+        "{text}"
+    );
+    // Gyro and accel apart, united: one sample per gyro reading once images flow (13 per frame).
+    assert!(report["replay"]["imu_samples"].as_u64().unwrap() >= 44 * 13, "{report}");
+    // By hand: one camera only, named as the user likes.
+    let o = pedrisk(&[
+        "replay",
+        p("ros").to_str().unwrap(),
+        "--single-pass",
+        "--camera",
+        "front=/vest/center_cam/depth/image_rect_raw",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("ros ") && text.contains(" 45 "), "{text}");
+    for bad in ["front", "front=vest/x", "=/vest/x"] {
+        let o = pedrisk(&["replay", p("ros").to_str().unwrap(), "--camera", bad]);
+        assert_eq!(o.status.code(), Some(2), "--camera {bad}");
+    }
+    // A topic that is not there: that camera is missing, and with none left the file fails.
+    let o = pedrisk(&["replay", p("ros").to_str().unwrap(), "--camera", "x=/nothing/depth/image_rect_raw"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("no depth images on any of /nothing/depth/image_rect_raw"));
 }

@@ -19,9 +19,16 @@ pub struct InspectArgs {
     /// The tf frame the replay would take as the ego frame.
     #[arg(long, value_name = "FRAME", default_value = pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME)]
     pub base_frame: String,
+    /// A camera to read, as NAME=TOPIC (repeatable), as `replay --camera`.
+    #[arg(long = "camera", value_name = "NAME=TOPIC", value_parser = parse_camera)]
+    pub cameras: Vec<(String, String)>,
     /// Config file (its `[sim.rig]` names the cameras the replay looks for); defaults otherwise.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+}
+
+fn parse_camera(arg: &str) -> Result<(String, String), String> {
+    pedrisk_plugins::replay_source::parse_camera_arg(arg)
 }
 
 /// Runs `inspect` and returns what it prints.
@@ -32,6 +39,7 @@ pub fn inspect(args: &InspectArgs) -> Result<String, EngineError> {
         cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
         imu_camera: rig.cameras.iter().find(|c| c.imu).map_or_else(String::new, |c| c.name.clone()),
         base_frame: args.base_frame.clone(),
+        explicit: args.cameras.clone(),
     };
     let mut text = String::new();
     for (i, path) in args.recordings.iter().enumerate() {

@@ -47,12 +47,19 @@ pub struct ReplayArgs {
     /// The tf frame that is the ego frame: each camera's pose is the /tf_static chain from it to the camera's optical frame.
     #[arg(long, value_name = "FRAME", default_value = pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME)]
     pub base_frame: String,
+    /// A camera to read, as NAME=TOPIC (its depth image topic; CameraInfo is the `camera_info` beside it), repeatable: exactly these cameras, instead of the rig's names or the topics found by their suffix.
+    #[arg(long = "camera", value_name = "NAME=TOPIC", value_parser = parse_camera)]
+    pub cameras: Vec<(String, String)>,
     /// Replay at the recording's own rate (default: as fast as the machine allows).
     #[arg(long)]
     pub realtime: bool,
     /// Replay only shard K of N of the recordings (every N-th from the K-th, in the order given; needs --out), or `auto` from an array job's environment (Slurm, Kubernetes Indexed Job); `pedrisk merge` pools the shards.
     #[arg(long, value_name = "K/N", requires = "out")]
     pub shard: Option<String>,
+}
+
+fn parse_camera(arg: &str) -> Result<(String, String), String> {
+    pedrisk_plugins::replay_source::parse_camera_arg(arg)
 }
 
 /// Runs `replay`; returns what it prints and, when some recordings failed,
@@ -92,6 +99,7 @@ pub fn replay_with(args: &ReplayArgs, config: &Config) -> Result<(String, Option
         live_port: args.live,
         realtime: args.realtime,
         base_frame: Some(args.base_frame.clone()),
+        cameras: args.cameras.clone(),
         // Drawn on stderr when it is a terminal, hidden otherwise.
         progress: Some(indicatif::MultiProgress::new()),
         ..Default::default()
@@ -105,6 +113,7 @@ pub fn replay_with(args: &ReplayArgs, config: &Config) -> Result<(String, Option
             ("masks", json!(args.masks)),
             ("single_pass", json!(args.single_pass)),
             ("base_frame", json!(args.base_frame)),
+            ("cameras", json!(args.cameras)),
         ]),
         config,
         noise: serde_json::to_value(opts.noise).unwrap_or(Value::Null),

@@ -35,6 +35,8 @@ pub struct RunOptions {
     /// The tf frame that is the ego frame of a replayed recording
     /// (default `base_link`).
     pub base_frame: Option<String>,
+    /// `--camera NAME=TOPIC` of a replay: exactly these cameras.
+    pub cameras: Vec<(String, String)>,
     pub noise: StateNoise,
     /// Write each episode's files under this directory.
     pub out: Option<PathBuf>,
@@ -266,6 +268,7 @@ pub fn run_episode(
                     .base_frame
                     .clone()
                     .unwrap_or_else(|| pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME.to_string()),
+                explicit: opts.cameras.clone(),
             };
             let replay = ReplaySource::open(path, topics, rig.fps as f64, &config.metrics)?;
             let name = source.name();

@@ -13,11 +13,11 @@ use std::path::{Path, PathBuf};
 use glam::{DQuat, EulerRot};
 
 use crate::bag_reader::{mcap_file, read_messages};
-use crate::replay_source::ReplayTopics;
+use crate::replay_source::{ImuTopics, ReplayTopics};
 use crate::ros2::decode::{self, ImageU16};
 use crate::ros2::msgs::Transform;
 use crate::ros2::tf_tree::TfTree;
-use crate::sim_record::{GROUND_TRUTH_TOPIC, TF_STATIC_TOPIC, camera_info_topic, depth_topic, imu_topic};
+use crate::sim_record::{GROUND_TRUTH_TOPIC, TF_STATIC_TOPIC};
 
 /// Counts and times of one topic.
 #[derive(Clone, Debug, Default)]
@@ -81,15 +81,21 @@ pub fn inspect(path: &Path) -> Result<Inspection, crate::InputError> {
                 }
                 Err(_) => out.undecodable += 1,
             },
-            "sensor_msgs/msg/Image" if !out.images.contains_key(m.topic) => match decode::image_u16(m.data, &mut img) {
-                Ok(()) => {
-                    out.images.insert(
-                        m.topic.to_string(),
-                        (img.frame_id.clone(), img.encoding.clone(), img.width, img.height),
-                    );
+            "sensor_msgs/msg/Image" | "sensor_msgs/msg/CompressedImage" if !out.images.contains_key(m.topic) => {
+                match if m.schema == "sensor_msgs/msg/Image" {
+                    decode::image_u16(m.data, &mut img)
+                } else {
+                    decode::compressed_depth(m.data, &mut img)
+                } {
+                    Ok(()) => {
+                        out.images.insert(
+                            m.topic.to_string(),
+                            (img.frame_id.clone(), img.encoding.clone(), img.width, img.height),
+                        );
+                    }
+                    Err(_) => out.undecodable += 1,
                 }
-                Err(_) => out.undecodable += 1,
-            },
+            }
             _ => {}
         }
     });
@@ -130,22 +136,32 @@ pub fn format(ins: &Inspection, topics: &ReplayTopics) -> String {
         s.push_str(&format!("  {root}\n"));
         tree_lines(&ins.tf, &root, 2, &mut s);
     }
-    s.push_str(&format!("\nwhat `pedrisk replay` would use (base frame {})\n", topics.base_frame));
-    for cam in &topics.cameras {
-        let depth = depth_topic(cam);
-        let info = camera_info_topic(cam);
-        s.push_str(&format!("  camera {cam}\n"));
-        match ins.topics.get(&depth) {
+    let schemas: BTreeMap<String, String> = ins.topics.iter().map(|(t, v)| (t.clone(), v.schema.clone())).collect();
+    let resolved = match topics.resolve(&schemas) {
+        Ok(r) => r,
+        Err(e) => {
+            s.push_str(&format!("\nwhat `pedrisk replay` would use: nothing: {e}\n"));
+            return s;
+        }
+    };
+    s.push_str(&format!(
+        "\nwhat `pedrisk replay` would use (cameras: {}; base frame {})\n",
+        resolved.how, resolved.base_frame
+    ));
+    for cam in &resolved.cameras {
+        let (depth, info) = (&cam.depth, &cam.info);
+        s.push_str(&format!("  camera {}\n", cam.name));
+        match ins.topics.get(depth) {
             None => s.push_str(&format!("    depth     {depth}: absent (the replay runs without this camera)\n")),
             Some(t) => {
-                let first = ins.images.get(&depth);
+                let first = ins.images.get(depth);
                 let shape = first.map_or_else(String::new, |(_, enc, w, h)| format!(", {w} × {h} {enc}"));
                 s.push_str(&format!("    depth     {depth}: {} images{shape}\n", t.messages));
                 if let Some((frame, ..)) = first {
                     let pose = if ins.tf.is_empty() {
                         "no /tf_static: no pose, the images cannot be used".to_string()
                     } else {
-                        match ins.tf.resolve(&topics.base_frame, frame) {
+                        match ins.tf.resolve(&resolved.base_frame, frame) {
                             Ok(tr) => describe(&tr),
                             Err(e) => format!("ERROR {e}"),
                         }
@@ -154,7 +170,7 @@ pub fn format(ins: &Inspection, topics: &ReplayTopics) -> String {
                 }
             }
         }
-        match ins.infos.get(&info) {
+        match ins.infos.get(info) {
             Some((w, h, undistorted)) => s.push_str(&format!(
                 "    info      {info}: {w} × {h}{}\n",
                 if *undistorted { "" } else { ", distorted (the model is used as pinhole)" }
@@ -162,14 +178,19 @@ pub fn format(ins: &Inspection, topics: &ReplayTopics) -> String {
             None => s.push_str(&format!("    info      {info}: absent\n")),
         }
     }
-    let imu = imu_topic(&topics.imu_camera);
-    match ins.topics.get(&imu) {
-        Some(t) => s.push_str(&format!(
-            "  imu        {imu}: {} samples at {} Hz\n",
+    let first_topic = |imu: &ImuTopics| match imu {
+        ImuTopics::Combined(t) => t.clone(),
+        ImuTopics::Split { gyro, .. } => gyro.clone(),
+    };
+    match resolved.imu.as_ref().and_then(|(imu, c)| Some((imu, c, ins.topics.get(&first_topic(imu))?))) {
+        Some((imu, c, t)) => s.push_str(&format!(
+            "  imu        {}: {} samples at {} Hz, in camera {}'s frame\n",
+            imu.describe(),
             t.messages,
-            t.rate_hz().map_or_else(|| "-".into(), |r| format!("{r:.0}"))
+            t.rate_hz().map_or_else(|| "-".into(), |r| format!("{r:.0}")),
+            resolved.cameras[*c].name
         )),
-        None => s.push_str(&format!("  imu        {imu}: absent (no attitude or yaw compensation)\n")),
+        None => s.push_str("  imu        none found (no attitude or yaw compensation)\n"),
     }
     match ins.topics.get(GROUND_TRUTH_TOPIC) {
         Some(t) => {

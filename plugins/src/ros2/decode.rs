@@ -123,6 +123,61 @@ pub fn image_u16(buf: &[u8], out: &mut ImageU16) -> Result<(), DecodeError> {
     Ok(())
 }
 
+/// Largest compressed depth image decoded, in pixels: a PNG header can
+/// claim any size, and the decoder would allocate it.
+pub const MAX_COMPRESSED_PIXELS: u64 = 4096 * 4096;
+
+/// Decodes a sensor_msgs/CompressedImage of 16-bit depth into `out`: image
+/// transport's `compressedDepth` (format "16UC1; compressedDepth [png]": a
+/// 12-byte header, the compression format and two quantisation floats,
+/// then a PNG of the 16-bit depth) or a plain 16-bit greyscale PNG (format
+/// "…; png"). The 32FC1 form (quantised inverse depth) is refused.
+pub fn compressed_depth(buf: &[u8], out: &mut ImageU16) -> Result<(), DecodeError> {
+    let mut r = CdrReader::new(buf)?;
+    let (t, frame) = header(&mut r)?;
+    let format = r.string()?;
+    let data = r.bytes()?;
+    let png_bytes = if format.contains("compressedDepth") {
+        if !format.starts_with("16UC1") && !format.starts_with("mono16") {
+            return Err(DecodeError::Unsupported(format!(
+                "compressedDepth format {format:?}: only 16UC1 depth is read (32FC1 is quantised inverse depth)"
+            )));
+        }
+        data.get(12..)
+            .ok_or_else(|| DecodeError::Unsupported("compressedDepth shorter than its 12-byte header".into()))?
+    } else if format.contains("png") {
+        data
+    } else {
+        return Err(DecodeError::Unsupported(format!(
+            "compressed image format {format:?}: expected compressedDepth or png"
+        )));
+    };
+    let bad = |e: &dyn std::fmt::Display| DecodeError::Unsupported(format!("compressed depth: {e}"));
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(png_bytes));
+    decoder.set_limits(png::Limits { bytes: (MAX_COMPRESSED_PIXELS * 2) as usize });
+    let mut reader = decoder.read_info().map_err(|e| bad(&e))?;
+    let info = reader.info();
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen {
+        return Err(bad(&format!("expected a 16-bit greyscale PNG, found {:?} {:?}", info.color_type, info.bit_depth)));
+    }
+    let (width, height) = (info.width, info.height);
+    if u64::from(width) * u64::from(height) > MAX_COMPRESSED_PIXELS {
+        return Err(bad(&format!("{width}×{height} is larger than {MAX_COMPRESSED_PIXELS} pixels")));
+    }
+    let mut bytes = vec![0u8; reader.output_buffer_size().ok_or_else(|| bad(&"image too large"))?];
+    reader.next_frame(&mut bytes).map_err(|e| bad(&e))?;
+    out.t_ns = t;
+    out.frame_id = frame;
+    out.width = width;
+    out.height = height;
+    out.encoding = "16UC1".to_string();
+    out.data.clear();
+    // PNG stores 16-bit samples big-endian.
+    out.data
+        .extend(bytes.chunks_exact(2).take(width as usize * height as usize).map(|b| u16::from_be_bytes([b[0], b[1]])));
+    Ok(())
+}
+
 /// sensor_msgs/CameraInfo: size, distortion model and coefficients, K.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CameraInfo {

@@ -2,6 +2,7 @@
 
 pub mod cdr;
 pub mod decode;
+pub mod imu_unite;
 pub mod msgs;
 #[cfg(test)]
 mod proptests;

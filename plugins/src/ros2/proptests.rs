@@ -26,6 +26,53 @@ fn image() -> impl Strategy<Value = (u64, String, u32, u32, Vec<u16>)> {
     })
 }
 
+/// A sensor_msgs/CompressedImage with `format` and `data`.
+fn compressed(t: u64, f: &str, format: &str, data: &[u8]) -> Vec<u8> {
+    let mut cdr = CdrWriter::default();
+    cdr.begin();
+    msgs::header(&mut cdr, t, f);
+    cdr.string(format);
+    cdr.bytes(data);
+    cdr.buf
+}
+
+/// A 16-bit greyscale PNG, by the png crate's encoder.
+fn png16(w: u32, h: u32, data: &[u16]) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut enc = png::Encoder::new(&mut out, w, h);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Sixteen);
+    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_be_bytes()).collect();
+    enc.write_header().unwrap().write_image_data(&bytes).unwrap();
+    out
+}
+
+#[test]
+fn compressed_depth_headers_and_sizes() {
+    let png = png16(3, 2, &[0, 1, 2, 1000, 65535, 7]);
+    let mut img = ImageU16::default();
+    let mut with_header = vec![0u8; 12];
+    with_header.extend_from_slice(&png);
+    decode::compressed_depth(&compressed(5, "cam", "16UC1; compressedDepth png", &with_header), &mut img).unwrap();
+    assert_eq!((img.width, img.height, img.t_ns, img.frame_id.as_str()), (3, 2, 5, "cam"));
+    assert_eq!(img.data, [0, 1, 2, 1000, 65535, 7]);
+    decode::compressed_depth(&compressed(5, "cam", "16UC1; png", &png), &mut img).unwrap();
+    assert_eq!(img.data, [0, 1, 2, 1000, 65535, 7]);
+    for (format, data) in [
+        ("32FC1; compressedDepth", &with_header[..]),
+        ("16UC1; compressedDepth", &with_header[..8]),
+        ("jpeg", &png[..]),
+        ("16UC1; png", &png[..png.len() / 2]),
+    ] {
+        assert!(decode::compressed_depth(&compressed(0, "", format, data), &mut img).is_err(), "{format}");
+    }
+    // A header claiming 100 000 × 100 000 pixels is refused before anything is allocated.
+    let mut huge = png.clone();
+    huge[16..20].copy_from_slice(&100_000u32.to_be_bytes());
+    huge[20..24].copy_from_slice(&100_000u32.to_be_bytes());
+    assert!(decode::compressed_depth(&compressed(0, "", "16UC1; png", &huge), &mut img).is_err());
+}
+
 fn finite() -> impl Strategy<Value = f64> {
     -1e6f64..1e6
 }
@@ -43,6 +90,7 @@ fn decode_all(bytes: &[u8]) {
         // What was accepted fits the message it came from.
         assert!(img.data.len() * 2 <= bytes.len());
     }
+    let _ = decode::compressed_depth(bytes, &mut img);
     let _ = decode::camera_info(bytes);
     let _ = decode::imu(bytes);
     if let Ok(tf) = decode::tf_message(bytes) {
