@@ -29,12 +29,14 @@ Prints the numbers of messages written per topic.
 import argparse
 import io
 import math
+import pathlib
 import struct
 
 import numpy as np
 from PIL import Image as Image_
+from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 W, H = 480, 848
 FX = FY = 424.0 / math.tan(math.radians(87.0 / 2))
@@ -96,31 +98,45 @@ def main():
     ap.add_argument("--wrong-schema")
     ap.add_argument("--swap-frames", action="store_true")
     ap.add_argument("--layout", choices=["flat", "realsense-ros"], default="flat")
+    ap.add_argument("--ros1", action="store_true",
+                    help="a ROS 1 bag (OUT is the .bag file), as realsense-ros on ROS 1 records it")
     ap.add_argument("--compressed-depth", action="store_true",
                     help="depth as image_transport's compressedDepth (16UC1 PNG, by Pillow) on <topic>/compressedDepth")
     args = ap.parse_args()
     ros = args.layout == "realsense-ros"
     img_w, img_h = (H, W) if ros else (W, H)  # realsense-ros: the sensor's own 848 x 480
-    ts = get_typestore(Stores.ROS2_HUMBLE)
+    ts = get_typestore(Stores.ROS1_NOETIC if args.ros1 else Stores.ROS2_HUMBLE)
+    if "tf2_msgs/msg/TFMessage" not in ts.types:
+        # rosbags' ROS 1 store leaves tf2_msgs out; its definition is one line.
+        ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
     T = ts.types
     Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
-    Image, Info, Imu = T["sensor_msgs/msg/Image"], T["sensor_msgs/msg/CameraInfo"], T["sensor_msgs/msg/Imu"]
+    Image, Imu = T["sensor_msgs/msg/Image"], T["sensor_msgs/msg/Imu"]
     TFMessage, TransformStamped = T["tf2_msgs/msg/TFMessage"], T["geometry_msgs/msg/TransformStamped"]
     Transform, Vector3, Quaternion = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
     ROI = T["sensor_msgs/msg/RegionOfInterest"]
     Compressed = T["sensor_msgs/msg/CompressedImage"]
 
     def header(t_ns, frame):
-        return Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=frame)
+        stamp = Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+        return Header(seq=0, stamp=stamp, frame_id=frame) if args.ros1 else Header(stamp=stamp, frame_id=frame)
+
+    def Info(**kw):
+        # ROS 1 names the calibration matrices in capitals.
+        if args.ros1:
+            kw = {k.upper() if k in ("d", "k", "r", "p") else k: v for k, v in kw.items()}
+        return T["sensor_msgs/msg/CameraInfo"](**kw)
 
     counts = {}
-    with Writer(args.out, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+    writer = Writer1(pathlib.Path(args.out)) if args.ros1 else Writer(args.out, version=9, storage_plugin=StoragePlugin.MCAP)
+    serialize = ts.serialize_ros1 if args.ros1 else ts.serialize_cdr
+    with writer as w:
         conns = {}
 
         def put(topic, msg, t_ns):
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, msg.__msgtype__, typestore=ts)
-            w.write(conns[topic], t_ns, ts.serialize_cdr(msg, msg.__msgtype__))
+            w.write(conns[topic], t_ns, serialize(msg, msg.__msgtype__))
             counts[topic] = counts.get(topic, 0) + 1
 
         poses = {}

@@ -255,12 +255,14 @@ fn a_realsense_ros_layout_replays_with_no_config() {
     rosbags_recording(&p("flat"), 45, &[]);
     rosbags_recording(&p("ros"), 45, &["--layout", "realsense-ros"]);
     rosbags_recording(&p("ros_png"), 45, &["--layout", "realsense-ros", "--compressed-depth"]);
+    rosbags_recording(&p("ros1.bag"), 45, &["--layout", "realsense-ros", "--ros1"]);
     let out = p("out");
     let o = pedrisk(&[
         "replay",
         p("flat").to_str().unwrap(),
         p("ros").to_str().unwrap(),
         p("ros_png").to_str().unwrap(),
+        p("ros1.bag").to_str().unwrap(),
         "--single-pass",
         "--out",
         out.to_str().unwrap(),
@@ -284,6 +286,27 @@ fn a_realsense_ros_layout_replays_with_no_config() {
     // compressedDepth (PNG by Pillow) decodes to the same depth: the same states.
     let states = |n: &str| std::fs::read(out.join(n).join("states.csv")).unwrap();
     assert!(states("ros") == states("ros_png"), "compressedDepth gives other states than raw depth");
+    // The same recording as a ROS 1 bag (rosbags' ROS 1 writer): the same states.
+    assert!(states("ros") == states("ros1"), "the ROS 1 bag gives other states than the ROS 2 one");
+    let o = pedrisk(&["inspect", p("ros1.bag").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}");
+    assert!(
+        text.contains("sensor_msgs/msg/Image (ros1)") && text.contains("cameras: discovered by topic name"),
+        "{text}"
+    );
+    // A ROS 1 bag cut short: an error naming it, never a panic.
+    let bytes = std::fs::read(p("ros1.bag")).unwrap();
+    for cut in [13, 4096, bytes.len() / 2] {
+        std::fs::write(p("cut.bag"), &bytes[..cut]).unwrap();
+        let o = pedrisk(&["replay", p("cut.bag").to_str().unwrap(), "--single-pass"]);
+        let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(!err.contains("panicked") && !out.contains("panicked"), "{cut}: {err}");
+        if cut < bytes.len() / 2 {
+            assert_eq!(o.status.code(), Some(2), "{cut}: {out}");
+            assert!(out.contains("cut.bag"), "{cut}: {out}");
+        }
+    }
     let o = pedrisk(&["inspect", p("ros_png").to_str().unwrap()]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(

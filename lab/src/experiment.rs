@@ -254,7 +254,12 @@ pub fn run_episode(
             app.add_plugins(StatesSourcePlugin::default());
             (name, "recorded object states".to_string(), ids.len(), n)
         }
-        EpisodeSource::Recorded { ref path, .. } if path.extension().is_some_and(|e| e == "bag") => {
+        // librealsense's own .bag recordings play through librealsense; ROS 1
+        // bags of drivers (realsense-ros on ROS 1) replay like rosbag2 ones.
+        EpisodeSource::Recorded { ref path, .. }
+            if path.extension().is_some_and(|e| e == "bag")
+                && pedrisk_plugins::bag_reader::is_librealsense_bag(path) =>
+        {
             let name = source.name();
             add_bag_source(&mut app, config, path)?;
             (name, format!("RealSense playback of {}", path.display()), 0, 0)

@@ -1,8 +1,10 @@
 //! Reading rosbag2 MCAP recordings (a bag folder with `metadata.yaml` and
 //! its `.mcap` file, or the `.mcap` file itself): every message with its
 //! topic, schema name and log time, in file order, chunks decompressed
-//! (zstd, lz4) by the `mcap` crate. Decoding of the messages is
-//! `ros2::decode`. Errors name the file.
+//! (zstd, lz4) by the `mcap` crate; and ROS 1 `.bag` files the same way
+//! (the `rosbag` crate; bz2 and lz4 chunks), their types named as in ROS 2
+//! (`sensor_msgs/Image` → `sensor_msgs/msg/Image`) with encoding `ros1`.
+//! Decoding of the messages is `ros2::decode`. Errors name the file.
 
 use std::path::{Path, PathBuf};
 
@@ -22,6 +24,124 @@ pub fn mcap_file(path: &Path) -> Result<PathBuf, crate::InputError> {
         0 => Err(format!("{}: no .mcap file in the bag folder", path.display()).into()),
         n => Err(format!("{}: {n} .mcap files; split bags are not supported, give one file", path.display()).into()),
     }
+}
+
+/// Whether `file` starts as a ROS 1 bag does (`#ROSBAG V2.0`).
+pub fn is_ros1_bag(file: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 13];
+    std::fs::File::open(file).and_then(|mut f| f.read_exact(&mut head)).is_ok() && &head == b"#ROSBAG V2.0\n"
+}
+
+/// A ROS 1 type name as ROS 2 names it (`sensor_msgs/Image` → `sensor_msgs/msg/Image`).
+pub fn ros2_type_name(ros1: &str) -> String {
+    match ros1.split_once('/') {
+        Some((pkg, name)) if !name.contains('/') => format!("{pkg}/msg/{name}"),
+        _ => ros1.to_string(),
+    }
+}
+
+/// Whether a ROS 1 bag is one of librealsense's own recordings (its
+/// `/device_0/…` topics), which `pedrisk replay` plays through librealsense.
+pub fn is_librealsense_bag(file: &Path) -> bool {
+    let mut found = false;
+    let _ = read_ros1_connections(file, |topic, _| found |= topic.starts_with("/device_"));
+    found
+}
+
+fn ros1_error(file: &Path, e: impl std::fmt::Display) -> String {
+    format!("{}: ROS 1 bag: {e}", file.display())
+}
+
+/// Every connection (topic, ROS 2 type name) of a ROS 1 bag, from its index.
+pub fn read_ros1_connections(file: &Path, mut visit: impl FnMut(&str, &str)) -> Result<(), String> {
+    use rosbag::{IndexRecord, RosBag};
+    guard_ros1(file, || {
+        let bag = RosBag::new(file).map_err(|e| ros1_error(file, e))?;
+        for record in bag.index_records() {
+            if let IndexRecord::Connection(c) = record.map_err(|e| ros1_error(file, e))? {
+                visit(c.topic, &ros2_type_name(c.tp));
+            }
+        }
+        Ok(())
+    })
+}
+
+/// The `index_pos` of a ROS 1 bag's header record, checked against the
+/// file's length. The `rosbag` crate slices the file at it unchecked (a
+/// recording cut short, or one still being written, has its index past the
+/// end or at 0), so this is read first.
+fn check_ros1_header(file: &Path) -> Result<(), String> {
+    use std::io::Read;
+    let len = std::fs::metadata(file).map_err(|e| ros1_error(file, e))?.len();
+    let mut head = Vec::new();
+    std::fs::File::open(file)
+        .and_then(|f| f.take(64 * 1024).read_to_end(&mut head))
+        .map_err(|e| ros1_error(file, e))?;
+    let u32_at = |at: usize| head.get(at..at + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    // "#ROSBAG V2.0\n", then the header record: u32 length, fields (u32 length, name=value).
+    let header_len = u32_at(13).ok_or_else(|| ros1_error(file, "cut short in its header"))?;
+    let fields = head.get(17..17 + header_len).ok_or_else(|| ros1_error(file, "cut short in its header"))?;
+    let mut at = 0;
+    let mut index_pos = None;
+    while at + 4 <= fields.len() {
+        let n = u32::from_le_bytes([fields[at], fields[at + 1], fields[at + 2], fields[at + 3]]) as usize;
+        let field = fields.get(at + 4..at + 4 + n).ok_or_else(|| ros1_error(file, "malformed header"))?;
+        if let Some(v) = field.strip_prefix(b"index_pos=")
+            && v.len() == 8
+        {
+            index_pos = Some(u64::from_le_bytes([v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]]));
+        }
+        at += 4 + n;
+    }
+    match index_pos {
+        Some(p) if p > 17 && p <= len => Ok(()),
+        Some(0) => Err(ros1_error(file, "it has no index (still being recorded, or not closed): `rosbag reindex` it")),
+        Some(p) => Err(ros1_error(
+            file,
+            format!("its index is at byte {p} but the file has {len}: cut short (`rosbag reindex` may recover it)"),
+        )),
+        None => Err(ros1_error(file, "no index_pos in its header")),
+    }
+}
+
+/// The `rosbag` crate parses untrusted bytes: its header is checked first
+/// ([`check_ros1_header`]), and a panic left in it is turned into an error
+/// naming the file, never a crash of the replay.
+fn guard_ros1<T>(file: &Path, f: impl FnOnce() -> Result<T, String>) -> Result<T, String> {
+    check_ros1_header(file)?;
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|_| Err(ros1_error(file, "malformed data (the bag reader stopped on it)")))
+}
+
+/// [`read_messages`] of a ROS 1 bag: chunks in file order, messages in each
+/// as recorded.
+pub fn read_ros1_messages(file: &Path, mut visit: impl FnMut(&BagMessage<'_>)) -> Result<u64, String> {
+    use std::collections::HashMap;
+
+    use rosbag::{ChunkRecord, MessageRecord, RosBag};
+    guard_ros1(file, || {
+        let bag = RosBag::new(file).map_err(|e| ros1_error(file, e))?;
+        let mut connections: HashMap<u32, (String, String)> = HashMap::new();
+        let mut n = 0;
+        for record in bag.chunk_records() {
+            let ChunkRecord::Chunk(chunk) = record.map_err(|e| ros1_error(file, e))? else { continue };
+            for message in chunk.messages() {
+                match message.map_err(|e| ros1_error(file, e))? {
+                    MessageRecord::Connection(c) => {
+                        connections.insert(c.id, (c.topic.to_string(), ros2_type_name(c.tp)));
+                    }
+                    MessageRecord::MessageData(m) => {
+                        if let Some((topic, schema)) = connections.get(&m.conn_id) {
+                            visit(&BagMessage { topic, schema, encoding: "ros1", log_time_ns: m.time, data: m.data });
+                            n += 1;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(n)
+    })
 }
 
 /// One message as `visit` sees it.
@@ -48,6 +168,9 @@ pub const RECORD_LIMIT: usize = 256 << 20;
 /// set them (rosbags leaves them 0).
 pub fn read_messages(path: &Path, visit: impl FnMut(&BagMessage<'_>)) -> Result<u64, crate::InputError> {
     let file = mcap_file(path)?;
+    if is_ros1_bag(&file) {
+        return Ok(read_ros1_messages(&file, visit)?);
+    }
     let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
     Ok(read_messages_from(&file.display().to_string(), f, visit)?)
 }
@@ -145,6 +268,10 @@ pub struct TopicSummary {
 /// writer that wrote no summary).
 pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, String> {
     let file = mcap_file(path).map_err(|e| e.0)?;
+    // A ROS 1 bag has no MCAP summary: it is read in one linear pass.
+    if is_ros1_bag(&file) {
+        return Ok(None);
+    }
     let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
     read_summary_from(&file.display().to_string(), f)
 }

@@ -14,6 +14,7 @@ use glam::{DQuat, EulerRot};
 
 use crate::bag_reader::{mcap_file, read_messages};
 use crate::replay_source::{ImuTopics, ReplayTopics};
+use crate::ros2::cdr::Wire;
 use crate::ros2::decode::{self, ImageU16};
 use crate::ros2::msgs::Transform;
 use crate::ros2::tf_tree::TfTree;
@@ -70,12 +71,13 @@ pub fn inspect(path: &Path) -> Result<Inspection, crate::InputError> {
         t.bytes += m.data.len() as u64;
         t.first_ns = t.first_ns.min(m.log_time_ns);
         t.last_ns = t.last_ns.max(m.log_time_ns);
+        let wire = Wire::of_encoding(m.encoding).unwrap_or_default();
         match m.schema {
-            "tf2_msgs/msg/TFMessage" if m.topic == TF_STATIC_TOPIC => match decode::tf_message(m.data) {
+            "tf2_msgs/msg/TFMessage" if m.topic == TF_STATIC_TOPIC => match decode::tf_message_in(m.data, wire) {
                 Ok(ts) => ts.into_iter().for_each(|(parent, child, tr)| out.tf.insert(parent, child, tr)),
                 Err(_) => out.undecodable += 1,
             },
-            "sensor_msgs/msg/CameraInfo" => match decode::camera_info(m.data) {
+            "sensor_msgs/msg/CameraInfo" => match decode::camera_info_in(m.data, wire) {
                 Ok(info) => {
                     out.infos.insert(m.topic.to_string(), (info.width, info.height, info.is_undistorted()));
                 }
@@ -126,6 +128,7 @@ pub fn format(ins: &Inspection, topics: &ReplayTopics) -> String {
     for (name, t) in &ins.topics {
         let hz = t.rate_hz().map_or_else(|| "-".into(), |r| format!("{r:.1}"));
         let ty = if t.encoding == "cdr" { t.schema.clone() } else { format!("{} ({})", t.schema, t.encoding) };
+        // ROS 1 bags say so once, below the table.
         s.push_str(&format!("  {name:width$}  {ty:<30} {:>8} {hz:>8} {:>10.2}\n", t.messages, t.bytes as f64 / 1e6));
     }
     s.push_str("\n/tf_static tree\n");

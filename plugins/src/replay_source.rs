@@ -26,6 +26,7 @@ use pedrisk_core::{FrameSource, FrameSourcePlugin, SensorFrame};
 use pedrisk_systems::metrics::ideal_warning;
 
 use crate::bag_reader::{BagMessage, mcap_file, read_messages, read_summary, read_topic_indexed, topics as bag_topics};
+use crate::ros2::cdr::Wire;
 use crate::ros2::decode::{self, CameraInfo, ImageU16, camera_model, stamp_s};
 use crate::ros2::imu_unite::ImuUniter;
 use crate::ros2::tf_tree::TfTree;
@@ -212,7 +213,7 @@ impl ResolvedTopics {
     pub fn check_schema(&self, topic: &str, schema: &str, encoding: &str) -> Result<(), &'static str> {
         let Some(want) = self.expected_schema(topic) else { return Ok(()) };
         let depth = self.camera_of(topic).is_some_and(|(_, k)| k == 0);
-        let ok = encoding == "cdr" && (schema == want || (depth && schema == COMPRESSED_IMAGE));
+        let ok = Wire::of_encoding(encoding).is_some() && (schema == want || (depth && schema == COMPRESSED_IMAGE));
         if ok { Ok(()) } else { Err(want) }
     }
 
@@ -376,13 +377,14 @@ fn spawn_reader(
                 ));
                 return;
             }
+            let wire = Wire::of_encoding(m.encoding).unwrap_or_default();
             if m.topic == TF_STATIC_TOPIC {
-                match decode::tf_message(m.data) {
+                match decode::tf_message_in(m.data, wire) {
                     Ok(ts) => ts.into_iter().for_each(|(parent, child, t)| r.tf.insert(parent, child, t)),
                     Err(_) => r.issues.undecodable += 1,
                 }
             } else if !imu_topic.is_empty() && m.topic == imu_topic {
-                match decode::imu(m.data) {
+                match decode::imu_in(m.data, wire) {
                     Ok(s) => {
                         if let Some(cur) = &mut r.cur {
                             let t = stamp_s(s.t_ns);
@@ -393,7 +395,7 @@ fn spawn_reader(
                     Err(_) => r.issues.undecodable += 1,
                 }
             } else if !gyro_topic.is_empty() && (m.topic == gyro_topic || m.topic == accel_topic) {
-                match decode::imu(m.data) {
+                match decode::imu_in(m.data, wire) {
                     Ok(s) => {
                         let t = stamp_s(s.t_ns);
                         if m.topic == gyro_topic {
@@ -414,16 +416,16 @@ fn spawn_reader(
                 }
             } else if let Some((c, kind)) = r.topics.camera_of(m.topic) {
                 match kind {
-                    1 => match decode::camera_info(m.data) {
+                    1 => match decode::camera_info_in(m.data, wire) {
                         Ok(info) => r.infos[c] = Some(info),
                         Err(_) => r.issues.undecodable += 1,
                     },
                     _ => {
                         let mut img = std::mem::take(&mut r.img);
                         let decoded = if kind == 0 && m.schema == COMPRESSED_IMAGE {
-                            decode::compressed_depth(m.data, &mut img)
+                            decode::compressed_depth_in(m.data, wire, &mut img)
                         } else {
-                            decode::image_u16(m.data, &mut img)
+                            decode::image_u16_in(m.data, wire, &mut img)
                         };
                         if decoded.is_err() || (kind == 0 && img.encoding != "16UC1") {
                             r.issues.undecodable += 1;
@@ -504,7 +506,7 @@ impl ReplaySource {
         let mut gt: Vec<decode::GroundTruth> = Vec::new();
         let mut issues = ReplayIssues::default();
         let mut keep_gt = |m: &BagMessage<'_>| {
-            if let Ok(g) = decode::ground_truth(m.data) {
+            if let Ok(g) = decode::ground_truth_in(m.data, Wire::of_encoding(m.encoding).unwrap_or_default()) {
                 gt.push(g);
             }
         };

@@ -90,10 +90,33 @@ pub enum CdrError {
     BadString(usize),
 }
 
-/// Reads CDR written as above, with bounds checks on every field.
+/// How a message is serialised: ROS 2's CDR, or ROS 1's own format
+/// (little-endian, packed without alignment, no encapsulation header,
+/// strings without a NUL, and a `seq` in every std_msgs/Header).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Wire {
+    #[default]
+    Cdr,
+    Ros1,
+}
+
+impl Wire {
+    /// The wire of a bag's message encoding (`cdr` in rosbag2, `ros1` in ROS 1 bags).
+    pub fn of_encoding(encoding: &str) -> Option<Wire> {
+        match encoding {
+            "cdr" => Some(Wire::Cdr),
+            "ros1" => Some(Wire::Ros1),
+            _ => None,
+        }
+    }
+}
+
+/// Reads CDR written as above (or ROS 1 serialisation, [`Wire::Ros1`]),
+/// with bounds checks on every field.
 pub struct CdrReader<'a> {
     buf: &'a [u8],
     pos: usize,
+    wire: Wire,
 }
 
 impl<'a> CdrReader<'a> {
@@ -105,10 +128,26 @@ impl<'a> CdrReader<'a> {
         if head[0] != 0 || head[1] != 1 {
             return Err(CdrError::Encapsulation(head));
         }
-        Ok(Self { buf, pos: 4 })
+        Ok(Self { buf, pos: 4, wire: Wire::Cdr })
+    }
+
+    /// A reader of `buf` in `wire`'s serialisation.
+    pub fn with_wire(buf: &'a [u8], wire: Wire) -> Result<Self, CdrError> {
+        match wire {
+            Wire::Cdr => Self::new(buf),
+            Wire::Ros1 => Ok(Self { buf, pos: 0, wire }),
+        }
+    }
+
+    /// The serialisation being read.
+    pub fn wire(&self) -> Wire {
+        self.wire
     }
 
     fn align(&mut self, n: usize) {
+        if self.wire == Wire::Ros1 {
+            return;
+        }
         let rel = self.pos - 4;
         self.pos += (n - rel % n) % n;
     }
@@ -158,6 +197,9 @@ impl<'a> CdrReader<'a> {
         let n = self.u32()? as usize;
         let at = self.pos;
         let b = self.take(n)?;
+        if self.wire == Wire::Ros1 {
+            return std::str::from_utf8(b).map_err(|_| CdrError::BadString(at));
+        }
         match b.split_last() {
             Some((0, s)) => std::str::from_utf8(s).map_err(|_| CdrError::BadString(at)),
             None => Ok(""),

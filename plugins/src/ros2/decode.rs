@@ -8,7 +8,7 @@ use pedrisk_components::perception::DepthCameraModel;
 use pedrisk_scenes::sim::body::Pose;
 use pedrisk_scenes::sim::pose_affine;
 
-use super::cdr::{CdrError, CdrReader};
+use super::cdr::{CdrError, CdrReader, Wire};
 use super::msgs::{GtObject, Transform};
 
 /// A time in s as a stamp in ns, as recordings carry it.
@@ -40,6 +40,10 @@ impl std::fmt::Display for DecodeError {
 }
 
 fn header(r: &mut CdrReader<'_>) -> Result<(u64, String), DecodeError> {
+    // ROS 1's std_msgs/Header starts with a sequence number.
+    if r.wire() == Wire::Ros1 {
+        let _seq = r.u32()?;
+    }
     let sec = r.i32()?;
     let nsec = r.u32()?;
     let frame = r.string()?.to_string();
@@ -85,7 +89,12 @@ pub struct ImageU16 {
 /// Decodes a sensor_msgs/Image into `out` (its buffer reused). Only 16-bit
 /// single-channel encodings are accepted; rows may be padded (`step`).
 pub fn image_u16(buf: &[u8], out: &mut ImageU16) -> Result<(), DecodeError> {
-    let mut r = CdrReader::new(buf)?;
+    image_u16_in(buf, Wire::Cdr, out)
+}
+
+/// [`image_u16`] in either serialisation (ROS 1 bags: [`Wire::Ros1`]).
+pub fn image_u16_in(buf: &[u8], wire: Wire, out: &mut ImageU16) -> Result<(), DecodeError> {
+    let mut r = CdrReader::with_wire(buf, wire)?;
     let (t, frame) = header(&mut r)?;
     let height = r.u32()?;
     let width = r.u32()?;
@@ -133,7 +142,12 @@ pub const MAX_COMPRESSED_PIXELS: u64 = 4096 * 4096;
 /// then a PNG of the 16-bit depth) or a plain 16-bit greyscale PNG (format
 /// "…; png"). The 32FC1 form (quantised inverse depth) is refused.
 pub fn compressed_depth(buf: &[u8], out: &mut ImageU16) -> Result<(), DecodeError> {
-    let mut r = CdrReader::new(buf)?;
+    compressed_depth_in(buf, Wire::Cdr, out)
+}
+
+/// [`compressed_depth`] in either serialisation (ROS 1 bags: [`Wire::Ros1`]).
+pub fn compressed_depth_in(buf: &[u8], wire: Wire, out: &mut ImageU16) -> Result<(), DecodeError> {
+    let mut r = CdrReader::with_wire(buf, wire)?;
     let (t, frame) = header(&mut r)?;
     let format = r.string()?;
     let data = r.bytes()?;
@@ -200,7 +214,12 @@ impl CameraInfo {
 }
 
 pub fn camera_info(buf: &[u8]) -> Result<CameraInfo, DecodeError> {
-    let mut r = CdrReader::new(buf)?;
+    camera_info_in(buf, Wire::Cdr)
+}
+
+/// [`camera_info`] in either serialisation (ROS 1 bags: [`Wire::Ros1`]).
+pub fn camera_info_in(buf: &[u8], wire: Wire) -> Result<CameraInfo, DecodeError> {
+    let mut r = CdrReader::with_wire(buf, wire)?;
     let (t, frame) = header(&mut r)?;
     let height = r.u32()?;
     let width = r.u32()?;
@@ -220,7 +239,12 @@ pub struct Imu {
 }
 
 pub fn imu(buf: &[u8]) -> Result<Imu, DecodeError> {
-    let mut r = CdrReader::new(buf)?;
+    imu_in(buf, Wire::Cdr)
+}
+
+/// [`imu`] in either serialisation (ROS 1 bags: [`Wire::Ros1`]).
+pub fn imu_in(buf: &[u8], wire: Wire) -> Result<Imu, DecodeError> {
+    let mut r = CdrReader::with_wire(buf, wire)?;
     let (t, _) = header(&mut r)?;
     let _orientation = r.f64_array::<4>()?;
     let _cov = r.f64_array::<9>()?;
@@ -232,7 +256,12 @@ pub fn imu(buf: &[u8]) -> Result<Imu, DecodeError> {
 
 /// tf2_msgs/TFMessage as (parent, child, transform).
 pub fn tf_message(buf: &[u8]) -> Result<Vec<(String, String, Transform)>, DecodeError> {
-    let mut r = CdrReader::new(buf)?;
+    tf_message_in(buf, Wire::Cdr)
+}
+
+/// [`tf_message`] in either serialisation (ROS 1 bags: [`Wire::Ros1`]).
+pub fn tf_message_in(buf: &[u8], wire: Wire) -> Result<Vec<(String, String, Transform)>, DecodeError> {
+    let mut r = CdrReader::with_wire(buf, wire)?;
     let n = r.u32()? as usize;
     // Each transform takes at least 64 bytes: a count beyond the buffer is hostile.
     if n > buf.len() / 64 + 1 {
@@ -259,7 +288,12 @@ pub struct GroundTruth {
 }
 
 pub fn ground_truth(buf: &[u8]) -> Result<GroundTruth, DecodeError> {
-    let mut r = CdrReader::new(buf)?;
+    ground_truth_in(buf, Wire::Cdr)
+}
+
+/// [`ground_truth`] in either serialisation (ROS 1 bags: [`Wire::Ros1`]).
+pub fn ground_truth_in(buf: &[u8], wire: Wire) -> Result<GroundTruth, DecodeError> {
+    let mut r = CdrReader::with_wire(buf, wire)?;
     let (t, _) = header(&mut r)?;
     let user = [r.f64()?, r.f64()?, r.f64()?];
     let translation = r.f64_array::<3>()?;
