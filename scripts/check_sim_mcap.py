@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Reads a `pedrisk simulate` bag with independent tools (the `mcap` and
-`mcap-ros2-support` packages) and checks it: topics and schemas, message
+`mcap-ros2-support` packages, and rosbags' rosbag2 reader) and checks it: topics and schemas, message
 counts and rates (depth at 15 Hz, IMU at 200 Hz), that every depth image
 and instance mask decodes to the camera's size, the IMU at rest reads
 gravity, and the ground truth decodes.
@@ -110,8 +110,30 @@ def main():
     g = np.linalg.norm(np.mean(np.array(accel), axis=0))
     if abs(g - 9.80665) > 0.1:
         fail(f"mean specific force {g:.3f} m/s², expected about g")
+    # rosbags' rosbag2 reader (another implementation): the same topics and
+    # counts, the offered QoS (/tf_static transient-local, as players need it
+    # to latch), and a depth image deserialised by its own typestore.
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(args.bag) as r:
+        for c in r.connections:
+            want = len(times[c.topic])
+            if c.msgcount != want:
+                fail(f"rosbags: {c.topic} has {c.msgcount} messages, the mcap reader saw {want}")
+            qos = c.ext.offered_qos_profiles
+            durability = "TRANSIENT_LOCAL" if c.topic == "/tf_static" else "VOLATILE"
+            if len(qos) != 1 or qos[0].durability.name != durability or qos[0].reliability.name != "RELIABLE":
+                fail(f"rosbags: {c.topic} offered QoS {qos}, expected reliable {durability.lower()}")
+        depth = [c for c in r.connections if c.topic == "/camera/left/depth/image_rect_raw"]
+        for _, _, raw in r.messages(connections=depth):
+            img = ts.deserialize_cdr(raw, "sensor_msgs/msg/Image")
+            if img.encoding != "16UC1" or len(img.data) != img.height * img.step:
+                fail(f"rosbags: depth image {img.width}x{img.height} {img.encoding} with {len(img.data)} bytes")
+            break
     print(
-        f"check_sim_mcap: ok: {len(topics)} topics, {n_depth} frames at {depth_hz:.2f} Hz, "
+        f"check_sim_mcap: ok (mcap and rosbags readers, QoS checked): {len(topics)} topics, {n_depth} frames at {depth_hz:.2f} Hz, "
         f"{len(times['/camera/center/imu'])} IMU samples at {imu_hz:.1f} Hz, {checks} images decoded, "
         f"{sum(blind.values())} blind depth images, |mean accel| {g:.2f}"
     )

@@ -138,8 +138,15 @@ fn record_into(
         out.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", msgs::tf_message_schema().as_bytes()).map_err(m)?;
     let gt_schema =
         out.add_schema("pedrisk_msgs/msg/GroundTruth", "ros2msg", msgs::ground_truth_schema().as_bytes()).map_err(m)?;
-    let no_meta = BTreeMap::new();
-    let mut channel = |schema: u16, topic: &str| out.add_channel(schema, topic, "cdr", &no_meta);
+    // The QoS each topic is offered with, as `ros2 bag record` stores it
+    // (rosbag2 ≥ 9: YAML with enum names): sensors volatile, /tf_static
+    // transient-local (latched), which is how players republish it.
+    let sensor_qos = BTreeMap::from([("offered_qos_profiles".to_string(), qos_yaml(false, ""))]);
+    let latched_qos = BTreeMap::from([("offered_qos_profiles".to_string(), qos_yaml(true, ""))]);
+    let mut channel = |schema: u16, topic: &str| {
+        let meta = if topic == TF_STATIC_TOPIC { &latched_qos } else { &sensor_qos };
+        out.add_channel(schema, topic, "cdr", meta)
+    };
     let ch = Channels {
         depth: cams.iter().map(|c| channel(image_schema, &depth_topic(c))).collect::<Result<_, _>>().map_err(m)?,
         info: cams.iter().map(|c| channel(info_schema, &camera_info_topic(c))).collect::<Result<_, _>>().map_err(m)?,
@@ -287,6 +294,18 @@ fn record_into(
     Ok(rec)
 }
 
+/// One offered QoS profile as rosbag2 (version 9) writes it, each line
+/// prefixed by `indent`: reliable, keep-last, volatile, or transient-local
+/// for latched topics; infinite deadline, lifespan and lease.
+pub fn qos_yaml(latched: bool, indent: &str) -> String {
+    let (depth, durability) = if latched { (1, "transient_local") } else { (10, "volatile") };
+    let never = "\n    sec: 9223372036\n    nsec: 854775807";
+    let lines = format!(
+        "- history: keep_last\n  depth: {depth}\n  reliability: reliable\n  durability: {durability}\n  deadline:{never}\n  lifespan:{never}\n  liveliness: automatic\n  liveliness_lease_duration:{never}\n  avoid_ros_namespace_conventions: false\n"
+    );
+    lines.lines().map(|l| format!("{indent}{l}\n")).collect()
+}
+
 /// rosbag2's `metadata.yaml` (version 9) for one MCAP file.
 fn metadata_yaml(rec: &Recording, topics: &[(String, String, u64)]) -> String {
     let file = rec.mcap.file_name().map_or_else(String::new, |f| f.to_string_lossy().into_owned());
@@ -297,7 +316,8 @@ fn metadata_yaml(rec: &Recording, topics: &[(String, String, u64)]) -> String {
     );
     for (name, ty, count) in topics {
         y.push_str(&format!(
-            "    - topic_metadata:\n        name: {name}\n        type: {ty}\n        serialization_format: cdr\n        offered_qos_profiles: \"\"\n        type_description_hash: \"\"\n      message_count: {count}\n"
+            "    - topic_metadata:\n        name: {name}\n        type: {ty}\n        serialization_format: cdr\n        offered_qos_profiles:\n{}        type_description_hash: \"\"\n      message_count: {count}\n",
+            qos_yaml(name == TF_STATIC_TOPIC, "          ")
         ));
     }
     y.push_str(&format!(
