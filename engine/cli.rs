@@ -105,3 +105,37 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
     };
     emit(&text)
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    use super::Cli;
+
+    /// Every subcommand and every one of its flags says what it does
+    /// (`pedrisk <command> --help` shows it), and the help renders.
+    #[test]
+    fn every_flag_of_every_command_has_help() {
+        let mut cli = Cli::command();
+        cli.build();
+        let mut missing = Vec::new();
+        for sub in cli.get_subcommands() {
+            if sub.get_about().is_none() {
+                missing.push(format!("{} (the command itself)", sub.get_name()));
+            }
+            for arg in sub.get_arguments() {
+                let id = arg.get_id().as_str();
+                if matches!(id, "help" | "version") {
+                    continue;
+                }
+                if arg.get_help().is_none() && arg.get_long_help().is_none() {
+                    missing.push(format!("{} --{}", sub.get_name(), arg.get_long().unwrap_or(id)));
+                }
+            }
+            let mut sub = sub.clone();
+            assert!(!sub.render_help().to_string().is_empty());
+        }
+        assert!(missing.is_empty(), "flags without help text: {missing:?}");
+        assert!(cli.get_subcommands().count() >= 20);
+    }
+}

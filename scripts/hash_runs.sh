@@ -28,7 +28,8 @@ else
   echo "note: no shared data at $data: trajectory runs left out" >&2
 fi
 # report.json holds the run's own timings (timing_us_per_frame, wall_s),
-# which differ on every run: those two keys are left out of its hash. The
+# which differ on every run, and the version and commit built from: those
+# keys are left out of its hash. The
 # run.json manifests are left out, so that totals compare with runs made
 # before pedrisk wrote them (--force: a second run into OUT_DIR replaces it).
 python3 - "$out" > "$out/hashes.txt" <<'PY'
@@ -42,7 +43,7 @@ for rel in files:
     data = open(os.path.join(root, rel), "rb").read()
     if rel.endswith("report.json"):
         doc = json.loads(data)
-        for key in ("timing_us_per_frame", "wall_s"):
+        for key in ("timing_us_per_frame", "wall_s", "commit", "pedrisk_version"):
             doc.pop(key, None)
         data = json.dumps(doc, sort_keys=True).encode()
     print(hashlib.sha256(data).hexdigest(), "./" + rel)

@@ -214,3 +214,21 @@ fn tracker_states_are_deterministic_refuse_id_swaps_and_fill_the_jpdaf_block() {
     let err = evaluate(&EvaluateArgs { id_swap: 0.1, velocity: VelocityArg::Tracker, ..Default::default() });
     assert!(matches!(err, Err(pedrisk::EngineError::Usage(_))), "{err:?}");
 }
+
+/// report.json and run.json say which pedrisk wrote them: version and commit.
+#[test]
+fn run_files_record_the_version_and_commit() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = common::pedrisk(&["evaluate", "--scene", "side_left", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success());
+    let read = |p: std::path::PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let report = read(out.join("side_left/report.json"));
+    let run = read(out.join("run.json"));
+    assert_eq!(report["pedrisk_version"], env!("CARGO_PKG_VERSION"));
+    let commit = report["commit"].as_str().unwrap();
+    assert!(commit == "unknown" || (commit.len() == 40 && commit.chars().all(|c| c.is_ascii_hexdigit())), "{commit}");
+    assert_eq!(run["commit"], report["commit"]);
+}

@@ -29,6 +29,7 @@ pub fn merge(args: &MergeArgs) -> Result<String, EngineError> {
     let info = pedrisk_output::RunInfo {
         command: format!("merge ({})", merged.command),
         version: env!("CARGO_PKG_VERSION").to_string(),
+        commit: pedrisk_lab::COMMIT.to_string(),
         inputs: args.shards.iter().map(|p| p.display().to_string()).collect(),
         config_fingerprint: merged.config_fingerprint.clone(),
     };

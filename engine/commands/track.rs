@@ -31,6 +31,7 @@ pub struct TrackArgs {
     /// The tracks CSV to write.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
+    /// `particle` (particle filter + JPDA, the Hyst+JPDAF block's tracker) or `kalman` (the pipeline's own).
     #[arg(long, value_enum, default_value_t = TrackerArg::Particle)]
     pub tracker: TrackerArg,
     /// Config file (pedrisk.toml), for `[perception.tracker]` and `[perception.particle]`.

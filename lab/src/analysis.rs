@@ -33,6 +33,7 @@ pub enum NoiseKind {
 
 #[derive(Args, Debug)]
 pub struct NoiseArgs {
+    /// `position` (Gaussian noise on each coordinate) or `idswap` (id swaps between objects).
     #[arg(long, value_enum)]
     pub kind: NoiseKind,
     /// Repetitions (seeds) per level.
@@ -329,6 +330,7 @@ pub struct CorrelateArgs {
     /// Parameter samples.
     #[arg(long, default_value_t = 200)]
     pub samples: usize,
+    /// Seed of the parameter sampling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// The variant whose risk IoU is measured.

@@ -50,6 +50,7 @@ pub fn begin_run_dir(
     let info = pedrisk_output::RunInfo {
         command: command.to_string(),
         version: env!("CARGO_PKG_VERSION").to_string(),
+        commit: crate::COMMIT.to_string(),
         inputs,
         config_fingerprint: pedrisk_output::fingerprint(&config_json),
     };

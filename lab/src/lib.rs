@@ -36,5 +36,9 @@ pub mod results;
 pub mod summary;
 
 pub use app::{engine_app, run_headless};
+
+/// The git commit pedrisk was built from ("unknown" outside a checkout), as
+/// report.json and run.json record it.
+pub const COMMIT: &str = env!("PEDRISK_COMMIT");
 pub use config::Config;
 pub use error::EngineError;

@@ -75,17 +75,22 @@ impl From<VariantArg> for Variant {
 
 #[derive(Args, Debug)]
 pub struct OptimizeArgs {
+    /// The method whose parameters are tuned.
     #[arg(long, value_enum)]
     pub method: MethodArg,
+    /// The variant whose IoU is the fitness: plain, hysteresis, or jpdaf (hysteresis on stabilised tracks).
     #[arg(long, value_enum, default_value_t = VariantArg::Plain)]
     pub variant: VariantArg,
     /// 1 (object states) or 2–5 (simulator + perception; jpdaf needs 2–5).
     #[arg(long, default_value_t = 1)]
     pub experiment: u32,
+    /// Seed of the genetic algorithm (initial population, selection, crossover, mutation).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Candidates per generation.
     #[arg(long, default_value_t = 24)]
     pub population: usize,
+    /// Generations of the search.
     #[arg(long, default_value_t = 15)]
     pub generations: usize,
     /// The tuned parameters, as a pedrisk.toml fragment for `evaluate --config`.

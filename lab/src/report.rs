@@ -57,6 +57,8 @@ pub fn write_episode_report(
 ) -> Result<(), EngineError> {
     let timing: serde_json::Map<String, Value> = r.stage_us.iter().map(|(k, v)| (k.to_string(), json!(v))).collect();
     let value = json!({
+        "pedrisk_version": env!("CARGO_PKG_VERSION"),
+        "commit": crate::COMMIT,
         "scene": r.name,
         "intent": r.intent,
         "experiment": opts.experiment,

@@ -32,10 +32,13 @@ pub struct TableArgs {
     /// Experiments to run (default all five).
     #[arg(long, value_delimiter = ',', default_value = "1,2,3,4,5")]
     pub experiments: Vec<u32>,
+    /// GA candidates per generation, per table cell.
     #[arg(long, default_value_t = 24)]
     pub population: usize,
+    /// GA generations per table cell.
     #[arg(long, default_value_t = 15)]
     pub generations: usize,
+    /// Seed of every GA run.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     #[command(flatten)]
@@ -220,11 +223,13 @@ pub struct ResultsArgs {
     /// takes about 0.2 s here, so 12 × 6 keeps the table near 15 minutes).
     #[arg(long, default_value_t = 12)]
     pub population: usize,
+    /// GA generations per table cell (see --population).
     #[arg(long, default_value_t = 6)]
     pub generations: usize,
     /// Wearers of the real trajectories in the noise sweeps.
     #[arg(long, default_value_t = 40)]
     pub real_sample: usize,
+    /// Worker threads running episodes in parallel (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
 }

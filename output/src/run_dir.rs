@@ -18,6 +18,8 @@ pub struct RunInfo {
     pub command: String,
     /// pedrisk's version.
     pub version: String,
+    /// The git commit it was built from ("unknown" outside a checkout).
+    pub commit: String,
     /// The inputs, as the user named them (files, scenes, recordings).
     pub inputs: Vec<String>,
     /// [`fingerprint`] of the effective config's TOML.
@@ -80,6 +82,7 @@ impl RunDir {
         header.insert("pedrisk_run".into(), json!(1));
         header.insert("command".into(), json!(info.command));
         header.insert("version".into(), json!(info.version));
+        header.insert("commit".into(), json!(info.commit));
         header.insert("inputs".into(), json!(info.inputs));
         header.insert("config_fingerprint".into(), json!(info.config_fingerprint));
         let run = RunDir { dir: dir.to_path_buf(), header };
@@ -166,6 +169,7 @@ mod tests {
         RunInfo {
             command: "evaluate".into(),
             version: "0.1.0".into(),
+            commit: "unknown".into(),
             inputs: vec!["a.csv".into()],
             config_fingerprint: fingerprint(b"[risk]\n"),
         }
