@@ -94,7 +94,7 @@ pub fn run(cli: Cli) -> Result<(), EngineError> {
         Command::Bench(args) => {
             let (text, ok) = bench::bench(&args)?;
             emit(&text)?;
-            return if ok { Ok(()) } else { Err(EngineError::Output("memory check failed (above)".into())) };
+            return if ok { Ok(()) } else { Err(EngineError::CheckFailed("memory check failed (above)".into())) };
         }
         // A replay prints what it did before reporting a failed recording.
         Command::Replay(args) => {

@@ -5,11 +5,15 @@ every channel has the expected Foxglove schema and protobuf encoding, every
 message decodes, every topic has one message per frame, the tracks agree
 with states.csv (ids and positions per frame), the warnings with
 warnings.csv (one Log per warned track and method of the filtered variant),
-clouds are packed float32 x/y/z and the ground plane is level.
+clouds are packed float32 x/y/z and the ground plane is level; the frame
+tree has a single root (base_link, the bag's own tf root); the JSON channel
+of per-track values (what Foxglove's Plot panel draws) has a JSON schema,
+one entry per track, and the risk values of warnings.csv.
 
     python3 scripts/check_foxglove_mcap.py RUN_DIR...   (each holding foxglove.mcap and the CSV files)
 """
 import csv
+import json
 import os
 import struct
 import sys
@@ -27,7 +31,9 @@ EXPECTED = {
     "/pedrisk/tracks": "foxglove.SceneUpdate",
     "/pedrisk/warnings": "foxglove.Log",
     "/tf": "foxglove.FrameTransforms",
+    "/pedrisk/assessments": "pedrisk.TrackAssessments",
 }
+JSON_TOPICS = {"/pedrisk/assessments"}
 
 
 def fail(msg):
@@ -47,8 +53,11 @@ def check(run):
         topics = {}
         for ch in summary.channels.values():
             schema = summary.schemas[ch.schema_id]
-            if ch.message_encoding != "protobuf" or schema.encoding != "protobuf":
-                fail(f"{path}: {ch.topic}: encoding {ch.message_encoding}/{schema.encoding}, not protobuf")
+            want = ("json", "jsonschema") if ch.topic in JSON_TOPICS else ("protobuf", "protobuf")
+            if (ch.message_encoding, schema.encoding) != want:
+                fail(f"{path}: {ch.topic}: encoding {ch.message_encoding}/{schema.encoding}, not {want}")
+            if ch.topic in JSON_TOPICS:
+                json.loads(schema.data)  # the schema itself is JSON
             topics[ch.topic] = schema.name
         if topics != EXPECTED:
             fail(f"{path}: channels {topics}, expected {EXPECTED}")
@@ -56,7 +65,20 @@ def check(run):
         tracks = {}
         logs = Counter()
         frames = set()
-        for schema, channel, message, msg in reader.iter_decoded_messages():
+        assessments = {}
+        parents, children = set(), set()
+        for schema, channel, message in reader.iter_messages(topics=sorted(JSON_TOPICS)):
+            doc = json.loads(message.data)
+            t = t_key(message.log_time * 1e-9)
+            counts[channel.topic] += 1
+            if t_key(doc["timestamp"]["sec"] + doc["timestamp"]["nsec"] * 1e-9) != t:
+                fail(f"{path}: {channel.topic}: stamp {doc['timestamp']} != log time {t}")
+            for row in doc["tracks"]:
+                if not (0.0 <= row["risk"] <= 1.0) or row["distance_m"] < 0:
+                    fail(f"{path}: assessments at {t}: {row}")
+            assessments[t] = {row["id"]: row for row in doc["tracks"]}
+        protobuf_topics = sorted(set(EXPECTED) - JSON_TOPICS)
+        for schema, channel, message, msg in reader.iter_decoded_messages(topics=protobuf_topics):
             counts[channel.topic] += 1
             t = t_key(message.log_time * 1e-9)
             stamp = None
@@ -66,7 +88,7 @@ def check(run):
                 for e in msg.entities:
                     md = {kv.key: kv.value for kv in e.metadata}
                     rows[int(md["id"])] = (float(md["px_m"]), float(md["py_m"]))
-                    if e.frame_id != "ego" or len(e.cubes) != 1 or len(e.texts) != 1:
+                    if e.frame_id != "base_link" or len(e.cubes) != 1 or len(e.texts) != 1:
                         fail(f"{path}: track entity {e.id} at {t}: frame {e.frame_id}, {len(e.cubes)} cubes")
                 tracks[t] = rows
                 if msg.deletions and msg.deletions[0].type != 1:
@@ -97,10 +119,13 @@ def check(run):
             elif channel.topic == "/tf":
                 if len(msg.transforms) != 3:
                     fail(f"{path}: /tf at {t} has {len(msg.transforms)} transforms, expected 3 cameras")
-                if any(tf.parent_frame_id != "ego" for tf in msg.transforms):
-                    fail(f"{path}: /tf parent is not ego")
+                parents.update(tf.parent_frame_id for tf in msg.transforms)
+                children.update(tf.child_frame_id for tf in msg.transforms)
             if stamp is not None and t_key(stamp.seconds + stamp.nanos * 1e-9) != t:
                 fail(f"{path}: {channel.topic}: stamp {stamp} != log time {t}")
+    roots = parents - children
+    if roots != {"base_link"} or len(children & parents):
+        fail(f"{path}: /tf roots {sorted(roots)}, expected the single root base_link")
     n = counts["/pedrisk/tracks"]
     for topic in EXPECTED:
         if topic != "/pedrisk/warnings" and counts[topic] != n:
@@ -121,6 +146,19 @@ def check(run):
     if frames_with_tracks != len(states):
         fail(f"{path}: {frames_with_tracks} frames with tracks, states.csv has {len(states)}")
 
+    # The plotted values are the run's: ids per frame, and warnings.csv's risk.
+    for t, rows in tracks.items():
+        if set(assessments.get(t, {})) != set(rows):
+            fail(f"{path}: assessments at {t}: ids {sorted(assessments.get(t, {}))}, tracks {sorted(rows)}")
+    risk_rows = 0
+    with open(os.path.join(run, "warnings.csv")) as f:
+        for r in csv.DictReader(f):
+            if r["method"] == "risk" and r["variant"] == "plain":
+                got = assessments[t_key(r["t_s"])][int(r["id"])]["risk"]
+                if abs(got - float(r["value"])) > 1e-9:
+                    fail(f"{path}: risk of track {r['id']} at {r['t_s']}: {got} plotted, {r['value']} in warnings.csv")
+                risk_rows += 1
+
     variant = "jpdaf" if os.path.basename(os.path.normpath(run)) == "jpdaf" else "hysteresis"
     want = Counter()
     with open(os.path.join(run, "warnings.csv")) as f:
@@ -132,7 +170,8 @@ def check(run):
         fail(f"{path}: warnings differ from warnings.csv ({variant}): {list(diff.items())[:5]}")
     print(
         f"check_foxglove_mcap: {path}: OK: {len(topics)} channels, {n} frames, "
-        f"{sum(len(r) for r in tracks.values())} track states, {sum(logs.values())} warnings match the CSV files"
+        f"{sum(len(r) for r in tracks.values())} track states, {sum(logs.values())} warnings and {risk_rows} "
+        "plotted risks match the CSV files; one tf root (base_link)"
     )
 
 

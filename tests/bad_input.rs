@@ -125,3 +125,13 @@ fn predict_and_generated_scenes_refuse_what_they_cannot_use() {
         "--generate must be 1 to",
     );
 }
+
+/// A check the user asked for that fails is its own exit code (4), not an
+/// output error.
+#[test]
+fn a_failed_memory_check_exits_4() {
+    let out = pedrisk(&["bench", "side_left", "--frames", "20", "--max-rss-mb", "1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(4), "{err}");
+    assert!(err.contains("memory check failed") && !err.contains("writing output"), "{err}");
+}

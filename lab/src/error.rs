@@ -2,7 +2,8 @@ use pedrisk_scenes::SceneError;
 
 /// Every error the engine reports to a user. Input errors (files, config,
 /// arguments) exit with 2, failures to write output with 1, no usable
-/// device (`pedrisk live` without cameras) with 3, a closed stdout with 141.
+/// device (`pedrisk live` without cameras) with 3, a failed check the user
+/// asked for (`bench --max-rss-mb`) with 4, a closed stdout with 141.
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
     #[error(transparent)]
@@ -19,6 +20,9 @@ pub enum EngineError {
     /// No usable device (cameras): exit code 3.
     #[error("{0}")]
     Device(String),
+    /// A check the user asked for failed (`bench --max-rss-mb`): exit code 4.
+    #[error("{0}")]
+    CheckFailed(String),
     /// Whoever read stdout has gone (`pedrisk scenes | head -1`): the run
     /// ends quietly with 141, the status of a process ended by SIGPIPE.
     #[error("stdout closed")]
@@ -52,6 +56,7 @@ impl EngineError {
         match self {
             EngineError::Output(_) => 1,
             EngineError::Device(_) => 3,
+            EngineError::CheckFailed(_) => 4,
             EngineError::BrokenPipe => 141,
             _ => 2,
         }

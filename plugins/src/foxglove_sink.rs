@@ -2,10 +2,14 @@
 //! `foxglove`), and optionally live over a Foxglove WebSocket server bound to
 //! 127.0.0.1 (feature `live`).
 //!
-//! Every message uses a Foxglove schema (protobuf), so the Foxglove app shows
-//! the scene without layouts or converters. All poses are in the `ego` frame
-//! (x forward, y left, z up, on the ground under the wearer), the frame the
-//! pipeline works in; one message per topic and frame, stamped with the
+//! Every message but one uses a Foxglove schema (protobuf), so the Foxglove
+//! app shows the scene without layouts or converters; the per-track values
+//! are JSON with a JSON schema, which the Plot panel draws
+//! (`/pedrisk/assessments.tracks[:]{id==3}.risk`). All poses are in the
+//! `base_link` frame, the ego frame the pipeline works in (x forward, y
+//! left, z up, on the ground under the wearer) and the root of the
+//! recordings' own tf tree, so that opened beside its bag every optical
+//! frame has one parent; one message per topic and frame, stamped with the
 //! sensor time of the frame.
 //!
 //! | topic | schema | content |
@@ -17,7 +21,8 @@
 //! | `/pedrisk/clusters` | `foxglove.SceneUpdate` | one box per cluster or hole region, with point count |
 //! | `/pedrisk/tracks` | `foxglove.SceneUpdate` | one box per track, its velocity arrow and a label; metadata id, position, velocity and each method's value |
 //! | `/pedrisk/warnings` | `foxglove.Log` | one WARNING per warned track and method (the warning the wearer gets: hysteresis, or raw where the run has no filtered variant) |
-//! | `/tf` | `foxglove.FrameTransforms` | `ego` → each camera's optical frame |
+//! | `/tf` | `foxglove.FrameTransforms` | `base_link` → each camera's optical frame |
+//! | `/pedrisk/assessments` | `pedrisk.TrackAssessments` (JSON) | per track: id, position, risk, TTC (s, null when there is no encounter), distance (m), warned |
 //!
 //! Scene updates delete everything on their topic first, so that entities
 //! of tracks that ended disappear.
@@ -43,7 +48,7 @@ use pedrisk_systems::assess::TrackAssessments;
 use pedrisk_systems::perception::stage::GroundEstimate;
 
 /// Topics the recorder writes, with their schema names (what a reader checks).
-pub const TOPICS: [(&str, &str); 8] = [
+pub const TOPICS: [(&str, &str); 9] = [
     ("/pedrisk/cloud", "foxglove.PointCloud"),
     ("/pedrisk/obstacles", "foxglove.PointCloud"),
     ("/pedrisk/holes", "foxglove.PointCloud"),
@@ -52,9 +57,37 @@ pub const TOPICS: [(&str, &str); 8] = [
     ("/pedrisk/tracks", "foxglove.SceneUpdate"),
     ("/pedrisk/warnings", "foxglove.Log"),
     ("/tf", "foxglove.FrameTransforms"),
+    ("/pedrisk/assessments", ASSESSMENTS_SCHEMA),
 ];
 
-pub const EGO_FRAME: &str = "ego";
+/// The frame every pose is in: the ego frame, named as the recordings' tf root.
+pub const EGO_FRAME: &str = "base_link";
+
+/// The JSON channel of per-track values (numbers the Plot panel can draw).
+pub const ASSESSMENTS_SCHEMA: &str = "pedrisk.TrackAssessments";
+
+const ASSESSMENTS_JSON_SCHEMA: &str = r#"{
+  "title": "pedrisk.TrackAssessments",
+  "type": "object",
+  "properties": {
+    "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+    "tracks": {
+      "type": "array",
+      "items": {
+        "type": "object",
+        "properties": {
+          "id": {"type": "integer"},
+          "px_m": {"type": "number"},
+          "py_m": {"type": "number"},
+          "risk": {"type": "number"},
+          "ttc_s": {"type": ["number", "null"]},
+          "distance_m": {"type": "number"},
+          "warned": {"type": "boolean"}
+        }
+      }
+    }
+  }
+}"#;
 
 /// Where the outputs go and how much of the cloud.
 #[derive(Clone, Debug)]
@@ -82,6 +115,7 @@ struct Channels {
     tracks: Channel<SceneUpdate>,
     warnings: Channel<Log>,
     tf: Channel<FrameTransforms>,
+    assessments: std::sync::Arc<foxglove::RawChannel>,
 }
 
 /// The recorder: a Foxglove context of its own (so that runs in parallel
@@ -145,6 +179,11 @@ impl FoxgloveRecorder {
             tracks: ch(TOPICS[5].0).build(),
             warnings: ch(TOPICS[6].0).build(),
             tf: ch(TOPICS[7].0).build(),
+            assessments: ch(TOPICS[8].0)
+                .message_encoding("json")
+                .schema(foxglove::Schema::new(ASSESSMENTS_SCHEMA, "jsonschema", ASSESSMENTS_JSON_SCHEMA.as_bytes()))
+                .build_raw()
+                .map_err(|e| format!("{}: {e}", path.display()))?,
         };
         Ok(Self {
             _context: ctx,
@@ -361,6 +400,27 @@ pub fn record(
         entities.push(e);
     }
     rec.channels.tracks.log_with_time(&SceneUpdate { deletions: clear_all(t), entities }, t_ns);
+    rec.messages += 1;
+
+    // JSON has no infinity: a TTC with no encounter is null.
+    let finite = |x: f64| if x.is_finite() { serde_json::json!(x) } else { serde_json::Value::Null };
+    let values: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|(id, s, w, a)| {
+            serde_json::json!({
+                "id": id.0,
+                "px_m": s.p.x,
+                "py_m": s.p.y,
+                "risk": finite(a.get(Method::Risk).value),
+                "ttc_s": finite(a.get(Method::Ttc).value),
+                "distance_m": finite(a.get(Method::Distance).value),
+                "warned": Method::ALL.iter().any(|&m| w.given(m, variant)),
+            })
+        })
+        .collect();
+    let doc = serde_json::json!({"timestamp": {"sec": t.sec(), "nsec": t.nsec()}, "tracks": values});
+    let bytes = serde_json::to_vec(&doc).unwrap_or_default();
+    rec.channels.assessments.log_with_meta(&bytes, foxglove::PartialMetadata { log_time: Some(t_ns) });
     rec.messages += 1;
 
     for (id, s, w, a) in &rows {

@@ -35,6 +35,7 @@ def cluster(tmp_path):
     log = open(tmp_path / "dask.log", "w")
     procs = [_dask("scheduler", "--host", "127.0.0.1", "--port", "0", "--scheduler-file", str(sched_file),
                    "--no-dashboard", log=log)]
+    client = None
     try:
         deadline = time.time() + 60
         while not sched_file.exists() and time.time() < deadline:
@@ -45,16 +46,27 @@ def cluster(tmp_path):
         client = distributed.Client(scheduler_file=str(sched_file), timeout=60)
         client.wait_for_workers(2, timeout=60)
         yield client, procs
-        client.close()
     finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
+        # The scheduler closes its workers, then itself; whatever is left is
+        # terminated, then killed, and every process is reaped.
+        if client is not None:
             try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+                client.shutdown()
+            except Exception:  # noqa: BLE001 - a cluster already gone is fine here
+                pass
+            client.close()
+        for sig in (None, signal.SIGTERM, signal.SIGKILL):
+            for p in procs:
+                if p.poll() is None and sig is not None:
+                    try:
+                        os.killpg(p.pid, sig)
+                    except ProcessLookupError:
+                        pass
+            for p in procs:
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    pass
         log.close()
     assert all(p.poll() is not None for p in procs), "the cluster is shut down"
 
