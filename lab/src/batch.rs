@@ -36,6 +36,11 @@ pub struct RunSetup {
     pub threads: Option<usize>,
 }
 
+/// The fingerprint run.json and summary.json record of a config (FNV-1a of its JSON).
+pub fn config_fingerprint(config: &crate::config::Config) -> String {
+    pedrisk_output::fingerprint(&serde_json::to_vec(config).unwrap_or_default())
+}
+
 /// Claims `dir` for a command's run files (`pedrisk_output::RunDir`): a new
 /// or empty directory, or with `force` an earlier run's; `run.json` records
 /// the command, the version, the inputs and the config's fingerprint.
@@ -46,13 +51,12 @@ pub fn begin_run_dir(
     inputs: Vec<String>,
     config: &crate::config::Config,
 ) -> Result<pedrisk_output::RunDir, EngineError> {
-    let config_json = serde_json::to_vec(config).unwrap_or_default();
     let info = pedrisk_output::RunInfo {
         command: command.to_string(),
         version: env!("CARGO_PKG_VERSION").to_string(),
         commit: crate::COMMIT.to_string(),
         inputs,
-        config_fingerprint: pedrisk_output::fingerprint(&config_json),
+        config_fingerprint: config_fingerprint(config),
     };
     Ok(pedrisk_output::RunDir::begin(dir, force, &info)?)
 }

@@ -231,14 +231,13 @@ impl Summary {
     /// An empty summary of a run (episodes are pushed as they finish).
     pub fn begin(id: RunIdentity<'_>) -> Summary {
         let config = serde_json::to_value(id.config).unwrap_or(Value::Null);
-        let bytes = serde_json::to_vec(id.config).unwrap_or_default();
         Summary {
             pedrisk_summary: SUMMARY_FORMAT,
             command: id.command.to_string(),
             version: env!("CARGO_PKG_VERSION").to_string(),
             inputs: id.inputs,
             settings: id.settings,
-            config_fingerprint: pedrisk_output::fingerprint(&bytes),
+            config_fingerprint: crate::batch::config_fingerprint(id.config),
             config,
             noise: id.noise,
             units: id.units,
@@ -499,7 +498,7 @@ pub fn settings(pairs: &[(&str, Value)]) -> Value {
     Value::Object(pairs.iter().map(|(k, v)| (k.to_string(), v.clone())).collect())
 }
 
-/// For tests and tools: a unit list's share of shard `shard`.
+/// The units (0-based, of `units`) that shard `shard` runs, in order.
 pub fn units_of(shard: Option<Shard>, units: usize) -> Vec<usize> {
     (0..units).filter(|&u| owns(shard, u)).collect()
 }

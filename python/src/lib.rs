@@ -82,7 +82,7 @@ impl Config {
 
     /// The fingerprint run.json and summary.json record.
     fn fingerprint(&self) -> String {
-        pedrisk_output_fingerprint(&self.inner)
+        pedrisk_lab::batch::config_fingerprint(&self.inner)
     }
 
     fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String,))> {
@@ -92,21 +92,8 @@ impl Config {
     }
 
     fn __repr__(&self) -> String {
-        format!("pedrisk.Config(fingerprint={:?})", pedrisk_output_fingerprint(&self.inner))
+        format!("pedrisk.Config(fingerprint={:?})", pedrisk_lab::batch::config_fingerprint(&self.inner))
     }
-}
-
-fn pedrisk_output_fingerprint(config: &pedrisk_lab::Config) -> String {
-    let id = pedrisk_lab::summary::RunIdentity {
-        command: "",
-        inputs: Vec::new(),
-        settings: serde_json::Value::Null,
-        config,
-        noise: serde_json::Value::Null,
-        units: 0,
-        shard: None,
-    };
-    Summary::begin(id).config_fingerprint
 }
 
 fn config_or_default(config: Option<&Bound<'_, Config>>) -> pedrisk_lab::Config {
@@ -246,7 +233,7 @@ fn evaluate(
         scenes,
         scene_files,
         trajectories,
-        max_gap_s: max_gap_s.unwrap_or(pedrisk_scenes_max_step()),
+        max_gap_s: max_gap_s.unwrap_or(EvaluateArgs::default().max_gap_s),
         builtin,
         noise_sigma,
         id_swap,
@@ -261,10 +248,6 @@ fn evaluate(
     let config = config_or_default(config);
     let (text, summary) = py.detach(|| evaluate_with(&args, &config)).map_err(py_err)?;
     outputs(text, &summary)
-}
-
-fn pedrisk_scenes_max_step() -> f64 {
-    EvaluateArgs::default().max_gap_s
 }
 
 /// `pedrisk replay`: recordings (rosbag2 MCAP) through the pipeline. A
