@@ -93,11 +93,9 @@ fn main() {
     for i in 0..reps {
         let dir = out.path().join(format!("run{i}"));
         let args = ReplayArgs {
-            force: false,
-            base_frame: pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME.to_string(),
             recordings: vec![bag.clone()],
             single_pass: true,
-            out: Some(dir.clone()),
+            output: pedrisk::batch::RunOut { out: Some(dir.clone()), force: false },
             run: pedrisk::batch::RunSetup { threads: Some(1), config: None },
             ..Default::default()
         };

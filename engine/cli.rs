@@ -49,7 +49,7 @@ pub enum Command {
     Correlate(correlate::CorrelateArgs),
     /// Table I with tuned parameters: every experiment, method and variant tuned on the training scenes, scored on the test scenes.
     Table(table::TableArgs),
-    /// The table, both noise sweeps and the correlation into one directory, and the README's results section.
+    /// The table, both noise sweeps and the correlation into one directory, and the results section of a Markdown file (docs/results.md).
     Results(results::ResultsArgs),
     /// Render a run's audio cues offline to a stereo WAV file (no sound card needed).
     Cues(cues::CuesArgs),

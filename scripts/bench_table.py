@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Regenerates the README's benchmark table (between <!-- bench:begin --> and
+"""Regenerates the benchmark table of docs/benchmarks.md (between <!-- bench:begin --> and
 <!-- bench:end -->) and docs/results/bench.json, from one run on this machine:
 
 * criterion: `cargo bench --bench schedule` with bevy's compute pool at 1 and
@@ -10,7 +10,7 @@
 * with --memory, the 10-minute run (benches/data/ten_minutes.toml) and its
   resident memory (about 5 minutes more).
 
-Usage: python3 scripts/bench_table.py [--readme README.md] [--memory]
+Usage: python3 scripts/bench_table.py [--readme docs/benchmarks.md] [--memory]
 """
 import argparse
 import datetime
@@ -48,7 +48,7 @@ def pedrisk_bench(args, name):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--readme", default=os.path.join(root, "README.md"))
+    ap.add_argument("--readme", default=os.path.join(root, "docs", "benchmarks.md"))
     ap.add_argument("--memory", action="store_true", help="also the 10-minute memory run")
     a = ap.parse_args()
 

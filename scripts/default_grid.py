@@ -37,7 +37,7 @@ def run(method, keys, values):
         f.write(f"[hysteresis.{method}]\n" + "".join(f"{k} = {v}\n" for k, v in counts.items()))
         path = f.name
     try:
-        out = subprocess.run([BIN, "evaluate", "--config", path, "--threads", "1"],
+        out = subprocess.run([BIN, "evaluate", "--experiment", "1", "--config", path, "--threads", "1"],
                              capture_output=True, text=True, check=True).stdout.splitlines()
     finally:
         os.remove(path)

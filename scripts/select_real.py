@@ -18,7 +18,7 @@ ETH/UCY locations. `students003_sgan` holds the same pedestrians as
 
 writes OUT_DIR/<condition>_<config>.json (the runs), OUT_DIR/selection.json
 and prints the tables. --quick runs two configurations (for CI's check that
-the script works); the README's numbers come from the full grid.
+the script works); docs/evaluation.md's numbers come from the full grid.
 """
 
 import itertools

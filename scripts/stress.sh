@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The stress run of the README ("Hostile input: limits and refusals"): the
+# The stress run of docs/commands.md ("Hostile input: limits and refusals"): the
 # largest input each documented limit allows, run through the release
 # binary, with wall time and peak RSS (GNU time). Prints a Markdown table.
 #
@@ -43,7 +43,7 @@ scene("scene_500_60s", 500, 60)
 # time. Nobody walks 4 m, so `evaluate` reads and checks all of it and then
 # refuses it (exit 2, no wearer): the cost of the size limit itself. What an
 # evaluation then costs grows with wearers × their span × the objects around
-# them (README: about 41 s for the 7 ETH/UCY files).
+# them (docs/commands.md: about 41 s for the 7 ETH/UCY files).
 with open("trajectories_256mib.csv", "w") as f:
     f.write("t_s,id,x_m,y_m\n")
     size, pid, t0 = 0, 0, 0.0
@@ -92,7 +92,7 @@ echo "| input at its limit | wall | peak RSS | exit |"
 echo "|---|---|---|---|"
 row "config --check, 4 MiB config (MAX_CONFIG_BYTES)" "$bin" config --check config_4mib.toml
 row "evaluate, scene of 500 objects × 3600 s (MAX_SCENE_ITEMS, duration cap), experiment 1" \
-  "$bin" evaluate --scene-file scene_500_3600s.toml --no-jpdaf --threads 1
+  "$bin" evaluate --experiment 1 --scene-file scene_500_3600s.toml --no-jpdaf --threads 1
 row "evaluate, scene of 500 objects × 60 s, experiment 3 (rendered, Kalman)" \
   "$bin" evaluate --experiment 3 --scene-file scene_500_60s.toml --no-jpdaf --threads 1
 row "evaluate, 256 MiB trajectory file (MAX_CSV_BYTES): read, checked, refused (no wearer)" \

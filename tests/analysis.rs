@@ -21,7 +21,7 @@ fn noise_sweep_writes_csv_and_plots_and_starts_at_the_clean_run() {
     // 3 levels × 3 methods × 2 variants.
     assert_eq!(rows.len(), 18);
     // σ = 0 is the clean run: no spread over seeds, and experiment 1's pooled IoU.
-    let clean = pedrisk(&["evaluate", "--out", dir.path().join("clean").to_str().unwrap()]);
+    let clean = pedrisk(&["evaluate", "--experiment", "1", "--out", dir.path().join("clean").to_str().unwrap()]);
     assert!(clean.status.success());
     let risk_plain = common::table_iou(&dir.path().join("clean"), "risk", "plain") * 100.0;
     let r0 = rows.iter().find(|r| &r[2] == "0" && &r[3] == "risk" && &r[4] == "plain").unwrap();

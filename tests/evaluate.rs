@@ -9,6 +9,7 @@
 mod common;
 
 use common::{pedrisk, read_csv};
+use pedrisk::batch::{RunOut, Seed};
 use pedrisk::commands::evaluate::{EvaluateArgs, evaluate};
 use serde_json::Value;
 
@@ -16,7 +17,8 @@ use serde_json::Value;
 fn builtin_scenes_score_and_write_documented_files() {
     let out = tempfile::tempdir().unwrap();
     let args = EvaluateArgs {
-        out: Some(out.path().to_path_buf()),
+        experiments: vec![1],
+        output: RunOut { out: Some(out.path().to_path_buf()), force: false },
         run: pedrisk::batch::RunSetup { threads: Some(2), config: None },
         ..Default::default()
     };
@@ -73,7 +75,12 @@ fn hysteresis_warnings_follow_raw_counts_in_files() {
     // The written hysteresis column is the raw column filtered with the
     // configured counts: recompute it from the raw rows.
     let out = tempfile::tempdir().unwrap();
-    let args = EvaluateArgs { out: Some(out.path().to_path_buf()), scenes: vec!["crowd".into()], ..Default::default() };
+    let args = EvaluateArgs {
+        experiments: vec![1],
+        output: RunOut { out: Some(out.path().to_path_buf()), force: false },
+        scenes: vec!["crowd".into()],
+        ..Default::default()
+    };
     evaluate(&args).unwrap();
     let (_, rows) = read_csv(&out.path().join("crowd/warnings.csv"));
     let hp = pedrisk_components::HysteresisParams::default();
@@ -96,7 +103,7 @@ fn hysteresis_warnings_follow_raw_counts_in_files() {
 /// printed and the bytes of `files` of each of `scenes`, in order.
 fn evaluate_and_read(mut args: EvaluateArgs, scenes: &[&str], files: &[&str]) -> (String, Vec<Vec<u8>>) {
     let out = tempfile::tempdir().unwrap();
-    args.out = Some(out.path().to_path_buf());
+    args.output.out = Some(out.path().to_path_buf());
     let text = evaluate(&args).unwrap();
     let mut bytes = Vec::new();
     for scene in scenes {
@@ -115,7 +122,7 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
             run: pedrisk::batch::RunSetup { threads: Some(threads), config: None },
             noise_sigma: 0.1,
             id_swap: 0.05,
-            seed: 42,
+            random: Seed { seed: 42 },
             ..Default::default()
         };
         evaluate_and_read(args, &scenes, &["truth.csv", "states.csv", "warnings.csv"])
@@ -127,10 +134,10 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
     // And the noise is really there: a different seed changes the states.
     let out = tempfile::tempdir().unwrap();
     let args = EvaluateArgs {
-        out: Some(out.path().to_path_buf()),
+        output: RunOut { out: Some(out.path().to_path_buf()), force: false },
         noise_sigma: 0.1,
         id_swap: 0.05,
-        seed: 43,
+        random: Seed { seed: 43 },
         scenes: vec!["head_on".into()],
         ..Default::default()
     };
@@ -141,13 +148,14 @@ fn same_seed_same_bytes_with_one_or_two_threads() {
 
 #[test]
 fn noise_degrades_and_multi_threaded_executor_agrees() {
-    let clean = evaluate(&EvaluateArgs::default()).unwrap();
-    let noisy = evaluate(&EvaluateArgs { noise_sigma: 0.3, seed: 1, ..Default::default() }).unwrap();
+    let clean = evaluate(&EvaluateArgs { experiments: vec![1], ..Default::default() }).unwrap();
+    let noisy = evaluate(&EvaluateArgs { noise_sigma: 0.3, random: Seed { seed: 1 }, ..Default::default() }).unwrap();
     assert_ne!(clean, noisy);
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("multi.toml");
     std::fs::write(&cfg, "[engine]\nexecutor = \"multi\"\ncompute_threads = 2\n").unwrap();
     let multi = evaluate(&EvaluateArgs {
+        experiments: vec![1],
         run: pedrisk::batch::RunSetup { config: Some(cfg), threads: None },
         ..Default::default()
     })
@@ -157,7 +165,7 @@ fn noise_degrades_and_multi_threaded_executor_agrees() {
 
 #[test]
 fn cli_prints_table_and_defaults() {
-    let out = pedrisk(&["evaluate", "--scene", "head_on", "--per-scene"]);
+    let out = pedrisk(&["evaluate", "--experiment", "1", "--scene", "head_on", "--per-scene"]);
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("head_on") && text.contains("paper"), "{text}");
@@ -178,7 +186,7 @@ fn tracker_states_are_deterministic_refuse_id_swaps_and_fill_the_jpdaf_block() {
         let args = EvaluateArgs {
             run: pedrisk::batch::RunSetup { threads: Some(threads), config: None },
             noise_sigma: 0.1,
-            seed: 5,
+            random: Seed { seed: 5 },
             scenes: scenes.clone(),
             ..Default::default()
         };
@@ -193,7 +201,7 @@ fn tracker_states_are_deterministic_refuse_id_swaps_and_fill_the_jpdaf_block() {
     assert!(!t1.contains("(not run)") && t1.contains("particle filter & JPDA"), "{t1}");
     let explicit = evaluate(&EvaluateArgs {
         noise_sigma: 0.1,
-        seed: 5,
+        random: Seed { seed: 5 },
         scenes: scenes.clone(),
         velocity: VelocityArg::Tracker,
         ..Default::default()
@@ -203,7 +211,7 @@ fn tracker_states_are_deterministic_refuse_id_swaps_and_fill_the_jpdaf_block() {
     // The paper's protocol is still there, and differs.
     let differenced = evaluate(&EvaluateArgs {
         noise_sigma: 0.1,
-        seed: 5,
+        random: Seed { seed: 5 },
         scenes,
         velocity: VelocityArg::Differenced,
         ..Default::default()
@@ -220,7 +228,7 @@ fn tracker_states_are_deterministic_refuse_id_swaps_and_fill_the_jpdaf_block() {
 fn run_files_record_the_version_and_commit() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let o = common::pedrisk(&["evaluate", "--scene", "side_left", "--out", out.to_str().unwrap()]);
+    let o = common::pedrisk(&["evaluate", "--experiment", "1", "--scene", "side_left", "--out", out.to_str().unwrap()]);
     assert!(o.status.success());
     let read = |p: std::path::PathBuf| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()

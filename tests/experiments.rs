@@ -18,11 +18,11 @@ use serde_json::Value;
 
 fn run(experiment: u32, threads: usize, out: &std::path::Path) -> String {
     let args = EvaluateArgs {
-        experiment,
+        experiments: vec![experiment],
         scenes: vec!["side_left".into(), "pole_in_path".into(), "converging".into()],
-        out: Some(out.to_path_buf()),
+        output: pedrisk::batch::RunOut { out: Some(out.to_path_buf()), force: false },
         run: pedrisk::batch::RunSetup { threads: Some(threads), config: None },
-        seed: 5,
+        random: pedrisk::batch::Seed { seed: 5 },
         ..Default::default()
     };
     evaluate(&args).unwrap()

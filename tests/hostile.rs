@@ -173,7 +173,8 @@ fn d1_two_inputs_of_one_name_are_refused_and_outputs_are_untouched() {
 
 #[test]
 fn d2_closed_or_full_stdout_is_handled_once() {
-    let cases: &[&[&str]] = &[&["scenes"], &["config", "--print-defaults"], &["evaluate", "--scene", "side_left"]];
+    let cases: &[&[&str]] =
+        &[&["scenes"], &["config", "--print-defaults"], &["evaluate", "--experiment", "1", "--scene", "side_left"]];
     for args in cases {
         // A full disk: exit 1 with a message.
         let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
@@ -403,7 +404,7 @@ fn d8_track_output_is_renamed_into_place_and_only_over_a_regular_file() {
 fn d8_a_used_run_directory_is_refused_and_force_leaves_no_stale_episode() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let r = run(&["evaluate", "--scene", "head_on", "--out", s(&out)]);
+    let r = run(&["evaluate", "--experiment", "1", "--scene", "head_on", "--out", s(&out)]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let m = manifest(&out);
     assert_eq!(m["complete"], serde_json::json!(true));
@@ -413,12 +414,14 @@ fn d8_a_used_run_directory_is_refused_and_force_leaves_no_stale_episode() {
 
     // A re-run into it is refused, and nothing there changes.
     let before = snapshot(&out);
-    let r =
-        expect_input_error(&["evaluate", "--scene", "side_left", "--out", s(&out)], "holds an earlier run (complete");
+    let r = expect_input_error(
+        &["evaluate", "--experiment", "1", "--scene", "side_left", "--out", s(&out)],
+        "holds an earlier run (complete",
+    );
     assert!(r.stderr.contains("--force"), "{}", r.stderr);
     assert_eq!(snapshot(&out), before);
     // --force replaces it whole: the earlier episode is not left beside the new table.
-    let r = run(&["evaluate", "--scene", "side_left", "--out", s(&out), "--force"]);
+    let r = run(&["evaluate", "--experiment", "1", "--scene", "side_left", "--out", s(&out), "--force"]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert!(!out.join("head_on").exists(), "the stale episode is gone");
     assert!(out.join("side_left/warnings.csv").is_file());
@@ -428,7 +431,7 @@ fn d8_a_used_run_directory_is_refused_and_force_leaves_no_stale_episode() {
     std::fs::create_dir_all(&mine).unwrap();
     write(&mine, "notes.txt", b"mine\n");
     for force in [false, true] {
-        let mut args = vec!["evaluate", "--scene", "head_on", "--out", s(&mine)];
+        let mut args = vec!["evaluate", "--experiment", "1", "--scene", "head_on", "--out", s(&mine)];
         if force {
             args.push("--force");
         }
@@ -479,7 +482,10 @@ fn d8_ctrl_c_leaves_no_file_cut_short_and_the_run_marked_unfinished() {
         }
     }
     assert!(!out.join("table.json").exists(), "no table of an unfinished run");
-    expect_input_error(&["evaluate", "--scene", "head_on", "--out", s(&out)], "holds an earlier run (unfinished");
+    expect_input_error(
+        &["evaluate", "--experiment", "1", "--scene", "head_on", "--out", s(&out)],
+        "holds an earlier run (unfinished",
+    );
 
     // An interrupted simulate leaves no partial recording.
     let bag = dir.path().join("bag");
@@ -619,7 +625,7 @@ fn generated_truncations_and_flips_of_every_text_format() {
     n +=
         mutate("walk.csv", WALK.as_bytes(), 30, 30, 1, &|f| vec!["evaluate".into(), "--trajectories".into(), f.into()]);
     n += mutate("scene.toml", SCENE.as_bytes(), 25, 30, 2, &|f| {
-        vec!["evaluate".into(), "--scene-file".into(), f.into()]
+        vec!["evaluate".into(), "--experiment=1".into(), "--scene-file".into(), f.into()]
     });
     let config = "[risk]\nthreshold = 0.05\n[distance]\nthreshold_m = 4.0\n[perception]\npixel_stride = 3\n";
     n += mutate("pedrisk.toml", config.as_bytes(), 15, 20, 3, &|f| vec!["config".into(), "--check".into(), f.into()]);

@@ -91,7 +91,8 @@ fn the_ga_is_deterministic_beats_the_defaults_and_writes_a_usable_config() {
     // evaluate accepts the fragment, and on the test scenes gives the reported IoU.
     let cfg = dir.path().join("a.toml");
     let out = dir.path().join("eval");
-    let mut args = vec!["evaluate", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    let mut args =
+        vec!["evaluate", "--experiment", "1", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
     for s in pedrisk::optimize::TEST_SCENES {
         args.extend(["--scene", s]);
     }
@@ -165,7 +166,7 @@ fn generated_corpus_splits_evaluate_and_tune_with_a_validation_choice() {
     assert!(o.status.success());
     let read = |d: &std::path::Path| std::fs::read(d.join("test/gen_3_00024.toml")).unwrap();
     assert_eq!(read(&corpus), read(&again), "same seed, same files");
-    let o = pedrisk(&["evaluate", "--scene-file", corpus.join("test").to_str().unwrap()]);
+    let o = pedrisk(&["evaluate", "--experiment", "1", "--scene-file", corpus.join("test").to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8(o.stdout).unwrap().contains("scene files (5)"));
     let out = dir.path().join("tuned.toml");

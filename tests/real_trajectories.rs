@@ -46,7 +46,7 @@ fn evaluate_on_real_files_with_noise() {
     let args = EvaluateArgs {
         trajectories: vec![ped.join("zara01.csv"), ped.join("citr/front_interaction_01.csv")],
         noise_sigma: 0.1,
-        seed: 7,
+        random: pedrisk::batch::Seed { seed: 7 },
         ..Default::default()
     };
     let text = evaluate(&args).unwrap();

@@ -345,4 +345,35 @@ fn a_realsense_ros_layout_replays_with_no_config() {
     let o = pedrisk(&["replay", p("ros").to_str().unwrap(), "--camera", "x=/nothing/depth/image_rect_raw"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stdout).contains("no depth images on any of /nothing/depth/image_rect_raw"));
+    // The same camera from `[replay]` in a config: the same run as --camera.
+    let cfg = p("replay.toml");
+    std::fs::write(&cfg, "[replay]\ncameras = [\"front=/vest/center_cam/depth/image_rect_raw\"]\n").unwrap();
+    let by_config =
+        pedrisk(&["replay", p("ros").to_str().unwrap(), "--single-pass", "--config", cfg.to_str().unwrap()]);
+    // Everything but the wall time and the speed it gives.
+    let untimed = |s: &str| -> Vec<String> {
+        s.lines()
+            .map(|l| {
+                l.split_whitespace()
+                    .enumerate()
+                    .filter(|(i, _)| *i != 3 && *i != 4)
+                    .map(|(_, w)| w.to_string())
+                    .collect()
+            })
+            .collect()
+    };
+    assert_eq!(untimed(&String::from_utf8_lossy(&by_config.stdout)), untimed(&text), "[replay] cameras = --camera");
+    let shown = pedrisk(&["inspect", p("ros").to_str().unwrap(), "--config", cfg.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&shown.stdout).contains("front"), "inspect shows the config's camera");
+    // `[replay] base_frame` is the ego frame; one the tf tree lacks is named.
+    std::fs::write(&cfg, "[replay]\nbase_frame = \"vest_root\"\n").unwrap();
+    let o = pedrisk(&["replay", p("ros").to_str().unwrap(), "--single-pass", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("vest_root"), "{}", String::from_utf8_lossy(&o.stdout));
+    // A bad entry is refused with the config's line, before any work.
+    std::fs::write(&cfg, "[replay]\n\ncameras = [\"front\"]\n").unwrap();
+    let o = pedrisk(&["replay", p("ros").to_str().unwrap(), "--config", cfg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("replay.toml:3:") && err.contains("NAME=/depth/topic"), "{err}");
 }

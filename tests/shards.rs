@@ -79,6 +79,14 @@ fn sharded_replay_merges_into_the_unsharded_table() {
 fn sharded_scenes_and_noise_sweeps_merge_exactly() {
     let dir = tempfile::tempdir().unwrap();
     check_sharded(&dir.path().join("exp1"), &["evaluate", "--noise-sigma", "0.1", "--seed", "3"], 3);
+    // Several experiments in one table: the units are numbered experiment by
+    // experiment, so a shard mixes them and the merge still gives the table.
+    let several =
+        ["evaluate", "--experiment", "1,2", "--scene", "side_left", "--scene", "near_miss", "--scene", "head_on"];
+    check_sharded(&dir.path().join("exp12"), &several, 2);
+    for e in ["experiment1", "experiment2"] {
+        assert!(dir.path().join("exp12/whole").join(e).join("side_left/report.json").is_file(), "{e}");
+    }
 
     // A noise sweep: the CSVs of the merge are the unsharded run's.
     let d = |p: &str| dir.path().join(p).to_str().unwrap().to_string();
@@ -111,7 +119,8 @@ fn merge_refuses_shards_of_different_runs() {
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).to_str().unwrap().to_string();
     let run = |extra: &[&str], shard: &str, out: &str| {
-        let base = ["evaluate", "--scene", "side_left", "--scene", "head_on", "--scene", "near_miss"];
+        let base =
+            ["evaluate", "--experiment", "1", "--scene", "side_left", "--scene", "head_on", "--scene", "near_miss"];
         ok(pedrisk(&[&base[..], extra, &["--shard", shard, "--out", &d(out)]].concat()))
     };
     run(&[], "1/2", "a1");
@@ -135,9 +144,8 @@ fn merge_refuses_shards_of_different_runs() {
     // Other settings, other inputs.
     run(&["--seed", "5", "--noise-sigma", "0.1"], "2/2", "seed2");
     refused(&["a1", "seed2"], &["different settings", "noise_sigma"]);
-    let o =
-        pedrisk(&["evaluate", "--scene", "side_left", "--scene", "crowd", "--shard", "2/2", "--out", &d("inputs2")]);
-    ok(o);
+    let inputs2 = ["evaluate", "--experiment=1", "--scene=side_left", "--scene=crowd", "--shard=2/2", "--out"];
+    ok(pedrisk(&[&inputs2[..], &[&d("inputs2")]].concat()));
     refused(&["a1", "inputs2"], &["different input lists", "crowd"]);
     // Another version.
     let summary = dir.path().join("a2/summary.json");
@@ -158,7 +166,7 @@ fn shard_auto_reads_array_job_environments() {
     let dir = tempfile::tempdir().unwrap();
     let run = |env: &[(&str, &str)], out: &str| {
         let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_pedrisk"));
-        cmd.args(["evaluate", "--scene", "side_left", "--scene", "head_on", "--shard", "auto", "--out"]);
+        cmd.args(["evaluate", "--experiment=1", "--scene=side_left", "--scene=head_on", "--shard=auto", "--out"]);
         cmd.arg(dir.path().join(out));
         for k in ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT", "SLURM_ARRAY_TASK_MIN", "JOB_COMPLETION_INDEX"] {
             cmd.env_remove(k);

@@ -2,7 +2,7 @@
 //! `pedrisk.toml`. Every field has a default; `pedrisk config
 //! --print-defaults` prints them. The defaults are the best point, for each
 //! method on its own, of a coarse grid over the brief's starting ranges on
-//! the built-in scenes with N_on fixed at 2 (README, "How the defaults were
+//! the built-in scenes with N_on fixed at 2 (docs/evaluation.md, "How the defaults were
 //! chosen"); the real trajectories were held out to check them.
 
 use bevy_ecs::resource::Resource;
@@ -72,7 +72,7 @@ pub struct RiskParams {
     pub sigma_max_m: f64,
     /// Where each Δs step samples the collision term: `left` (s = k·Δs,
     /// BRIEF §4.3's discrete form) or `midpoint` (s = (k + ½)·Δs, closer
-    /// to the continuous integral, but 0.2–0.3 IoU points lower: README).
+    /// to the continuous integral, but 0.2–0.3 IoU points lower: docs/evaluation.md).
     pub sampling: StepSampling,
     /// The object's position uncertainty: `fixed` (the growth terms above)
     /// or `track` (the track's own covariance propagated through the motion

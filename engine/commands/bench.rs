@@ -58,9 +58,8 @@ pub struct BenchArgs {
     /// Compute pool threads for the multi-threaded executor (0 = one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Seed of the simulator's noise.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: pedrisk_lab::batch::Seed,
     /// Config file (pedrisk.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -134,7 +133,7 @@ pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
         config.perception.tracking = TrackerKind::Particle;
     }
     let scene = crate::inputs::load_scene(&args.scene)?;
-    let mut sim = Simulator::new(scene, config.sim.clone(), args.seed)?;
+    let mut sim = Simulator::new(scene, config.sim.clone(), args.random.seed)?;
     let fps = sim.config.rig.fps as f64;
     let frames = match (args.frames, args.minutes) {
         (Some(n), _) => n,

@@ -35,9 +35,8 @@ pub struct CuesArgs {
     /// Output sample rate, Hz.
     #[arg(long, default_value_t = 48_000, value_parser = clap::value_parser!(u32).range(8_000..=192_000))]
     pub sample_rate: u32,
-    /// Seed of the simulator's noise (experiments 2–5).
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: pedrisk_lab::batch::Seed,
     /// Config file (pedrisk.toml): `[cue]` is the profile.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -61,7 +60,7 @@ pub fn cues(args: &CuesArgs) -> Result<String, EngineError> {
         EpisodeSource::Simulated { scene, experiment: args.experiment }
     };
     let mut opts = RunOptions { experiment: args.experiment, single_pass: true, cues: true, ..Default::default() };
-    opts.noise.seed = args.seed;
+    opts.noise.seed = args.random.seed;
     let r = run_episode(&config, source, &opts, None)?;
     let log = r.cues.unwrap_or_default();
     let summary = pedrisk_plugins::cue_audio::render_wav(

@@ -15,9 +15,8 @@ pub struct DepthStatsArgs {
     /// The camera's intrinsics and baseline (camera_info.json as in ../shared/data/realsense).
     #[arg(long, value_name = "FILE")]
     pub camera_info: PathBuf,
-    /// Seed of the simulated reference.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: pedrisk_lab::batch::Seed,
 }
 
 /// Runs `depth-stats` and returns what it prints (a markdown table).
@@ -45,7 +44,7 @@ pub fn depth_stats(args: &DepthStatsArgs) -> Result<String, EngineError> {
         rows.push((name, summarize(&img, &cam.intrinsics)));
         images.push(img);
     }
-    let sim0 = simulated_reference(&cam, args.seed, 0);
+    let sim0 = simulated_reference(&cam, args.random.seed, 0);
     rows.push(("simulated `realsense` profile".into(), summarize(&sim0, &cam.intrinsics)));
     let noise = DepthNoise { baseline_m: cam.baseline_m, ..DepthNoise::realsense() };
     let mut t = String::from("| depth image | valid pixels |");
@@ -89,7 +88,10 @@ pub fn depth_stats(args: &DepthStatsArgs) -> Result<String, EngineError> {
     if images.len() >= 2 {
         t.push_str(&sigma_row("real frames 0 → 1", &temporal_sigma(&images[0], &images[1])));
     }
-    t.push_str(&sigma_row("simulated, frames 0 → 1", &temporal_sigma(&sim0, &simulated_reference(&cam, args.seed, 1))));
+    t.push_str(&sigma_row(
+        "simulated, frames 0 → 1",
+        &temporal_sigma(&sim0, &simulated_reference(&cam, args.random.seed, 1)),
+    ));
     t.push_str("\nσ = 1.4826 · median |Δdepth| / √2 over pixels valid in both frames.\n");
     Ok(t)
 }

@@ -18,9 +18,9 @@ use serde_json::{Value, json};
 
 #[derive(Args, Debug)]
 pub struct EvaluateArgs {
-    /// Experiment: 1 ground-truth object states; 2 simulated with mask clustering; 3 simulated through the full pipeline; 4 and 5 the same on `realsense`-noise depth (noisy simulation, not camera data).
-    #[arg(long, default_value_t = 1)]
-    pub experiment: u32,
+    /// Experiment (repeatable, or a comma list): 1 ground-truth object states; 2 simulated with mask clustering; 3 simulated through the full pipeline; 4 and 5 the same on `realsense`-noise depth (noisy simulation, not camera data). Default: the whole Table I (1–5) on scenes; experiment 1 with --trajectories or state noise, the only experiment they apply to.
+    #[arg(long = "experiment", value_name = "N", value_delimiter = ',')]
+    pub experiments: Vec<u32>,
     /// Only these built-in scenes (repeatable); default: all.
     #[arg(long = "scene", value_name = "NAME")]
     pub scenes: Vec<String>,
@@ -42,20 +42,15 @@ pub struct EvaluateArgs {
     /// Probability per object and frame of an id swap.
     #[arg(long, default_value_t = 0.0)]
     pub id_swap: f64,
-    /// Seed of every random draw.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: pedrisk_lab::batch::Seed,
     /// States given to the methods: `tracker` (noisy positions through the device's Kalman tracker, and for the Hyst+JPDAF block its particle filter + JPDA), `differenced` (every object under its reported id, velocity from consecutive noisy positions: the paper's protocol) or `truth`; `auto` is `tracker` with position noise, `differenced` with id swaps, `truth` without noise.
     #[arg(long, value_enum, default_value_t = VelocityArg::Auto)]
     pub velocity: VelocityArg,
     #[command(flatten)]
     pub run: pedrisk_lab::batch::RunSetup,
-    /// Write truth.csv, states.csv, warnings.csv and report.json per episode, table.json and run.json (a new or empty directory).
-    #[arg(long, value_name = "DIR")]
-    pub out: Option<PathBuf>,
-    /// With --out: replace the earlier run in DIR (everything in it); a directory pedrisk did not write is never replaced.
-    #[arg(long, requires = "out")]
-    pub force: bool,
+    #[command(flatten)]
+    pub output: pedrisk_lab::batch::RunOut,
     /// Also print IoU per episode.
     #[arg(long)]
     pub per_scene: bool,
@@ -77,7 +72,7 @@ impl Default for EvaluateArgs {
     /// What `pedrisk evaluate` with no flags does.
     fn default() -> Self {
         Self {
-            experiment: 1,
+            experiments: Vec::new(),
             scenes: Vec::new(),
             scene_files: Vec::new(),
             trajectories: Vec::new(),
@@ -85,16 +80,33 @@ impl Default for EvaluateArgs {
             builtin: false,
             noise_sigma: 0.0,
             id_swap: 0.0,
-            seed: 0,
+            random: Default::default(),
             velocity: VelocityArg::Auto,
             run: Default::default(),
-            out: None,
-            force: false,
+            output: Default::default(),
             per_scene: false,
             no_jpdaf: false,
             table_json: None,
             foxglove: false,
             shard: None,
+        }
+    }
+}
+
+impl EvaluateArgs {
+    /// The experiments this run covers, in table order: those asked for, or
+    /// the whole Table I unless the inputs are real trajectories or the
+    /// run adds state noise (both only mean something for experiment 1).
+    pub fn experiments(&self) -> Vec<u32> {
+        if !self.experiments.is_empty() {
+            let mut e = self.experiments.clone();
+            e.sort_unstable();
+            e.dedup();
+            e
+        } else if !self.trajectories.is_empty() || self.noise_sigma > 0.0 || self.id_swap > 0.0 {
+            vec![1]
+        } else {
+            (1..=5).collect()
         }
     }
 }
@@ -118,10 +130,11 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<String, EngineError> {
 /// own); returns what it prints and the run's summary of counts.
 pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Summary), EngineError> {
     let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
-    if !(1..=5).contains(&args.experiment) {
-        return Err(EngineError::Usage(format!("--experiment must be 1 to 5, got {}", args.experiment)));
+    let experiments = args.experiments();
+    if let Some(bad) = experiments.iter().find(|e| !(1..=5).contains(*e)) {
+        return Err(EngineError::Usage(format!("--experiment must be 1 to 5, got {bad}")));
     }
-    if args.experiment > 1 && !args.trajectories.is_empty() {
+    if experiments.iter().any(|&e| e > 1) && !args.trajectories.is_empty() {
         return Err(EngineError::Usage(
             "--trajectories runs experiment 1 (object states); experiments 2–5 render scenes through the simulator"
                 .into(),
@@ -142,7 +155,7 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
         noise: StateNoise {
             position_sigma_m: args.noise_sigma,
             id_swap_p: args.id_swap,
-            seed: args.seed,
+            seed: args.random.seed,
             velocity: match args.velocity {
                 VelocityArg::Auto => VelocitySource::Auto,
                 VelocityArg::Tracker => VelocitySource::Tracker,
@@ -150,12 +163,11 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
                 VelocityArg::Truth => VelocitySource::Truth,
             },
         },
-        out: args.out.clone(),
-        experiment: args.experiment,
+        out: args.output.out.clone(),
         foxglove: args.foxglove,
         single_pass: args.no_jpdaf,
         // Experiments 2–5 take minutes; experiment 1 a fraction of a second.
-        progress: (args.experiment >= 2).then(indicatif::MultiProgress::new),
+        progress: experiments.iter().any(|&e| e >= 2).then(indicatif::MultiProgress::new),
         ..Default::default()
     };
 
@@ -208,23 +220,24 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
     }
     let mut inputs: Vec<String> = scenes.iter().map(|s| format!("scene {}", s.name)).collect();
     inputs.extend(files.iter().map(|f| f.display().to_string()));
-    let run_dir = match &args.out {
+    let run_dir = match &args.output.out {
         Some(out) => {
             let command =
                 shard.map_or_else(|| "evaluate".into(), |s| format!("evaluate --shard {}/{}", s.index, s.count));
-            Some(pedrisk_lab::batch::begin_run_dir(out, args.force, &command, inputs.clone(), config)?)
+            Some(pedrisk_lab::batch::begin_run_dir(out, args.output.force, &command, inputs.clone(), config)?)
         }
         None => None,
     };
-    let units = scenes.len() + sets.iter().map(|s| s.users.len()).sum::<usize>();
+    let units = scenes.len() * experiments.len() + sets.iter().map(|s| s.users.len()).sum::<usize>();
     let mut summary = Summary::begin(RunIdentity {
         command: "evaluate",
         inputs,
         settings: summary::settings(&[
-            ("experiment", json!(args.experiment)),
+            // One experiment keeps the number, so a one-experiment summary reads as before.
+            ("experiment", if let [e] = experiments[..] { json!(e) } else { json!(experiments) }),
             ("noise_sigma", json!(args.noise_sigma)),
             ("id_swap", json!(args.id_swap)),
-            ("seed", json!(args.seed)),
+            ("seed", json!(args.random.seed)),
             ("velocity", json!(format!("{:?}", args.velocity))),
             ("no_jpdaf", json!(args.no_jpdaf)),
             ("max_gap_s", json!(args.max_gap_s)),
@@ -240,10 +253,15 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
 
     let mut all = Vec::new();
     let mut text = String::new();
+    let mut per_scene = String::new();
+    // Scene rows take groups 0..E (one per experiment), trajectory files the next ones.
+    let scene_groups = experiments.len();
     workers.install(|| -> Result<(), EngineError> {
-        if !scenes.is_empty() {
-            let e = args.experiment;
-            let owned = summary::units_of(shard, scenes.len());
+        // Units are numbered experiment by experiment, scenes within each, so
+        // a shard of the whole table holds some of every experiment's scenes.
+        for (k, &e) in experiments.iter().enumerate().filter(|_| !scenes.is_empty()) {
+            let first = k * scenes.len();
+            let owned: Vec<usize> = (0..scenes.len()).filter(|i| summary::owns(shard, first + i)).collect();
             let make = |j: usize| {
                 let i = owned[j];
                 Ok(if e == 1 {
@@ -252,6 +270,12 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
                     EpisodeSource::Simulated { scene: scenes[i].clone(), experiment: e }
                 })
             };
+            let mut opts = opts.clone();
+            opts.experiment = e;
+            if experiments.len() > 1 {
+                // Each experiment's episodes in their own directory: one scene per experiment.
+                opts.out = args.output.out.as_ref().map(|o| o.join(format!("experiment{e}")));
+            }
             let results = run_batch(config, owned.len(), make, &opts)?;
             let name = report::EXPERIMENT_NAMES[e as usize - 1];
             let label = if args.scene_files.is_empty() {
@@ -259,13 +283,22 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
             } else {
                 format!("{e} {name}, scene files ({{n}})")
             };
-            summary.rows.push(RowPlan { label, groups: vec![0], with_truth_only: false, paper: Some(e as usize - 1) });
-            summary.episodes.extend(owned.iter().zip(&results).map(|(&u, r)| EpisodeCounts::new(u, 0, r)));
+            let group = k as u32;
+            summary.rows.push(RowPlan {
+                label,
+                groups: vec![group],
+                with_truth_only: false,
+                paper: Some(e as usize - 1),
+            });
+            summary.episodes.extend(owned.iter().zip(&results).map(|(&i, r)| EpisodeCounts::new(first + i, group, r)));
+            if args.per_scene && experiments.len() > 1 {
+                per_scene.push_str(&format!("experiment {e}\n{}\n", report::format_episodes(&results)));
+            }
             all.extend(results);
         }
-        let mut first_unit = scenes.len();
+        let mut first_unit = scenes.len() * experiments.len();
         for (s, set) in sets.iter().enumerate() {
-            let group = s as u32 + 1;
+            let group = (scene_groups + s) as u32;
             let owned: Vec<usize> = (0..set.users.len()).filter(|k| summary::owns(shard, first_unit + k)).collect();
             let results = run_batch(config, owned.len(), |j| Ok(EpisodeSource::Truth(set.episode(owned[j]))), &opts)?;
             summary.rows.push(RowPlan {
@@ -285,19 +318,23 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
     if sets.len() > 1 {
         summary.rows.push(RowPlan {
             label: "1 real trajectories, pooled ({n} wearers)".into(),
-            groups: (1..=sets.len() as u32).collect(),
+            groups: (scene_groups as u32..(scene_groups + sets.len()) as u32).collect(),
             with_truth_only: false,
             paper: None,
         });
     }
     if args.noise_sigma > 0.0 || args.id_swap > 0.0 {
         summary.preamble =
-            format!("noise: σ = {} m, id-swap p = {}, seed {}\n", args.noise_sigma, args.id_swap, args.seed);
+            format!("noise: σ = {} m, id-swap p = {}, seed {}\n", args.noise_sigma, args.id_swap, args.random.seed);
     }
     text.push_str(&summary.printed());
     if args.per_scene {
         text.push('\n');
-        text.push_str(&report::format_episodes(&all));
+        if per_scene.is_empty() {
+            text.push_str(&report::format_episodes(&all));
+        } else {
+            text.push_str(&per_scene);
+        }
     }
     if let Some(run_dir) = run_dir {
         summary.write(run_dir.path())?;
@@ -309,4 +346,29 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
         report::write_json(path, &table)?;
     }
     Ok((text, summary))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_experiment_is_the_whole_table_unless_the_inputs_only_fit_experiment_one() {
+        assert_eq!(EvaluateArgs::default().experiments(), vec![1, 2, 3, 4, 5]);
+        let traj = EvaluateArgs { trajectories: vec!["a.csv".into()], ..Default::default() };
+        assert_eq!(traj.experiments(), vec![1]);
+        let noisy = EvaluateArgs { noise_sigma: 0.1, ..Default::default() };
+        assert_eq!(noisy.experiments(), vec![1]);
+        let swaps = EvaluateArgs { id_swap: 0.01, ..Default::default() };
+        assert_eq!(swaps.experiments(), vec![1]);
+        let asked = EvaluateArgs { experiments: vec![5, 3, 3], ..Default::default() };
+        assert_eq!(asked.experiments(), vec![3, 5], "sorted into table order, once each");
+    }
+
+    #[test]
+    fn an_experiment_out_of_range_is_refused_before_any_work() {
+        let args = EvaluateArgs { experiments: vec![1, 6], ..Default::default() };
+        let err = evaluate_with(&args, &Config::default()).map(|_| ()).unwrap_err();
+        assert!(err.to_string().contains("--experiment must be 1 to 5, got 6"), "{err}");
+    }
 }

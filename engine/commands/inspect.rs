@@ -6,7 +6,6 @@ use std::path::PathBuf;
 
 use clap::Args;
 use pedrisk_plugins::inspect::{format, inspect as read};
-use pedrisk_plugins::replay_source::ReplayTopics;
 
 use crate::config::Config;
 use crate::error::EngineError;
@@ -16,13 +15,13 @@ pub struct InspectArgs {
     /// Bag folders (metadata.yaml + .mcap) or .mcap files.
     #[arg(required = true)]
     pub recordings: Vec<PathBuf>,
-    /// The tf frame the replay would take as the ego frame.
-    #[arg(long, value_name = "FRAME", default_value = pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME)]
-    pub base_frame: String,
+    /// The tf frame the replay would take as the ego frame (default: `[replay] base_frame`, base_link).
+    #[arg(long, value_name = "FRAME")]
+    pub base_frame: Option<String>,
     /// A camera to read, as NAME=TOPIC (repeatable), as `replay --camera`.
     #[arg(long = "camera", value_name = "NAME=TOPIC", value_parser = parse_camera)]
     pub cameras: Vec<(String, String)>,
-    /// Config file (its `[sim.rig]` names the cameras the replay looks for); defaults otherwise.
+    /// Config file (its `[replay]` and `[sim.rig]` name the cameras the replay looks for); defaults otherwise.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
 }
@@ -34,13 +33,7 @@ fn parse_camera(arg: &str) -> Result<(String, String), String> {
 /// Runs `inspect` and returns what it prints.
 pub fn inspect(args: &InspectArgs) -> Result<String, EngineError> {
     let config = Config::load_or_default(args.config.as_deref())?;
-    let rig = &config.sim.rig;
-    let topics = ReplayTopics {
-        cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
-        imu_camera: rig.cameras.iter().find(|c| c.imu).map_or_else(String::new, |c| c.name.clone()),
-        base_frame: args.base_frame.clone(),
-        explicit: args.cameras.clone(),
-    };
+    let topics = config.replay_topics(args.base_frame.as_deref(), &args.cameras);
     let mut text = String::new();
     for (i, path) in args.recordings.iter().enumerate() {
         if i > 0 {

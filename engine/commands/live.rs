@@ -28,12 +28,9 @@ pub struct LiveArgs {
     /// Run without sound even when the `audio` feature is built in.
     #[arg(long)]
     pub no_audio: bool,
-    /// Write truth-less states/warnings CSV and run.json into DIR (a new or empty directory); Ctrl-C ends the run and writes them.
-    #[arg(long, value_name = "DIR")]
-    pub out: Option<PathBuf>,
-    /// With --out: replace the earlier run in DIR (everything in it); a directory pedrisk did not write is never replaced.
-    #[arg(long, requires = "out")]
-    pub force: bool,
+    /// `--out DIR`: truth-less states/warnings CSV and run.json; Ctrl-C ends the run and writes them.
+    #[command(flatten)]
+    pub output: pedrisk_lab::batch::RunOut,
 }
 
 /// The live run's app without its source: the configured pipeline on
@@ -65,11 +62,11 @@ pub fn live(args: &LiveArgs) -> Result<String, EngineError> {
     // Ctrl-C ends the loop after the frame in flight; the files are then
     // renamed into place and run.json marked complete.
     pedrisk_output::finish_step_on_interrupt();
-    let run_dir = match &args.out {
-        Some(out) => Some(crate::batch::begin_run_dir(out, args.force, "live", Vec::new(), &config)?),
+    let run_dir = match &args.output.out {
+        Some(out) => Some(crate::batch::begin_run_dir(out, args.output.force, "live", Vec::new(), &config)?),
         None => None,
     };
-    let mut app = live_app(&config, args.out.as_deref())?;
+    let mut app = live_app(&config, args.output.out.as_deref())?;
     app.insert_resource(RealSenseSource::new(source));
     app.add_plugins(RealSenseSourcePlugin::default());
     let _audio = if args.no_audio { None } else { super::cues::open_audio(&mut app, &config) };

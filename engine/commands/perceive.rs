@@ -52,7 +52,7 @@ fn median_ms(mut v: Vec<f64>) -> f64 {
 pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
     let config = args.sim.load_config()?;
     let scene = load_scene(&args.scene)?;
-    let mut sim = Simulator::new(scene, config.sim.clone(), args.sim.seed)?;
+    let mut sim = Simulator::new(scene, config.sim.clone(), args.sim.random.seed)?;
     let f = args.frame.unwrap_or_else(|| busiest_frame(&sim));
     if f >= sim.frames() {
         return Err(EngineError::Usage(format!("perceive: frame {f} is past the scene's {} frames", sim.frames())));

@@ -27,12 +27,8 @@ pub struct ReplayArgs {
     /// Group points by the recording's instance masks (`/camera/<name>/instances`) instead of clustering.
     #[arg(long)]
     pub masks: bool,
-    /// Write truth/states/warnings CSV and report.json per recording into DIR/<name>/, table.json and run.json (a new or empty directory).
-    #[arg(long, value_name = "DIR")]
-    pub out: Option<PathBuf>,
-    /// With --out: replace the earlier run in DIR (everything in it); a directory pedrisk did not write is never replaced.
-    #[arg(long, requires = "out")]
-    pub force: bool,
+    #[command(flatten)]
+    pub output: pedrisk_lab::batch::RunOut,
     #[command(flatten)]
     pub run: pedrisk_lab::batch::RunSetup,
     /// One pass per file: skip the stabilised second run (no Hyst+JPDAF block), for speed.
@@ -44,10 +40,10 @@ pub struct ReplayArgs {
     /// Serve the outputs live to the Foxglove app on ws://127.0.0.1:PORT (one recording; needs --out; implies --foxglove).
     #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765", requires = "out")]
     pub live: Option<u16>,
-    /// The tf frame that is the ego frame: each camera's pose is the /tf_static chain from it to the camera's optical frame.
-    #[arg(long, value_name = "FRAME", default_value = pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME)]
-    pub base_frame: String,
-    /// A camera to read, as NAME=TOPIC (its depth image topic; CameraInfo is the `camera_info` beside it), repeatable: exactly these cameras, instead of the rig's names or the topics found by their suffix.
+    /// The tf frame that is the ego frame: each camera's pose is the /tf_static chain from it to the camera's optical frame (default: `[replay] base_frame`, base_link).
+    #[arg(long, value_name = "FRAME")]
+    pub base_frame: Option<String>,
+    /// A camera to read, as NAME=TOPIC (its depth image topic; CameraInfo is the `camera_info` beside it), repeatable: exactly these cameras, instead of `[replay] cameras`, the rig's names or the topics found by their suffix.
     #[arg(long = "camera", value_name = "NAME=TOPIC", value_parser = parse_camera)]
     pub cameras: Vec<(String, String)>,
     /// Replay at the recording's own rate (default: as fast as the machine allows).
@@ -84,21 +80,21 @@ pub fn replay_with(args: &ReplayArgs, config: &Config) -> Result<(String, Option
         (EpisodeSource::Recorded { path: path.clone(), segmentation }.name(), path.display().to_string())
     }))?;
     let inputs: Vec<String> = args.recordings.iter().map(|p| p.display().to_string()).collect();
-    let run_dir = match &args.out {
+    let run_dir = match &args.output.out {
         Some(out) => {
             let command = shard.map_or_else(|| "replay".into(), |s| format!("replay --shard {}/{}", s.index, s.count));
-            Some(crate::batch::begin_run_dir(out, args.force, &command, inputs.clone(), config)?)
+            Some(crate::batch::begin_run_dir(out, args.output.force, &command, inputs.clone(), config)?)
         }
         None => None,
     };
     let opts = RunOptions {
-        out: args.out.clone(),
+        out: args.output.out.clone(),
         experiment: if args.masks { 2 } else { 3 },
         single_pass: args.single_pass,
         foxglove: args.foxglove || args.live.is_some(),
         live_port: args.live,
         realtime: args.realtime,
-        base_frame: Some(args.base_frame.clone()),
+        base_frame: args.base_frame.clone(),
         cameras: args.cameras.clone(),
         // Drawn on stderr when it is a terminal, hidden otherwise.
         progress: Some(indicatif::MultiProgress::new()),
@@ -112,7 +108,7 @@ pub fn replay_with(args: &ReplayArgs, config: &Config) -> Result<(String, Option
         settings: summary::settings(&[
             ("masks", json!(args.masks)),
             ("single_pass", json!(args.single_pass)),
-            ("base_frame", json!(args.base_frame)),
+            ("base_frame", json!(args.base_frame.as_deref().unwrap_or(&config.replay.base_frame))),
             ("cameras", json!(args.cameras)),
         ]),
         config,

@@ -17,9 +17,8 @@ pub struct ScenesArgs {
     /// Draw N scenes from the catalogue's intents (approach angles, speeds 0.5–2.5 m/s, offsets, stops, turns, crowds, static hazards) and write them as scene TOML (needs --out).
     #[arg(long, value_name = "N", requires = "out")]
     pub generate: Option<usize>,
-    /// Seed of the generated scenes (scene k is the same for any N).
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: pedrisk_lab::batch::Seed,
     /// Directory for the generated scenes: <out>/{train,validation,test}/gen_<seed>_<k>.toml.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -45,7 +44,7 @@ fn generate_corpus(n: usize, args: &ScenesArgs) -> Result<String, EngineError> {
     let out = args.out.as_ref().ok_or_else(|| EngineError::Usage("--generate needs --out DIR".into()))?;
     let mut counts = [0usize; 3];
     for k in 0..n {
-        let scene = generate::generate_one(k, args.seed);
+        let scene = generate::generate_one(k, args.random.seed);
         // A scene that fails its own checks is a bug of the generator, not of the user's input.
         generate::check(&scene)?;
         let (dir, slot) = match generate::split_of(k) {
@@ -59,7 +58,7 @@ fn generate_corpus(n: usize, args: &ScenesArgs) -> Result<String, EngineError> {
     }
     Ok(format!(
         "{n} scenes (seed {}) in {}: train {}, validation {}, test {}\n",
-        args.seed,
+        args.random.seed,
         out.display(),
         counts[0],
         counts[1],

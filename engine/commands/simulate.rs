@@ -50,9 +50,8 @@ pub struct SimOptions {
     /// Depth noise profile; overrides `[sim.depth] profile`.
     #[arg(long, value_enum)]
     pub noise: Option<NoiseArg>,
-    /// Seed of the depth and IMU noise.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: pedrisk_lab::batch::Seed,
     /// Config file (pedrisk.toml), for `[sim]` and `[perception]`.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -118,7 +117,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
     });
     let run_dir = crate::batch::begin_run_dir(&args.out, args.force, "simulate", vec![input], &config)?;
     let started = std::time::Instant::now();
-    let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.sim.seed)?;
+    let mut sim = Simulator::new(scene.clone(), config.sim.clone(), args.sim.random.seed)?;
     let opts = RecordOptions {
         compression: match args.compression {
             CompressionArg::Zstd => ChunkCompression::Zstd,
@@ -143,7 +142,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<String, EngineError> {
         size as f64 / 1e6
     );
     if args.preview {
-        let mut sim = Simulator::new(scene, config.sim, args.sim.seed)?;
+        let mut sim = Simulator::new(scene, config.sim, args.sim.random.seed)?;
         let frame = args.preview_frame.unwrap_or_else(|| busiest_frame(&sim));
         let path = args.out.join("preview.png");
         pedrisk_plugins::preview::write_preview(&mut sim, frame, &path)?;

@@ -330,9 +330,8 @@ pub struct CorrelateArgs {
     /// Parameter samples.
     #[arg(long, default_value_t = 200)]
     pub samples: usize,
-    /// Seed of the parameter sampling.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: crate::batch::Seed,
     /// The variant whose risk IoU is measured.
     #[arg(long, value_enum, default_value_t = crate::optimize::VariantArg::Plain)]
     pub variant: crate::optimize::VariantArg,
@@ -391,7 +390,7 @@ pub fn correlate(args: &CorrelateArgs) -> Result<String, EngineError> {
     }
     let base = Config::load_or_default(args.run.config.as_deref())?;
     let genes: Vec<Gene> = risk_genes();
-    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(args.random.seed);
     let samples: Vec<Vec<f64>> =
         (0..args.samples).map(|_| genes.iter().map(|_| rng.random::<f64>()).collect()).collect();
     let workers = crate::batch::worker_pool(args.run.threads)?;

@@ -36,6 +36,27 @@ pub struct RunSetup {
     pub threads: Option<usize>,
 }
 
+/// `--seed`, defined once for every command that draws random numbers.
+#[derive(clap::Args, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Seed {
+    /// Seed of every random draw of the run (state and sensor noise, sampling, the GA, generated scenes); the same seed gives the same output with any number of threads.
+    #[arg(long = "seed", value_name = "N", default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// `--out DIR` with `--force`, defined once for the commands whose run
+/// directory is optional (evaluate, replay, live). What each writes into it
+/// is listed in docs/commands.md.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct RunOut {
+    /// Write the run's files into DIR: per episode or recording its CSVs and report.json, and run.json (a new or empty directory; docs/commands.md lists the files).
+    #[arg(long = "out", value_name = "DIR")]
+    pub out: Option<std::path::PathBuf>,
+    /// With --out: replace the earlier run in DIR (everything in it); a directory pedrisk did not write is never replaced.
+    #[arg(long, requires = "out")]
+    pub force: bool,
+}
+
 /// The fingerprint run.json and summary.json record of a config (FNV-1a of its JSON).
 pub fn config_fingerprint(config: &crate::config::Config) -> String {
     pedrisk_output::fingerprint(&serde_json::to_vec(config).unwrap_or_default())

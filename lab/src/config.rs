@@ -64,6 +64,25 @@ pub struct Config {
     pub sim: SimConfig,
     pub perception: PerceptionParams,
     pub realsense: RealSenseConfig,
+    pub replay: ReplayConfig,
+}
+
+/// `[replay]`: how a recording's cameras and ego frame are found, for users
+/// whose recordings always share one layout (the CLI's `--camera` and
+/// `--base-frame` override it per run).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReplayConfig {
+    /// The tf frame that is the ego frame.
+    pub base_frame: String,
+    /// Cameras to read, each "NAME=/depth/topic"; empty: the rig's names, then topic suffixes.
+    pub cameras: Vec<String>,
+}
+
+impl Default for ReplayConfig {
+    fn default() -> Self {
+        Self { base_frame: pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME.to_string(), cameras: Vec::new() }
+    }
 }
 
 /// (section, key, meaning) for every parameter; `--print-defaults` prints
@@ -118,6 +137,16 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ("cue", "far_m", "...and 0 at this distance, m"),
     ("cue", "hole_range_m", "holes and drop-offs nearer than this are announced, m"),
     ("cue", "degraded_after_s", "a degraded sensor is announced after lasting this long, s"),
+    (
+        "replay",
+        "base_frame",
+        "tf frame that is the ego frame: each camera's pose is the /tf_static chain from it (--base-frame overrides)",
+    ),
+    (
+        "replay",
+        "cameras",
+        "cameras to read, each \"NAME=/depth/topic\" (CameraInfo beside it); empty: the rig's names, then topic suffixes (--camera overrides)",
+    ),
     ("realsense", "serials", "serial number of each camera, in the order of sim.rig.cameras"),
     ("realsense", "width", "depth stream width as the sensor delivers it (landscape), px"),
     ("realsense", "height", "depth stream height, px"),
@@ -268,6 +297,35 @@ impl Config {
             .iter()
             .map(|c| (c.name.clone(), pedrisk_scenes::sim::rig::ego_from_camera(c), c.imu))
             .collect()
+    }
+
+    /// What a replay of this config looks for: the cameras given on the
+    /// command line, else those of `[replay]`, else the rig's names (and
+    /// after them any topic with a depth suffix); the ego frame likewise.
+    /// `replay` and `inspect` both take it from here, so inspect shows what
+    /// the replay would use.
+    pub fn replay_topics(
+        &self,
+        base_frame: Option<&str>,
+        cameras: &[(String, String)],
+    ) -> pedrisk_plugins::replay_source::ReplayTopics {
+        let rig = &self.sim.rig;
+        let explicit = if cameras.is_empty() {
+            // Validated: every entry parses.
+            self.replay
+                .cameras
+                .iter()
+                .filter_map(|c| pedrisk_plugins::replay_source::parse_camera_arg(c).ok())
+                .collect()
+        } else {
+            cameras.to_vec()
+        };
+        pedrisk_plugins::replay_source::ReplayTopics {
+            cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
+            imu_camera: rig.cameras.iter().find(|c| c.imu).map_or_else(String::new, |c| c.name.clone()),
+            base_frame: base_frame.unwrap_or(&self.replay.base_frame).to_string(),
+            explicit,
+        }
     }
 
     /// The pipeline's settings from this config, with perception on
@@ -475,6 +533,22 @@ impl Config {
                 let (section, key) = e.key.rsplit_once('.').unwrap_or(("sim", e.key.as_str()));
                 (section.to_string(), key.to_string(), e.message.clone())
             })?;
+        let base = &self.replay.base_frame;
+        check(
+            !base.is_empty() && !base.contains(char::is_whitespace) && base.len() <= 256,
+            "replay",
+            "base_frame",
+            format!("replay.base_frame must be a tf frame name (no spaces, at most 256 bytes), got {base:?}"),
+        )?;
+        for c in &self.replay.cameras {
+            let parsed = pedrisk_plugins::replay_source::parse_camera_arg(c);
+            check(
+                parsed.is_ok(),
+                "replay",
+                "cameras",
+                format!("replay.cameras: {}", parsed.err().unwrap_or_default()),
+            )?;
+        }
         Ok(())
     }
 

@@ -10,7 +10,7 @@ use bevy_ecs::schedule::IntoScheduleConfigs;
 use pedrisk_components::perception::Segmentation;
 use pedrisk_components::{FilteredVariant, Method, Variant, WarningScores};
 use pedrisk_plugins::foxglove_sink::{FoxglovePlugin, FoxgloveRecorder, RecorderOptions};
-use pedrisk_plugins::replay_source::{ReplayIssues, ReplaySource, ReplaySourcePlugin, ReplayTopics};
+use pedrisk_plugins::replay_source::{ReplayIssues, ReplaySource, ReplaySourcePlugin};
 use pedrisk_plugins::sim_source::{SimSource, SimSourcePlugin};
 use pedrisk_plugins::states_source::{
     StatesFrame, StatesRecorder, StatesRecorderPlugin, StatesSource, StatesSourcePlugin,
@@ -265,17 +265,8 @@ pub fn run_episode(
             (name, format!("RealSense playback of {}", path.display()), 0, 0)
         }
         EpisodeSource::Recorded { ref path, .. } => {
-            let rig = &config.sim.rig;
-            let topics = ReplayTopics {
-                cameras: rig.cameras.iter().map(|c| c.name.clone()).collect(),
-                imu_camera: rig.cameras.iter().find(|c| c.imu).map_or_else(String::new, |c| c.name.clone()),
-                base_frame: opts
-                    .base_frame
-                    .clone()
-                    .unwrap_or_else(|| pedrisk_plugins::replay_source::DEFAULT_BASE_FRAME.to_string()),
-                explicit: opts.cameras.clone(),
-            };
-            let replay = ReplaySource::open(path, topics, rig.fps as f64, &config.metrics)?;
+            let topics = config.replay_topics(opts.base_frame.as_deref(), &opts.cameras);
+            let replay = ReplaySource::open(path, topics, config.sim.rig.fps as f64, &config.metrics)?;
             let name = source.name();
             let objects = replay.objects();
             let expected = replay.expected_frames();

@@ -84,9 +84,8 @@ pub struct OptimizeArgs {
     /// 1 (object states) or 2–5 (simulator + perception; jpdaf needs 2–5).
     #[arg(long, default_value_t = 1)]
     pub experiment: u32,
-    /// Seed of the genetic algorithm (initial population, selection, crossover, mutation).
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: crate::batch::Seed,
     /// Candidates per generation.
     #[arg(long, default_value_t = 24)]
     pub population: usize,
@@ -496,7 +495,7 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
         let train = capture(&base, args.experiment, &train_scenes, jpdaf)?;
         let validation = capture(&base, args.experiment, &validation_scenes, jpdaf)?;
         let test = capture(&base, args.experiment, &test_scenes, jpdaf)?;
-        let ga = GaSettings { population: args.population, generations: args.generations, seed: args.seed };
+        let ga = GaSettings { population: args.population, generations: args.generations, seed: args.random.seed };
         let bar =
             crate::batch::progress_bar(args.generations as u64 + 1, "generation {pos}/{len} [{bar:30}] {eta} left");
         let mut t = tune(&base, method, variant, &train, ga, &bar)?;
@@ -532,7 +531,7 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
             method.as_str(),
             variant.as_str(),
             args.experiment,
-            args.seed,
+            args.random.seed,
             args.population,
             args.generations,
             t.generations_run,

@@ -4,7 +4,7 @@
 //! training split and the cell is its IoU on the test split, beside the
 //! defaults' and the paper's. `pedrisk results` runs the table, both noise
 //! sweeps and the correlation analysis into one directory and rewrites the
-//! README's results section from them.
+//! results section of docs/results.md from them.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -38,9 +38,8 @@ pub struct TableArgs {
     /// GA generations per table cell.
     #[arg(long, default_value_t = 15)]
     pub generations: usize,
-    /// Seed of every GA run.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub random: crate::batch::Seed,
     #[command(flatten)]
     pub run: crate::batch::RunSetup,
 }
@@ -79,7 +78,7 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
         return Err(EngineError::Usage("--population must be 4–10000 and --generations at most 10000".into()));
     }
     let base = Config::load_or_default(args.run.config.as_deref())?;
-    let ga = GaSettings { population: args.population, generations: args.generations, seed: args.seed };
+    let ga = GaSettings { population: args.population, generations: args.generations, seed: args.random.seed };
     let workers = crate::batch::worker_pool(args.run.threads)?;
     let stop = interrupt_flag();
     let cells_per = |e: u32| if e == 1 { 6 } else { 9 };
@@ -151,7 +150,7 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
         .collect();
     let j = json!({
         "test_scenes": TEST_SCENES,
-        "ga": {"population": args.population, "generations": args.generations, "seed": args.seed},
+        "ga": {"population": args.population, "generations": args.generations, "seed": args.random.seed},
         "interrupted": stop.load(Ordering::Relaxed),
         "cells": json_cells,
     });
@@ -203,7 +202,7 @@ fn table_markdown(cells: &[Cell], args: &TableArgs) -> String {
         TEST_SCENES.join(", "),
         args.population,
         args.generations,
-        args.seed
+        args.random.seed
     );
     md
 }
@@ -213,7 +212,7 @@ pub struct ResultsArgs {
     /// Directory for everything (default docs/results).
     #[arg(long, value_name = "DIR", default_value = "docs/results")]
     pub out: PathBuf,
-    /// Rewrite the results section of this README (between its results markers).
+    /// Rewrite the results section of this Markdown file (between its results markers): docs/results.md.
     #[arg(long, value_name = "FILE")]
     pub readme: Option<PathBuf>,
     /// A fast, small run (CI): 2 seeds × 3 levels, 20 samples, GA 4 × 1, experiments 1 and 3.
@@ -247,7 +246,7 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
         experiments: if q { vec![1, 3] } else { vec![1, 2, 3, 4, 5] },
         population: if q { 4 } else { args.population },
         generations: if q { 1 } else { args.generations },
-        seed: 0,
+        random: Default::default(),
         run: RunSetup { config: None, threads: args.threads },
     };
     eprintln!("results: Table I with tuned parameters");
@@ -274,13 +273,13 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
         eprintln!("results: parameter correlation");
         log.push_str(&correlate(&CorrelateArgs {
             samples: if q { 20 } else { 300 },
-            seed: 0,
+            random: Default::default(),
             variant: VariantArg::Plain,
             out: out.clone(),
             run: RunSetup { config: None, threads: args.threads },
         })?);
     }
-    let section = results_section(out, &md);
+    let section = results_section(out, args.readme.as_deref(), &md);
     write_atomic(&out.join("results.md"), section.as_bytes())?;
     if let Some(readme) = &args.readme {
         replace_section(readme, &section)?;
@@ -289,8 +288,14 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
     Ok(format!("{section}\n{log}"))
 }
 
-fn results_section(out: &Path, table_md: &str) -> String {
-    let rel = |f: &str| out.join(f).display().to_string();
+/// The section's links are relative to the Markdown file that will hold it
+/// (docs/results.md links `results/…`), else to the working directory.
+fn results_section(out: &Path, doc: Option<&Path>, table_md: &str) -> String {
+    let base = doc.and_then(Path::parent).filter(|p| !p.as_os_str().is_empty());
+    let rel = |f: &str| {
+        let p = out.join(f);
+        base.and_then(|b| p.strip_prefix(b).ok()).unwrap_or(&p).display().to_string()
+    };
     let date = std::process::Command::new("date")
         .arg("+%Y-%m-%d")
         .output()
@@ -299,7 +304,7 @@ fn results_section(out: &Path, table_md: &str) -> String {
         .map(|s| s.trim().to_string())
         .unwrap_or_default();
     format!(
-        "Regenerate with `cargo run --release -- results --readme README.md` (about 20 minutes on this \
+        "Regenerate with `cargo run --release -- results --readme docs/results.md` (about 35 minutes on this \
          machine; `--quick` for a small run). Measured {date}.\n\n\
          ### Table I with tuned parameters\n\n{table_md}\n\
          ### Robustness to noise on the object states\n\n\

@@ -54,7 +54,7 @@ def replay(
     config: Optional[Config] = None,
     masks: bool = False,
     single_pass: bool = False,
-    base_frame: str = "base_link",
+    base_frame: Optional[str] = None,
     shard: Optional[str] = None,
     threads: Optional[int] = None,
     out: Optional[_Path] = None,

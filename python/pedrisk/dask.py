@@ -9,7 +9,7 @@ elsewhere and the table does not change.
 
 The same code runs on a laptop's ``LocalCluster``, on Slurm or PBS through
 dask-jobqueue, and on Kubernetes through dask-kubernetes: only the
-``Client`` differs (README, "Beyond one machine"). Inputs (recordings,
+``Client`` differs (docs/scale-out.md). Inputs (recordings,
 trajectory files) must be readable at the same path on every worker.
 
     from dask.distributed import Client, LocalCluster
@@ -65,7 +65,7 @@ def replay(
     *,
     masks: bool = False,
     single_pass: bool = False,
-    base_frame: str = "base_link",
+    base_frame: Optional[str] = None,
     retries: int = 2,
 ) -> RunResult:
     """``pedrisk replay`` over the cluster: one task per recording. Returns the

@@ -205,7 +205,8 @@ fn velocity(v: &str) -> PyResult<VelocityArg> {
     })
 }
 
-/// `pedrisk evaluate`: built-in scenes (experiment 1–5), scene files, or
+/// `pedrisk evaluate`: built-in scenes (one experiment, 1–5, default 1: the
+/// CLI without `--experiment` runs all five), scene files, or
 /// real trajectory files (`t_s,id,x_m,y_m`).
 #[pyfunction]
 #[pyo3(signature = (*, trajectories = Vec::new(), scenes = Vec::new(), scene_files = Vec::new(), builtin = false, experiment = 1, config = None, noise_sigma = 0.0, id_swap = 0.0, seed = 0, velocity = "auto", jpdaf = true, max_gap_s = None, shard = None, threads = None, out = None))]
@@ -229,7 +230,7 @@ fn evaluate(
     out: Option<PathBuf>,
 ) -> PyResult<RunOutput> {
     let args = EvaluateArgs {
-        experiment,
+        experiments: vec![experiment],
         scenes,
         scene_files,
         trajectories,
@@ -237,10 +238,10 @@ fn evaluate(
         builtin,
         noise_sigma,
         id_swap,
-        seed,
+        random: pedrisk_lab::batch::Seed { seed },
         velocity: self::velocity(velocity)?,
         run: pedrisk_lab::batch::RunSetup { config: None, threads },
-        out,
+        output: pedrisk_lab::batch::RunOut { out, force: false },
         no_jpdaf: !jpdaf,
         shard,
         ..Default::default()
@@ -253,7 +254,7 @@ fn evaluate(
 /// `pedrisk replay`: recordings (rosbag2 MCAP) through the pipeline. A
 /// recording that fails is listed in the summary's `failed`.
 #[pyfunction]
-#[pyo3(signature = (recordings, *, config = None, masks = false, single_pass = false, base_frame = "base_link", shard = None, threads = None, out = None))]
+#[pyo3(signature = (recordings, *, config = None, masks = false, single_pass = false, base_frame = None, shard = None, threads = None, out = None))]
 #[allow(clippy::too_many_arguments, reason = "the CLI's options, as keyword arguments")]
 fn replay(
     py: Python<'_>,
@@ -261,7 +262,7 @@ fn replay(
     config: Option<&Bound<'_, Config>>,
     masks: bool,
     single_pass: bool,
-    base_frame: &str,
+    base_frame: Option<String>,
     shard: Option<String>,
     threads: Option<usize>,
     out: Option<PathBuf>,
@@ -272,10 +273,10 @@ fn replay(
     let args = ReplayArgs {
         recordings,
         masks,
-        out,
+        output: pedrisk_lab::batch::RunOut { out, force: false },
         run: pedrisk_lab::batch::RunSetup { config: None, threads },
         single_pass,
-        base_frame: base_frame.to_string(),
+        base_frame,
         shard,
         ..Default::default()
     };

@@ -77,7 +77,7 @@ def test_risk_equals_the_numpy_reference_on_10000_random_states():
 def test_risk_equals_what_the_pipeline_logged(pedrisk_bin, tmp_path):
     """states.csv is what the risk stage received, warnings.csv its value."""
     out = tmp_path / "run"
-    run(pedrisk_bin, "evaluate", "--scene", "crowd", "--scene", "converging", "--out", str(out))
+    run(pedrisk_bin, "evaluate", "--experiment", "1", "--scene", "crowd", "--scene", "converging", "--out", str(out))
     checked = 0
     for scene in ["crowd", "converging"]:
         with open(out / scene / "states.csv") as f:

@@ -16,7 +16,7 @@
 //! keeps Σ_i R_i ≤ 1. The midpoint costs the same and is second-order
 //! accurate (on experiment 1 the left end runs 3.3 % below the continuous
 //! integral, the midpoint 0.05 % above, medians), but it scores 0.2–0.3
-//! IoU points lower with the tuned threshold, so it is an option (README).
+//! IoU points lower with the tuned threshold, so it is an option (docs/evaluation.md).
 //!
 //! Uncertainty: with `uncertainty = "track"`, an object whose source knows
 //! its state covariance P (a Kalman or particle track) gets, on top of the

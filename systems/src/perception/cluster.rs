@@ -9,7 +9,7 @@
 //! with 0.1 m voxels, two people 0.8 m apart (a 0.35 m gap) stay two
 //! clusters. Deterministic: voxels are numbered in input order and unions
 //! go towards the smaller number. The measured comparison with Open3D's
-//! DBSCAN is in the README.
+//! DBSCAN is in docs/perception.md.
 
 use glam::{Vec2, Vec3};
 

@@ -101,7 +101,7 @@ impl Default for PerceptionParams {
             pixel_stride: 3,
             // Off: measured faster (Fuse 0.74× at 2), but it moves the
             // experiment 3/5 table by more than the speed issue's 0.5 points
-            // (README, "Depth-adaptive thinning").
+            // (docs/benchmarks.md, "Depth-adaptive thinning").
             samples_per_voxel: 0.0,
             voxel_m: 0.05,
             min_depth_m: 0.2,
