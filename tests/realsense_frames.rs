@@ -10,8 +10,9 @@
 mod common;
 
 use pedrisk_plugins::depth_stats::{
-    BINS, load_camera_info, load_depth_png, simulated_reference, summarize, temporal_sigma,
+    BINS, Reference, compare_profile, fit_noise, load_camera_info, load_depth_png, summarize,
 };
+use pedrisk_scenes::sim::render::DepthNoise;
 
 #[test]
 fn real_frames_load_and_ground_the_noise_profile() {
@@ -28,19 +29,27 @@ fn real_frames_load_and_ground_the_noise_profile() {
     let max = *a.mm.iter().max().unwrap();
     assert!((3000..=3300).contains(&max), "{max}");
 
-    // Per-pixel temporal noise: real and simulated agree within 30 % up to
-    // 1.25 m; beyond, the real sensor is noisier (README: at most 2×).
-    let real = temporal_sigma(&a, &b);
-    let sim = temporal_sigma(&simulated_reference(&cam, 0, 0), &simulated_reference(&cam, 0, 1));
-    for ((&(lo, hi), r), s) in BINS.iter().zip(&real).zip(&sim) {
-        let (Some(r), Some(s)) = (r, s) else { continue };
-        let ratio = r / s;
-        if hi <= 1.25 {
-            assert!((ratio - 1.0).abs() < 0.3, "{lo}–{hi} m: real {r} vs simulated {s}");
-        } else {
-            assert!((0.7..2.0).contains(&ratio), "{lo}–{hi} m: real {r} vs simulated {s}");
-        }
-    }
+    // The fitted D435 terms: within 20 % of these frames' temporal σ in
+    // every range bin and within 30 % of their planar patches' residual,
+    // and the fit, run again, gives them.
+    let reference = Reference::new(&cam);
+    let m = compare_profile(&reference, &DepthNoise::fitted_d435(), (&a, &b), &cam.intrinsics, 0);
+    assert_eq!(m.temporal.iter().flatten().count(), BINS.len(), "every bin compared: {m:?}");
+    assert!(m.residual.iter().flatten().count() >= 4, "{m:?}");
+    let (t, r) = m.worst();
+    assert!(t <= 0.2 && r <= 0.3, "temporal off by {t:.3}, residual by {r:.3}: {m:?}");
+    let (fit, _) = fit_noise(&cam, (&a, &b), 0);
+    let f = pedrisk_scenes::sim::render::FITTED;
+    assert_eq!(
+        (fit.subpixel, fit.correlated_subpixel, fit.range_exponent, fit.floor_mm, fit.correlation_px, fit.dropout),
+        (f.subpixel, f.correlated_subpixel, f.range_exponent, f.floor_mm, f.correlation_px, f.dropout),
+        "`pedrisk depth-stats --fit` no longer gives the profile's FITTED terms"
+    );
+    // The default profile draws every pixel independently (subpixel 0.08,
+    // no correlated term): its plane residual is its whole σ, more than
+    // twice the real sensor's.
+    let (_, r_default) = compare_profile(&reference, &DepthNoise::realsense(), (&a, &b), &cam.intrinsics, 0).worst();
+    assert!(r_default > 1.0, "{r_default}");
 }
 
 #[test]

@@ -16,7 +16,6 @@ use pedrisk_components::perception::Segmentation;
 use pedrisk_core::host::{Engine, Parallelism, PedriskPlugin};
 use pedrisk_plugins::ros2::decode::{stamp_ns, stamp_s};
 use pedrisk_plugins::sim_source::camera_models;
-use pedrisk_scenes::sim::render::NoiseProfile;
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::PedriskSet;
 use pedrisk_systems::perception::stage::TrackerKind;
@@ -122,10 +121,7 @@ pub fn rss_mb() -> (f64, f64) {
 #[allow(clippy::expect_used, reason = "invariants: histograms on; figures serialize")]
 pub fn bench(args: &BenchArgs) -> Result<(String, bool), EngineError> {
     let mut config = Config::load_or_default(args.config.as_deref())?;
-    config.sim.depth.profile = match args.noise {
-        crate::commands::simulate::NoiseArg::Clean => NoiseProfile::Clean,
-        crate::commands::simulate::NoiseArg::Realsense => NoiseProfile::Realsense,
-    };
+    args.noise.apply(&mut config);
     if args.stabilise {
         config.perception.stabilise = true;
     }

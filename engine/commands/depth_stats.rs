@@ -17,12 +17,16 @@ pub struct DepthStatsArgs {
     pub camera_info: PathBuf,
     #[command(flatten)]
     pub random: pedrisk_lab::batch::Seed,
+    /// Fit the `realsense` profile's noise terms (dropout, independent and correlated subpixel error, their growth with range, the independent floor, the correlation length) to the first two images, frames of one static scene; print the table with the fitted profile and its `[sim.depth]` lines.
+    #[arg(long)]
+    pub fit: bool,
 }
 
 /// Runs `depth-stats` and returns what it prints (a markdown table).
 pub fn depth_stats(args: &DepthStatsArgs) -> Result<String, EngineError> {
     use pedrisk_plugins::depth_stats::{
-        BINS, DepthSummary, load_camera_info, load_depth_png, simulated_reference, summarize, temporal_sigma,
+        BINS, DepthSummary, Reference, compare_profile, fit_noise, load_camera_info, load_depth_png, summarize,
+        temporal_sigma,
     };
     use pedrisk_scenes::sim::render::DepthNoise;
     let cam = load_camera_info(&args.camera_info)?;
@@ -44,9 +48,19 @@ pub fn depth_stats(args: &DepthStatsArgs) -> Result<String, EngineError> {
         rows.push((name, summarize(&img, &cam.intrinsics)));
         images.push(img);
     }
-    let sim0 = simulated_reference(&cam, args.random.seed, 0);
-    rows.push(("simulated `realsense` profile".into(), summarize(&sim0, &cam.intrinsics)));
-    let noise = DepthNoise { baseline_m: cam.baseline_m, ..DepthNoise::realsense() };
+    let seed = args.random.seed;
+    let (noise, label) = if args.fit {
+        let [a, b, ..] = &images[..] else {
+            return Err(EngineError::Usage("--fit needs two frames of one static scene".into()));
+        };
+        (fit_noise(&cam, (a, b), seed).0, "fitted `realsense` profile")
+    } else {
+        (DepthNoise::realsense(), "simulated `realsense` profile")
+    };
+    let noise = DepthNoise { baseline_m: cam.baseline_m, ..noise };
+    let reference = Reference::new(&cam);
+    let sim0 = reference.with_noise(&noise, seed, 0);
+    rows.push((label.into(), summarize(&sim0, &cam.intrinsics)));
     let mut t = String::from("| depth image | valid pixels |");
     for (lo, hi) in BINS {
         t.push_str(&format!(" {lo}–{hi} m |"));
@@ -88,10 +102,26 @@ pub fn depth_stats(args: &DepthStatsArgs) -> Result<String, EngineError> {
     if images.len() >= 2 {
         t.push_str(&sigma_row("real frames 0 → 1", &temporal_sigma(&images[0], &images[1])));
     }
-    t.push_str(&sigma_row(
-        "simulated, frames 0 → 1",
-        &temporal_sigma(&sim0, &simulated_reference(&cam, args.random.seed, 1)),
-    ));
+    t.push_str(&sigma_row("simulated, frames 0 → 1", &temporal_sigma(&sim0, &reference.with_noise(&noise, seed, 1))));
     t.push_str("\nσ = 1.4826 · median |Δdepth| / √2 over pixels valid in both frames.\n");
+    if let [a, b, ..] = &images[..] {
+        let m = compare_profile(&reference, &noise, (a, b), &cam.intrinsics, seed);
+        let cells = |v: &[Option<f64>]| -> String {
+            v.iter().map(|x| x.map_or(" – |".to_string(), |r| format!(" {:+.0} % |", (r - 1.0) * 100.0))).collect()
+        };
+        t.push_str(&format!(
+            "\n| simulated against real | {} |\n|---|{}\n| temporal σ |{}\n| plane residual (25th percentile) |{}\n",
+            BINS.iter().map(|(lo, hi)| format!("{lo}–{hi} m")).collect::<Vec<_>>().join(" | "),
+            "---|".repeat(BINS.len()),
+            cells(&m.temporal),
+            cells(&m.residual),
+        ));
+    }
+    if args.fit {
+        t.push_str(&format!(
+            "\n[sim.depth]\nsubpixel = {}\ncorrelated_subpixel = {}\nrange_exponent = {}\nfloor_mm = {}\ncorrelation_px = {}\ndropout = {}\n",
+            noise.subpixel, noise.correlated_subpixel, noise.range_exponent, noise.floor_mm, noise.correlation_px, noise.dropout
+        ));
+    }
     Ok(t)
 }

@@ -60,13 +60,9 @@ pub struct SimOptions {
 impl SimOptions {
     /// The config file (or the defaults) with `--noise` applied.
     pub fn load_config(&self) -> Result<Config, EngineError> {
-        use pedrisk_scenes::sim::render::NoiseProfile;
         let mut config = Config::load_or_default(self.config.as_deref())?;
         if let Some(n) = self.noise {
-            config.sim.depth.profile = match n {
-                NoiseArg::Clean => NoiseProfile::Clean,
-                NoiseArg::Realsense => NoiseProfile::Realsense,
-            };
+            n.apply(&mut config);
         }
         Ok(config)
     }
@@ -76,6 +72,22 @@ impl SimOptions {
 pub enum NoiseArg {
     Clean,
     Realsense,
+    /// `realsense` with the terms `depth-stats --fit` fitted to a real D435 (spatially correlated error).
+    D435,
+}
+
+impl NoiseArg {
+    /// Sets the config's depth noise: the profile, and for `d435` the fitted terms.
+    pub fn apply(self, config: &mut Config) {
+        use pedrisk_scenes::sim::render::{DepthNoise, NoiseProfile};
+        match self {
+            NoiseArg::Clean => config.sim.depth.profile = NoiseProfile::Clean,
+            NoiseArg::Realsense => config.sim.depth.profile = NoiseProfile::Realsense,
+            NoiseArg::D435 => {
+                config.sim.depth = DepthNoise { baseline_m: config.sim.depth.baseline_m, ..DepthNoise::fitted_d435() }
+            }
+        }
+    }
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -162,4 +174,30 @@ pub(crate) fn busiest_frame(sim: &pedrisk_scenes::sim::Simulator) -> usize {
     let counts: Vec<usize> = sim.episode.frames.iter().map(in_view).collect();
     let best = counts.iter().copied().max().unwrap_or(0);
     counts.iter().position(|&c| c == best).unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pedrisk_scenes::sim::render::{DepthNoise, FITTED, NoiseProfile};
+
+    #[test]
+    fn d435_noise_sets_the_fitted_terms_and_keeps_the_configured_baseline() {
+        let mut config = Config::default();
+        config.sim.depth.baseline_m = 0.055;
+        NoiseArg::D435.apply(&mut config);
+        let d = config.sim.depth;
+        assert_eq!(d.profile, NoiseProfile::Realsense);
+        assert_eq!(
+            (d.subpixel, d.correlated_subpixel, d.dropout),
+            (FITTED.subpixel, FITTED.correlated_subpixel, FITTED.dropout)
+        );
+        assert_eq!(d.baseline_m, 0.055);
+        assert!(config.validate().is_ok());
+        NoiseArg::Realsense.apply(&mut config);
+        assert_eq!(config.sim.depth.correlated_subpixel, FITTED.correlated_subpixel, "only the profile changes");
+        let mut plain = Config::default();
+        NoiseArg::Realsense.apply(&mut plain);
+        assert_eq!(plain.sim.depth, DepthNoise { profile: NoiseProfile::Realsense, ..DepthNoise::default() });
+    }
 }

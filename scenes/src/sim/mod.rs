@@ -54,11 +54,21 @@ impl SimConfig {
         self.rig.validate()?;
         let d = &self.depth;
         let unit = |v: f32| v.is_finite() && (0.0..=1.0).contains(&v);
-        if !(d.subpixel.is_finite() && d.subpixel >= 0.0 && d.subpixel <= 2.0) {
-            return Err(pedrisk_components::ParamError::new(
-                "sim.depth.subpixel",
-                format!("sim.depth.subpixel must be in [0, 2], got {}", d.subpixel),
-            ));
+        // (key, value, closed range, unit) of the noise terms.
+        let terms = [
+            ("subpixel", d.subpixel, 0.0, 2.0, ""),
+            ("correlated_subpixel", d.correlated_subpixel, 0.0, 2.0, ""),
+            ("range_exponent", d.range_exponent, -2.0, 4.0, ""),
+            ("floor_mm", d.floor_mm, 0.0, 100.0, " mm"),
+            ("correlation_px", d.correlation_px, 1.0, 4096.0, " px"),
+        ];
+        for (key, v, lo, hi, unit) in terms {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(pedrisk_components::ParamError::new(
+                    format!("sim.depth.{key}"),
+                    format!("sim.depth.{key} must be in [{lo}, {hi}]{unit}, got {v}"),
+                ));
+            }
         }
         if !(d.baseline_m.is_finite() && d.baseline_m > 0.001 && d.baseline_m < 1.0) {
             return Err(pedrisk_components::ParamError::new(

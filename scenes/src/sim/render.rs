@@ -36,8 +36,23 @@ pub enum NoiseProfile {
 #[serde(default, deny_unknown_fields)]
 pub struct DepthNoise {
     pub profile: NoiseProfile,
-    /// Subpixel disparity error (0.08 typical, 0.03 in good conditions).
+    /// Per-pixel subpixel disparity error, independent between pixels
+    /// (0.08 is the datasheet's typical total; see `correlated_subpixel`).
     pub subpixel: f32,
+    /// Subpixel disparity error shared by neighbouring pixels: a smooth
+    /// random field of unit variance with a correlation length of
+    /// `correlation_px`, drawn anew each frame. A real D435's plane
+    /// residuals are 2–4× below its temporal σ (docs/simulation.md): most of
+    /// its error moves whole patches, which a plane fit absorbs.
+    pub correlated_subpixel: f32,
+    /// How both errors grow beyond the disparity law: σ_z is
+    /// z²·subpixel·(z / 1 m)^range_exponent / (f·b) (and likewise the
+    /// correlated term). The real sensor's grows faster than z².
+    pub range_exponent: f32,
+    /// A floor under the independent error, mm (what a near surface still shows).
+    pub floor_mm: f32,
+    /// Grid spacing of the correlated field, px (bilinear between the nodes).
+    pub correlation_px: f32,
     /// Stereo baseline, m.
     pub baseline_m: f32,
     /// Share of valid pixels dropped at random.
@@ -54,7 +69,15 @@ impl Default for DepthNoise {
     fn default() -> Self {
         Self {
             profile: NoiseProfile::Clean,
+            // The datasheet's independent per-pixel model, still what
+            // experiments 4 and 5 run on: the fitted D435 terms
+            // ([`DepthNoise::fitted_d435`]) break the perception pipeline
+            // at range today (docs/simulation.md).
             subpixel: 0.08,
+            correlated_subpixel: 0.0,
+            range_exponent: 0.0,
+            floor_mm: 0.0,
+            correlation_px: FITTED.correlation_px,
             baseline_m: 0.05,
             dropout: 0.01,
             flying_pixel: 0.5,
@@ -64,14 +87,111 @@ impl Default for DepthNoise {
     }
 }
 
+/// The `realsense` profile's noise terms fitted to the real D435 frames of
+/// `../shared/data/realsense` by `pedrisk depth-stats --fit` (temporal σ per
+/// range bin and 16 × 16-patch plane residuals; docs/simulation.md).
+pub struct FittedNoise {
+    pub subpixel: f32,
+    pub correlated_subpixel: f32,
+    pub range_exponent: f32,
+    pub floor_mm: f32,
+    pub correlation_px: f32,
+    pub dropout: f32,
+}
+
+pub const FITTED: FittedNoise = FittedNoise {
+    subpixel: 0.02,
+    correlated_subpixel: 0.08,
+    range_exponent: 0.3,
+    floor_mm: 0.3,
+    correlation_px: 32.0,
+    dropout: 0.058,
+};
+
 impl DepthNoise {
     pub fn realsense() -> Self {
         Self { profile: NoiseProfile::Realsense, ..Self::default() }
     }
 
-    /// RMS depth error at depth z (m) for focal length f (px).
+    /// The `realsense` profile with the terms fitted to the real D435
+    /// frames ([`FITTED`]): spatially correlated error, faster growth with
+    /// range, a floor, and the real share of invalid pixels.
+    pub fn fitted_d435() -> Self {
+        Self {
+            subpixel: FITTED.subpixel,
+            correlated_subpixel: FITTED.correlated_subpixel,
+            range_exponent: FITTED.range_exponent,
+            floor_mm: FITTED.floor_mm,
+            correlation_px: FITTED.correlation_px,
+            dropout: FITTED.dropout,
+            ..Self::realsense()
+        }
+    }
+
+    /// RMS depth error at depth z (m) for focal length f (px): both terms.
     pub fn sigma_z(&self, z: f32, f_px: f32) -> f32 {
-        z * z * self.subpixel / (f_px * self.baseline_m)
+        let (i, c) = self.sigma_parts(z, f_px);
+        (i * i + c * c).sqrt()
+    }
+
+    /// The independent and the correlated RMS depth error at depth z (m).
+    pub fn sigma_parts(&self, z: f32, f_px: f32) -> (f32, f32) {
+        let law = z * z * z.max(0.0).powf(self.range_exponent) / (f_px * self.baseline_m);
+        let independent = law * self.subpixel;
+        let floor = self.floor_mm * 1e-3;
+        ((independent * independent + floor * floor).sqrt(), law * self.correlated_subpixel)
+    }
+}
+
+/// A smooth random field of unit variance over one image: independent
+/// normals on a grid of nodes `cell` px apart, bilinearly interpolated and
+/// renormalised by the weights' norm so that its variance is 1 at every
+/// pixel (plain bilinear interpolation would dip to 1/4 between nodes).
+/// Separable: per column two normalised weights, per row the two node rows
+/// blended once, so a pixel costs two multiply-adds.
+struct NoiseField {
+    cols: usize,
+    nodes: Vec<f32>,
+    col_node: Vec<u32>,
+    col_w: Vec<(f32, f32)>,
+    cell: f32,
+}
+
+impl NoiseField {
+    fn new(width: usize, height: usize, cell: f32, seed: u64) -> Self {
+        let cell = cell.max(1.0);
+        let cols = (width as f32 / cell).ceil() as usize + 2;
+        let rows = (height as f32 / cell).ceil() as usize + 2;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let nodes = (0..cols * rows).map(|_| StandardNormal.sample(&mut rng)).collect();
+        let (mut col_node, mut col_w) = (Vec::with_capacity(width), Vec::with_capacity(width));
+        for u in 0..width {
+            let (i, w) = Self::weights(u, cell);
+            col_node.push(i as u32);
+            col_w.push(w);
+        }
+        Self { cols, nodes, col_node, col_w, cell }
+    }
+
+    /// The node left of (above) pixel index `x`, and the two weights, normalised.
+    fn weights(x: usize, cell: f32) -> (usize, (f32, f32)) {
+        let g = x as f32 / cell;
+        let i = g as usize;
+        let a = g - i as f32;
+        let n = ((1.0 - a) * (1.0 - a) + a * a).sqrt();
+        (i, ((1.0 - a) / n, a / n))
+    }
+
+    /// Row v of the field into `out` (one value per column).
+    fn row(&self, v: usize, line: &mut Vec<f32>, out: &mut [f32]) {
+        let (j, (b0, b1)) = Self::weights(v, self.cell);
+        let (r0, r1) =
+            (&self.nodes[j * self.cols..(j + 1) * self.cols], &self.nodes[(j + 1) * self.cols..(j + 2) * self.cols]);
+        line.clear();
+        line.extend(r0.iter().zip(r1).map(|(a, b)| b0 * a + b1 * b));
+        for ((o, &i), &(a0, a1)) in out.iter_mut().zip(&self.col_node).zip(&self.col_w) {
+            *o = a0 * line[i as usize] + a1 * line[i as usize + 1];
+        }
     }
 }
 
@@ -237,45 +357,58 @@ pub fn apply_profile(
     let (zmin, zmax) = (view.min_depth_m, view.max_depth_m);
     let to_mm =
         |z: f32| -> u16 { if z >= zmin && z <= zmax { (z * 1000.0).round().clamp(1.0, 65535.0) as u16 } else { 0 } };
-    out.par_chunks_mut(w).enumerate().for_each(|(v, orow)| {
-        let zrow = &z[v * w..(v + 1) * w];
-        if noise.profile == NoiseProfile::Clean {
-            for (o, &zz) in orow.iter_mut().zip(zrow) {
-                *o = if zz > 0.0 { to_mm(zz) } else { 0 };
-            }
-            return;
-        }
-        let mut rng = ChaCha8Rng::seed_from_u64(row_seed(seed, frame, camera, v));
-        let below = if (v + 1) * w < z.len() { Some(&z[(v + 1) * w..(v + 2) * w]) } else { None };
-        let lrow = &labels[v * w..(v + 1) * w];
-        for u in 0..w {
-            let zz = zrow[u];
-            // Every pixel draws the same amount of randomness (one u64 split
-            // into four 16-bit uniforms, and one normal), so that one pixel's
-            // outcome never shifts another's stream.
-            let bits: u64 = rng.random();
-            let unit = |k: u32| ((bits >> (16 * k)) & 0xffff) as f32 * (1.0 / 65536.0);
-            let (r_drop, r_mat, r_fly, r_mix) = (unit(0), unit(1), unit(2), unit(3));
-            let gauss: f32 = StandardNormal.sample(&mut rng);
-            if zz <= 0.0 || r_drop < noise.dropout {
-                orow[u] = 0;
-                continue;
-            }
-            if noise.materials && materials.get(lrow[u] as usize).is_some_and(|m| r_mat < m.invalid_probability()) {
-                orow[u] = 0;
-                continue;
-            }
-            let mut zn = zz;
-            let right = if u + 1 < w { zrow[u + 1] } else { 0.0 };
-            let down = below.map_or(0.0, |b| b[u]);
-            for nb in [right, down] {
-                if nb > 0.0 && (nb - zz).abs() > noise.edge_ratio * zz + 0.05 && r_fly < noise.flying_pixel {
-                    zn = zz + (nb - zz) * r_mix;
-                    break;
-                }
-            }
-            zn += gauss * noise.sigma_z(zn, f_px);
-            orow[u] = to_mm(zn);
-        }
+    // The correlated field has its own stream, so the per-pixel draws are
+    // those of a profile without it.
+    let field = (noise.profile == NoiseProfile::Realsense && noise.correlated_subpixel > 0.0).then(|| {
+        NoiseField::new(w, z.len() / w.max(1), noise.correlation_px, row_seed(seed, frame, camera, usize::MAX >> 1))
     });
+    out.par_chunks_mut(w).enumerate().for_each_init(
+        || (Vec::new(), vec![0.0f32; w]),
+        |(line, frow), (v, orow)| {
+            let zrow = &z[v * w..(v + 1) * w];
+            if noise.profile == NoiseProfile::Clean {
+                for (o, &zz) in orow.iter_mut().zip(zrow) {
+                    *o = if zz > 0.0 { to_mm(zz) } else { 0 };
+                }
+                return;
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(row_seed(seed, frame, camera, v));
+            let below = if (v + 1) * w < z.len() { Some(&z[(v + 1) * w..(v + 2) * w]) } else { None };
+            let lrow = &labels[v * w..(v + 1) * w];
+            match &field {
+                Some(f) => f.row(v, line, frow),
+                None => frow.fill(0.0),
+            }
+            for u in 0..w {
+                let zz = zrow[u];
+                // Every pixel draws the same amount of randomness (one u64 split
+                // into four 16-bit uniforms, and one normal), so that one pixel's
+                // outcome never shifts another's stream.
+                let bits: u64 = rng.random();
+                let unit = |k: u32| ((bits >> (16 * k)) & 0xffff) as f32 * (1.0 / 65536.0);
+                let (r_drop, r_mat, r_fly, r_mix) = (unit(0), unit(1), unit(2), unit(3));
+                let gauss: f32 = StandardNormal.sample(&mut rng);
+                if zz <= 0.0 || r_drop < noise.dropout {
+                    orow[u] = 0;
+                    continue;
+                }
+                if noise.materials && materials.get(lrow[u] as usize).is_some_and(|m| r_mat < m.invalid_probability()) {
+                    orow[u] = 0;
+                    continue;
+                }
+                let mut zn = zz;
+                let right = if u + 1 < w { zrow[u + 1] } else { 0.0 };
+                let down = below.map_or(0.0, |b| b[u]);
+                for nb in [right, down] {
+                    if nb > 0.0 && (nb - zz).abs() > noise.edge_ratio * zz + 0.05 && r_fly < noise.flying_pixel {
+                        zn = zz + (nb - zz) * r_mix;
+                        break;
+                    }
+                }
+                let (ind, cor) = noise.sigma_parts(zn, f_px);
+                zn += gauss * ind + frow[u] * cor;
+                orow[u] = to_mm(zn);
+            }
+        },
+    );
 }
