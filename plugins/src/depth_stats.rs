@@ -274,6 +274,19 @@ impl ProfileMatch {
 /// A bin's residual is compared when both sides have this many patches.
 pub const MIN_FIT_PATCHES: usize = 20;
 
+/// What a comparison needs of two real frames: their temporal σ and the
+/// first one's summary, computed once however many profiles are compared.
+pub struct RealFrames {
+    temporal: Vec<Option<f64>>,
+    summary: DepthSummary,
+}
+
+impl RealFrames {
+    pub fn new(real: (&DepthImage, &DepthImage), k: &Intrinsics) -> Self {
+        Self { temporal: temporal_sigma(real.0, real.1), summary: summarize(real.0, k) }
+    }
+}
+
 /// Compares two frames of `noise` on the reference scene with two real frames.
 pub fn compare_profile(
     reference: &Reference,
@@ -282,14 +295,24 @@ pub fn compare_profile(
     k: &Intrinsics,
     seed: u64,
 ) -> ProfileMatch {
+    compare_with(reference, noise, &RealFrames::new(real, k), k, seed)
+}
+
+fn compare_with(
+    reference: &Reference,
+    noise: &DepthNoise,
+    real: &RealFrames,
+    k: &Intrinsics,
+    seed: u64,
+) -> ProfileMatch {
     let (s0, s1) = (reference.with_noise(noise, seed, 0), reference.with_noise(noise, seed, 1));
-    let ratio = |s: Option<f64>, r: Option<f64>| match (s, r) {
+    let ratio = |s: Option<f64>, r: &Option<f64>| match (s, *r) {
         (Some(s), Some(r)) if r > 0.0 => Some(s / r),
         _ => None,
     };
-    let temporal = temporal_sigma(&s0, &s1).into_iter().zip(temporal_sigma(real.0, real.1)).map(|(s, r)| ratio(s, r));
-    let (sim, re) = (summarize(&s0, k), summarize(real.0, k));
-    let residual = sim.bins.iter().zip(&re.bins).map(|(s, r)| {
+    let temporal = temporal_sigma(&s0, &s1).into_iter().zip(&real.temporal).map(|(s, r)| ratio(s, r));
+    let sim = summarize(&s0, k);
+    let residual = sim.bins.iter().zip(&real.summary.bins).map(|(s, r)| {
         (s.patches >= MIN_FIT_PATCHES && r.patches >= MIN_FIT_PATCHES).then(|| s.p25_rms_m / r.p25_rms_m)
     });
     ProfileMatch { temporal: temporal.collect(), residual: residual.collect() }
@@ -308,7 +331,8 @@ pub fn fit_noise(cam: &DepthCamera, real: (&DepthImage, &DepthImage), seed: u64)
     let k = &cam.intrinsics;
     let base = DepthNoise { dropout: 0.0, ..DepthNoise::fitted_d435() };
     let valid0 = summarize(&reference.with_noise(&base, seed, 0), k).valid_ratio;
-    let real_valid = summarize(real.0, k).valid_ratio;
+    let real_frames = RealFrames::new(real, k);
+    let real_valid = real_frames.summary.valid_ratio;
     let dropout =
         if valid0 > 0.0 { ((1.0 - real_valid / valid0).clamp(0.0, 1.0) * 1000.0).round() / 1000.0 } else { 0.0 };
     // Exact decimals, so that the printed fragment reads as the grid.
@@ -329,7 +353,7 @@ pub fn fit_noise(cam: &DepthCamera, real: (&DepthImage, &DepthImage), seed: u64)
         _ => DepthNoise { correlation_px: v, ..n },
     };
     let score = |n: &DepthNoise| {
-        let m = compare_profile(&reference, n, real, k, seed);
+        let m = compare_with(&reference, n, &real_frames, k, seed);
         let (t, r) = m.worst();
         ((t / 0.2).max(r / 0.3), m)
     };

@@ -363,7 +363,8 @@ pub fn apply_profile(
         NoiseField::new(w, z.len() / w.max(1), noise.correlation_px, row_seed(seed, frame, camera, usize::MAX >> 1))
     });
     out.par_chunks_mut(w).enumerate().for_each_init(
-        || (Vec::new(), vec![0.0f32; w]),
+        // Sized on first use: the clean profile needs neither buffer.
+        || (Vec::new(), Vec::new()),
         |(line, frow), (v, orow)| {
             let zrow = &z[v * w..(v + 1) * w];
             if noise.profile == NoiseProfile::Clean {
@@ -375,9 +376,10 @@ pub fn apply_profile(
             let mut rng = ChaCha8Rng::seed_from_u64(row_seed(seed, frame, camera, v));
             let below = if (v + 1) * w < z.len() { Some(&z[(v + 1) * w..(v + 2) * w]) } else { None };
             let lrow = &labels[v * w..(v + 1) * w];
-            match &field {
-                Some(f) => f.row(v, line, frow),
-                None => frow.fill(0.0),
+            // Without a field the row stays the zeros it was sized with.
+            frow.resize(w, 0.0);
+            if let Some(f) = &field {
+                f.row(v, line, frow);
             }
             for u in 0..w {
                 let zz = zrow[u];
