@@ -9,6 +9,11 @@ same gate (match_gate_m; pairs beyond it are NaN, motmetrics' "do not
 pair"), and compares MOTA, IDF1 and ID switches with report.json's
 "tracking" block.
 
+Static structure (walls, kerbs) is scored in its own table, not by MOTA:
+truth ids listed in report.json's tracking.structure.truth_ids and track
+ids from 1 000 000 000 up (the structure tracker's) are left out here as
+pedrisk leaves them out, and pedrisk's structure table is printed beside.
+
     python3 scripts/check_mot.py RUN_DIR [RUN_DIR ...] [--tol 0.005]
 
 Exit code 1 on any disagreement beyond the tolerance.
@@ -25,13 +30,18 @@ import motmetrics as mm
 import numpy as np
 
 
-def read_frames(path, fov_deg, range_m):
+STRUCTURE_ID_BASE = 1_000_000_000
+
+
+def read_frames(path, fov_deg, range_m, skip=lambda i: False):
     frames = defaultdict(list)
     with open(path) as f:
         for r in csv.DictReader(f):
             t = round(float(r["t_s"]), 6)
             x, y = float(r["px_m"]), float(r["py_m"])
             frames[t]  # a frame with nothing in view is still a frame
+            if skip(int(r["id"])):
+                continue
             if math.hypot(x, y) <= range_m and abs(math.degrees(math.atan2(y, x))) <= fov_deg / 2:
                 frames[t].append((int(r["id"]), x, y))
     return frames
@@ -42,8 +52,10 @@ def check(run, tol):
     ours = report["tracking"]
     m = report["config"]["metrics"]
     gate, fov, rng = m["match_gate_m"], m["track_fov_deg"], m["track_range_m"]
-    truth = read_frames(os.path.join(run, "truth.csv"), fov, rng)
-    tracks = read_frames(os.path.join(run, "states.csv"), fov, rng)
+    structure = ours.get("structure", {})
+    walls = set(structure.get("truth_ids", []))
+    truth = read_frames(os.path.join(run, "truth.csv"), fov, rng, lambda i: i in walls)
+    tracks = read_frames(os.path.join(run, "states.csv"), fov, rng, lambda i: i >= STRUCTURE_ID_BASE)
     acc = mm.MOTAccumulator(auto_id=True)
     for t in sorted(truth):
         o, h = truth[t], tracks.get(t, [])
@@ -69,6 +81,11 @@ def check(run, tol):
         ok &= same
         flag = "ok" if same else "DIFFERS"
         print(f"  {report['scene']:<22} {name:<17} pedrisk {a:>10.4f}  motmetrics {b:>10.4f}  {flag}")
+    if structure.get("truth_in_view") or structure.get("segment_detections"):
+        n = structure["truth_in_view"]
+        recall = structure["recalled"] / n if n else float("nan")
+        print(f"  {report['scene']:<22} structure (not in MOTA): truth ids {sorted(walls)}, recall {recall:.3f}, "
+              f"{structure['segment_tracks']} segment tracks, {structure['false_segments']} false")
     return ok
 
 

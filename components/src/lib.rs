@@ -27,6 +27,6 @@ pub use frame::{FrameClock, StreamEnd};
 pub use params::{
     DistanceParams, HysteresisCounts, HysteresisParams, ParamError, RiskParams, StepSampling, TtcParams, Uncertainty,
 };
-pub use track::{ObjectState, PosVelCovariance, StateCovariance, TrackId};
-pub use truth::{Confusion, GroundTruthFrame, MetricParams, TruthObject, WarningScores};
+pub use track::{ObjectState, PosVelCovariance, STRUCTURE_ID_BASE, StateCovariance, TrackId};
+pub use truth::{Confusion, GroundTruthFrame, MetricParams, StructureLine, TruthObject, WarningScores};
 pub use warn::{FilteredVariant, HysteresisCounter, MostRelevant, Variant, Warning};

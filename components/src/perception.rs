@@ -102,6 +102,8 @@ pub struct SceneCloud {
 pub struct Detections {
     /// One ground-plane position per cluster or hole region, m.
     pub positions: Vec<DVec2>,
+    /// The nearest point of each static structure segment, m.
+    pub structure: Vec<DVec2>,
 }
 
 /// What is wrong with the sensors now, for the cue stage to announce.
@@ -139,6 +141,9 @@ pub struct DetectedCluster {
     pub points: u32,
     /// A region below the ground (hole, drop-off) rather than an object.
     pub hole: bool,
+    /// A piece of a static structure segment (a wall, a kerb): its
+    /// detection is the segment's, not its own.
+    pub structure: bool,
     /// Where it was handed to tracking.
     pub detection: DVec2,
 }

@@ -6,6 +6,20 @@ use glam::{DMat2, DVec2};
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct TrackId(pub u32);
 
+/// Track ids from here up are static structure (walls, kerbs: segments of
+/// the Cluster stage, tracked by their own filter), below are objects.
+/// Structure is assessed and warned like any track, but scored in its own
+/// table rather than by MOTA (the run files carry no kind column, so the id
+/// range is the mark: ARCHITECTURE.md "Files a run writes").
+pub const STRUCTURE_ID_BASE: u32 = 1_000_000_000;
+
+impl TrackId {
+    /// Whether the track is a structure segment (see [`STRUCTURE_ID_BASE`]).
+    pub fn is_structure(self) -> bool {
+        self.0 >= STRUCTURE_ID_BASE
+    }
+}
+
 /// One object's state in the 2D ego frame, relative to the wearer:
 /// `p` in m, `v` in m/s (apparent motion, including the wearer's own).
 ///

@@ -14,6 +14,37 @@ pub struct TruthObject {
     pub p: DVec2,
     /// Whether the ideal warning is on for this object this frame.
     pub ideal: bool,
+    /// Where the object is static structure (a wall, a long kerb): its
+    /// footprint as a line. Structure is scored in its own table, not as a
+    /// tracked object (`StructureScores`).
+    pub structure: Option<StructureLine>,
+}
+
+/// The footprint of a long static obstacle in the 2D ego frame: its centre
+/// line from `a` to `b` and half its width.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StructureLine {
+    /// One end of the centre line, m.
+    pub a: DVec2,
+    /// The other end, m.
+    pub b: DVec2,
+    /// Half the footprint's width across the line, m.
+    pub half_width: f64,
+}
+
+impl StructureLine {
+    /// The footprint's point nearest `q` on its centre line.
+    pub fn closest_on_line(&self, q: DVec2) -> DVec2 {
+        let ab = self.b - self.a;
+        let len2 = ab.length_squared();
+        let u = if len2 > 0.0 { ((q - self.a).dot(ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        self.a + ab * u
+    }
+
+    /// Distance from `q` to the footprint, m (0 inside it).
+    pub fn distance(&self, q: DVec2) -> f64 {
+        ((q - self.closest_on_line(q)).length() - self.half_width).max(0.0)
+    }
 }
 
 /// Ground truth of the current frame, where the source has it.

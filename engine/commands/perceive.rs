@@ -103,6 +103,18 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
         t_cluster.push((t3 - t2).as_secs_f64());
     }
     write_f32(&args.out.join("cloud_voxels.f32"), &voxels)?;
+    // Static structure among the clusters, as the Cluster stage finds it
+    // on a first frame (no segments of an earlier frame to continue).
+    let (mut segments, mut absorbed) = (Vec::new(), Vec::new());
+    let mut ss = pedrisk_systems::perception::structure::StructureScratch::default();
+    pedrisk_systems::perception::structure::find_segments(
+        &clusters,
+        &p.structure,
+        0.0,
+        &mut ss,
+        &mut segments,
+        &mut absorbed,
+    );
     let (fuse, ground, cluster) = (median_ms(t_fuse), median_ms(t_ground), median_ms(t_cluster));
     let value = json!({
         "scene": sim.scene.name,
@@ -112,8 +124,13 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
         "points_voxels": voxels.len(),
         "object_points": objects.len(),
         "plane": plane.map(|pl| json!({"normal": pl.normal.to_array(), "d": pl.d})),
-        "clusters": clusters.iter().map(|c| json!({
+        "clusters": clusters.iter().zip(&absorbed).map(|(c, &structure)| json!({
             "centroid": c.centroid.to_array(), "points": c.points, "extent_m": c.extent_m(),
+            "structure": structure,
+        })).collect::<Vec<_>>(),
+        "segments": segments.iter().map(|g| json!({
+            "a": g.a.to_array(), "b": g.b.to_array(), "nearest": g.nearest.to_array(),
+            "pieces": g.pieces, "points": g.points,
         })).collect::<Vec<_>>(),
         "params": {
             "pixel_stride": p.pixel_stride, "voxel_m": p.voxel_m, "inlier_m": p.ground.inlier_m,
@@ -128,13 +145,14 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
     pedrisk_output::write_atomic(&path, (text + "\n").as_bytes())?;
     run_dir.finish()?;
     Ok(format!(
-        "{} frame {f}: {} points ({} after the voxel grid), ground {}, {} clusters\n\
+        "{} frame {f}: {} points ({} after the voxel grid), ground {}, {} clusters, {} structure segments\n\
          median of {}: fuse {fuse:.2} ms, ground {ground:.2} ms, clusters {cluster:.2} ms, total {:.2} ms (one thread)\n{}\n",
         sim.scene.name,
         full.len(),
         voxels.len(),
         plane.map_or("none".to_string(), |pl| format!("n = {:.4?}, d = {:.3} m", pl.normal.to_array(), pl.d)),
         clusters.len(),
+        segments.len(),
         args.repeats,
         fuse + ground + cluster,
         path.display()

@@ -143,6 +143,24 @@ pub fn format_tracking(rows: &[TableRow]) -> String {
             out.push_str(&line("  + particle filter & JPDA", t));
         }
     }
+    // Walls and kerbs count in neither MOTA nor IDF1: their own table.
+    if rows.iter().any(|r| r.tracking.structure.truth_in_view + r.tracking.structure.segment_detections > 0) {
+        out.push_str(&format!(
+            "\n{:width$} | recall  false segments/min  segment tracks  truth in view\n",
+            "structure (walls, kerbs)"
+        ));
+        for r in rows {
+            let s = &r.tracking.structure;
+            out.push_str(&format!(
+                "{:width$} | {:>6.3} {:>19.2} {:>15} {:>14}\n",
+                r.label,
+                s.recall(),
+                s.false_per_min(),
+                s.segment_tracks,
+                s.truth_in_view
+            ));
+        }
+    }
     out
 }
 

@@ -21,7 +21,7 @@ use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use bevy_ecs::prelude::*;
 use glam::{DVec2, DVec3};
 use pedrisk_components::perception::DepthImageIn;
-use pedrisk_components::{FrameClock, MetricParams, TruthObject};
+use pedrisk_components::{FrameClock, MetricParams, StructureLine, TruthObject};
 use pedrisk_core::{FrameSource, FrameSourcePlugin, SensorFrame};
 use pedrisk_systems::metrics::ideal_warning;
 
@@ -575,7 +575,15 @@ impl ReplaySource {
                 let objects = g
                     .objects
                     .iter()
-                    .map(|o| TruthObject { id: o.id, p: DVec2::from_array(o.p), ideal: flags[&o.id][f] })
+                    .map(|o| {
+                        let p = DVec2::from_array(o.p);
+                        // Recordings carry each object's nearest point, not
+                        // its footprint: recorded structure (kind 3) is
+                        // scored as structure against that point
+                        // (docs/perception.md).
+                        let structure = (o.kind == 3).then_some(StructureLine { a: p, b: p, half_width: 0.0 });
+                        TruthObject { id: o.id, p, ideal: flags[&o.id][f], structure }
+                    })
                     .collect();
                 (g.t_ns, objects)
             })

@@ -248,6 +248,8 @@ fn record_into(
         objects.clear();
         objects.extend(sim.episode.frames[f].objects.iter().map(|o| {
             let (label, kind) = label_of.get(&o.id).copied().unwrap_or((0, 0));
+            // 3: static structure (a wall, a long kerb), scored as structure.
+            let kind = if o.structure.is_some() { 3 } else { kind };
             GtObject { id: o.id, label, kind, p: o.p.to_array(), v: o.v.to_array() }
         }));
         let user = &sim.episode.user[f];

@@ -26,7 +26,7 @@ use std::collections::BTreeMap;
 
 use bevy_ecs::prelude::*;
 use glam::DVec2;
-use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, ObjectState, TruthObject};
+use pedrisk_components::{FrameClock, GroundTruthFrame, MetricParams, ObjectState, STRUCTURE_ID_BASE, TruthObject};
 use pedrisk_core::{ReportedStates, StateSource, StateSourcePlugin, StateStep};
 use pedrisk_scenes::Episode;
 use pedrisk_systems::metrics::ideal_warning;
@@ -211,6 +211,7 @@ pub fn publish_frame(
         id: o.id,
         p: o.p,
         ideal,
+        structure: o.structure,
     }));
 }
 
@@ -240,6 +241,7 @@ struct DeviceTracking {
     stabiliser: Option<Stabiliser>,
     confirmed: ConfirmedTracks,
     detections: Vec<DVec2>,
+    structure: Vec<DVec2>,
     last_heading: Option<f64>,
 }
 
@@ -259,6 +261,7 @@ impl DeviceTracking {
             stabiliser: params.stabilise.then(|| Stabiliser::new(params)),
             confirmed: ConfirmedTracks::default(),
             detections: Vec::new(),
+            structure: Vec::new(),
             last_heading: None,
         }
     }
@@ -273,7 +276,7 @@ impl DeviceTracking {
             _ => 0.0,
         };
         self.last_heading = heading;
-        self.stage.step(&self.params, &mut self.motion, t, dt, &self.detections, &mut self.confirmed);
+        self.stage.step(&self.params, &mut self.motion, t, dt, &self.detections, &self.structure, &mut self.confirmed);
         if let Some(st) = &mut self.stabiliser {
             st.step(self.motion.frame_yaw, &mut self.confirmed);
         }
@@ -321,15 +324,26 @@ impl StateSource for TruthSource {
         step.end.0 = self.next_frame >= self.episode.frames.len();
         publish_frame(&self.episode, &self.ideal, f, step.clock, step.truth);
         self.noise.frame(&self.episode, f, &mut self.reported);
+        // Static structure (walls, kerbs) is reported as structure, as the
+        // Cluster stage's segments are: under ids from STRUCTURE_ID_BASE, or
+        // through the structure tracker.
+        let frame = &self.episode.frames[f];
+        let is_structure = |id: u32| frame.objects.iter().any(|o| o.id == id && o.structure.is_some());
         // Tracks whose id is not reported this frame end; new ids start tracks.
         match &mut self.tracking {
             None => {
                 self.pairs.clear();
-                self.pairs.extend(self.reported.iter().map(|r| (r.id, r.state)));
+                self.pairs.extend(self.reported.iter().map(|r| {
+                    let id = if is_structure(r.id) { r.id.saturating_add(STRUCTURE_ID_BASE) } else { r.id };
+                    (id, r.state)
+                }));
+                self.pairs.sort_unstable_by_key(|(id, _)| *id);
             }
             Some(tracking) => {
                 tracking.detections.clear();
-                tracking.detections.extend(self.reported.iter().map(|r| r.state.p));
+                tracking.detections.extend(self.reported.iter().filter(|r| !is_structure(r.id)).map(|r| r.state.p));
+                tracking.structure.clear();
+                tracking.structure.extend(self.reported.iter().filter(|r| is_structure(r.id)).map(|r| r.state.p));
                 let heading = self.episode.user.get(f).map(|u| u.heading);
                 let t = self.episode.frames[f].t_s;
                 tracking.step(t, 1.0 / self.episode.fps, heading);
@@ -362,6 +376,7 @@ mod tests {
                         p: DVec2::new(id as f64, f as f64 * 0.1),
                         v: DVec2::new(0.0, 1.5),
                         is_static: false,
+                        structure: None,
                     })
                     .collect(),
             })

@@ -16,6 +16,8 @@ pub struct EgoObject {
     /// and turning.
     pub v: DVec2,
     pub is_static: bool,
+    /// Static structure (a wall, a long kerb): its footprint in the ego frame.
+    pub structure: Option<pedrisk_components::StructureLine>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -76,7 +78,13 @@ impl Episode {
                     continue;
                 }
                 let s = o.mover.path.sample(t);
-                objects.push(EgoObject { id: o.id, p: ego.point(s.p), v: ego.velocity(s.p, s.v), is_static: false });
+                objects.push(EgoObject {
+                    id: o.id,
+                    p: ego.point(s.p),
+                    v: ego.velocity(s.p, s.v),
+                    is_static: false,
+                    structure: None,
+                });
             }
             for ob in &scene.obstacles {
                 // A static obstacle is reported at its footprint point nearest
@@ -88,7 +96,12 @@ impl Episode {
                 };
                 let p = ego.point(ob.shape.closest_point(ego.user.p));
                 let v = (nearest(t + NEAREST_POINT_DT) - nearest(t - NEAREST_POINT_DT)) / (2.0 * NEAREST_POINT_DT);
-                objects.push(EgoObject { id: ob.id, p, v, is_static: true });
+                let structure = ob.shape.structure_line().map(|(a, b, half_width)| pedrisk_components::StructureLine {
+                    a: ego.point(a),
+                    b: ego.point(b),
+                    half_width,
+                });
+                objects.push(EgoObject { id: ob.id, p, v, is_static: true, structure });
             }
             frames.push(EgoFrame { t_s: t, objects });
             user.push(ego.user);

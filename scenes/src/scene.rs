@@ -56,7 +56,31 @@ pub enum ObstacleShape {
     },
 }
 
+/// A box at least this long (its longer side) is structure, m: a kerb, a
+/// parked vehicle, a building edge, as opposed to a bench or a sign.
+pub const STRUCTURE_MIN_LENGTH_M: f64 = 2.5;
+
 impl ObstacleShape {
+    /// The footprint as a centre line and half-width when the obstacle is
+    /// static structure (a wall; a box at least
+    /// [`STRUCTURE_MIN_LENGTH_M`] long), in the world frame.
+    pub fn structure_line(&self) -> Option<(DVec2, DVec2, f64)> {
+        match *self {
+            ObstacleShape::Wall { from, to } => Some((from, to, 0.0)),
+            ObstacleShape::Box { center, half, yaw } if 2.0 * half.max_element() >= STRUCTURE_MIN_LENGTH_M => {
+                let rot = DVec2::from_angle(yaw);
+                let (along, w) = if half.x >= half.y {
+                    (DVec2::new(half.x, 0.0), half.y)
+                } else {
+                    (DVec2::new(0.0, half.y), half.x)
+                };
+                let d = rot.rotate(along);
+                Some((center - d, center + d, w))
+            }
+            _ => None,
+        }
+    }
+
     /// The point of the footprint closest to `q` (q itself when inside).
     pub fn closest_point(&self, q: DVec2) -> DVec2 {
         match *self {

@@ -239,7 +239,7 @@ impl TrajectorySet {
                 .filter(|(i, s)| *i != ui && s.id != user.id && s.covers(*t))
                 .map(|(_, s)| {
                     let (p, v) = s.sample(*t);
-                    EgoObject { id: s.id, p: ego.point(p), v: ego.velocity(p, v), is_static: false }
+                    EgoObject { id: s.id, p: ego.point(p), v: ego.velocity(p, v), is_static: false, structure: None }
                 })
                 .collect();
             frames.push(EgoFrame { t_s: t - user.t0, objects });

@@ -236,6 +236,7 @@ mod tests {
             max: glam::Vec3::ZERO,
             points: 20,
             hole: true,
+            structure: false,
             detection: glam::DVec2::new(x as f64, y as f64),
         };
         let far = world.spawn(hole(5.0, 0.0)).id();

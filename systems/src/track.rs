@@ -138,6 +138,12 @@ impl Tracker {
         Self { params, next_id: 1, ..Self::default() }
     }
 
+    /// A tracker with no tracks whose ids start at `first_id` (the
+    /// structure tracker's at [`pedrisk_components::STRUCTURE_ID_BASE`]).
+    pub fn with_first_id(params: TrackerParams, first_id: u32) -> Self {
+        Self { params, next_id: first_id.max(1), ..Self::default() }
+    }
+
     fn sigma(&self, z: DVec2) -> f64 {
         self.params.meas_sigma(z)
     }

@@ -82,7 +82,7 @@ pub fn ground_truth_schema() -> String {
             ("geometry_msgs/Quaternion", QUATERNION),
             (
                 "pedrisk_msgs/GroundTruthObject",
-                "uint32 id\n# Label in the instance masks.\nuint16 label\n# 0 moving object, 1 static obstacle, 2 hole.\nuint8 kind\nfloat64 px\nfloat64 py\nfloat64 vx\nfloat64 vy\n",
+                "uint32 id\n# Label in the instance masks.\nuint16 label\n# 0 moving object, 1 static obstacle, 2 hole, 3 static structure (a wall, a long kerb).\nuint8 kind\nfloat64 px\nfloat64 py\nfloat64 vx\nfloat64 vy\n",
             ),
         ],
     )

@@ -3,6 +3,7 @@
 pub mod ideal;
 pub mod mot;
 pub mod score;
+pub mod structure;
 
 use bevy_ecs::prelude::*;
 use glam::DVec2;
@@ -11,6 +12,7 @@ use pedrisk_components::{
 };
 
 pub use mot::{MotAccumulator, MotScores};
+pub use structure::{STRUCTURE_GATE_M, StructureScores};
 
 pub use ideal::ideal_warning;
 pub use score::{ScoreScratch, TrackSample, attribute, score_frame};
@@ -24,6 +26,8 @@ pub struct MetricsScratch {
     pub score: ScoreScratch,
     truth: Vec<(u32, DVec2)>,
     tracks: Vec<(u32, DVec2)>,
+    structure_truth: Vec<(u32, pedrisk_components::StructureLine)>,
+    structure_tracks: Vec<(u32, DVec2)>,
 }
 
 /// Scores this frame's warnings against the ground truth, when the source
@@ -54,6 +58,7 @@ pub fn score_warnings(
 pub fn score_tracks(
     truth: Res<GroundTruthFrame>,
     params: Res<MetricParams>,
+    clock: Res<pedrisk_components::FrameClock>,
     mut scratch: ResMut<MetricsScratch>,
     mut acc: ResMut<MotAccumulator>,
     tracks: Query<(&TrackId, &ObjectState)>,
@@ -63,11 +68,14 @@ pub fn score_tracks(
     }
     let s = &mut *scratch;
     acc.gate_m = params.match_gate_m;
+    // Structure (walls, kerbs) is neither a truth object nor a track here:
+    // it has its own table.
     s.truth.clear();
     s.truth.extend(
         truth
             .objects
             .iter()
+            .filter(|o| o.structure.is_none())
             .filter(|o| mot::in_coverage(o.p, params.track_fov_deg, params.track_range_m))
             .map(|o| (o.id, o.p)),
     );
@@ -75,10 +83,24 @@ pub fn score_tracks(
     s.tracks.extend(
         tracks
             .iter()
+            .filter(|(id, _)| !id.is_structure())
             .filter(|(_, st)| mot::in_coverage(st.p, params.track_fov_deg, params.track_range_m))
             .map(|(id, st)| (id.0, st.p)),
     );
     // Query order is not an input to the scores, but sort for reproducible ties.
     s.tracks.sort_unstable_by_key(|t| t.0);
     acc.update(&s.truth, &s.tracks);
+    s.structure_truth.clear();
+    s.structure_truth.extend(truth.objects.iter().filter_map(|o| o.structure.map(|l| (o.id, l))));
+    s.structure_tracks.clear();
+    s.structure_tracks.extend(tracks.iter().filter(|(id, _)| id.is_structure()).map(|(id, st)| (id.0, st.p)));
+    s.structure_tracks.sort_unstable_by_key(|t| t.0);
+    acc.structure.update(
+        &s.structure_truth,
+        &s.structure_tracks,
+        clock.dt_s,
+        params.track_fov_deg,
+        params.track_range_m,
+        structure::STRUCTURE_GATE_M,
+    );
 }

@@ -21,6 +21,7 @@ use std::collections::BTreeMap;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
+use super::structure::{StructureAccumulator, StructureScores};
 use crate::assign::{FORBIDDEN, SparseScratch, solve_sparse};
 use crate::neighbours::NeighbourGrid;
 
@@ -49,6 +50,9 @@ pub struct MotScores {
     /// 2·IDTP / (objects + tracks).
     #[serde(deserialize_with = "nan_if_null")]
     pub idf1: f64,
+    /// Static structure, scored on its own (neither counts above).
+    #[serde(default)]
+    pub structure: StructureScores,
 }
 
 /// JSON has no NaN: serde_json writes a score of no objects as null, and
@@ -69,6 +73,7 @@ impl MotScores {
         self.false_positives += o.false_positives;
         self.id_switches += o.id_switches;
         self.idtp += o.idtp;
+        self.structure.merge(&o.structure);
         self.set_ratios();
     }
 
@@ -106,6 +111,8 @@ pub struct MotAccumulator {
     truth_used: Vec<bool>,
     track_used: Vec<bool>,
     now: Vec<(u32, u32)>,
+    /// Static structure's own scores.
+    pub structure: StructureAccumulator,
 }
 
 impl MotAccumulator {
@@ -231,6 +238,7 @@ impl MotAccumulator {
             .filter_map(|(r, c)| c.map(|c| self.together.get(&(truth_ids[r], track_ids[c])).copied().unwrap_or(0)))
             .sum();
         s.set_ratios();
+        s.structure = self.structure.scores();
         s
     }
 }

@@ -46,6 +46,63 @@ pub struct Cluster {
     pub points: u32,
     /// Smallest and largest azimuth of its points seen from the wearer, rad.
     pub azimuth: (f32, f32),
+    /// The ground projection's first and second moments (what tells a
+    /// piece of wall from a body: `structure`).
+    pub footprint: Footprint,
+}
+
+/// Sums of a point set's ground projection: count, Σx, Σy, Σx², Σxy, Σy²
+/// (f64: at 10 m the squares of f32 would cancel the spread away). Sums
+/// of several sets are the set of their union, so pieces pool exactly.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Footprint {
+    /// Points.
+    pub n: f64,
+    /// Σx, Σy.
+    pub sum: glam::DVec2,
+    /// Σx², Σxy, Σy².
+    pub sq: [f64; 3],
+}
+
+impl Footprint {
+    /// Adds a point.
+    #[inline]
+    pub fn add(&mut self, x: f64, y: f64) {
+        self.n += 1.0;
+        self.sum += glam::DVec2::new(x, y);
+        self.sq[0] += x * x;
+        self.sq[1] += x * y;
+        self.sq[2] += y * y;
+    }
+
+    /// The union of two sets.
+    pub fn pooled(&self, o: &Footprint) -> Footprint {
+        Footprint {
+            n: self.n + o.n,
+            sum: self.sum + o.sum,
+            sq: [self.sq[0] + o.sq[0], self.sq[1] + o.sq[1], self.sq[2] + o.sq[2]],
+        }
+    }
+
+    /// The mean point.
+    pub fn mean(&self) -> glam::DVec2 {
+        self.sum / self.n.max(1.0)
+    }
+
+    /// The principal axis (unit) and the standard deviations along it and
+    /// across it, m.
+    pub fn axis(&self) -> (glam::DVec2, f64, f64) {
+        let n = self.n.max(1.0);
+        let m = self.mean();
+        let cxx = (self.sq[0] / n - m.x * m.x).max(0.0);
+        let cxy = self.sq[1] / n - m.x * m.y;
+        let cyy = (self.sq[2] / n - m.y * m.y).max(0.0);
+        let half_tr = 0.5 * (cxx + cyy);
+        let root = (0.25 * (cxx - cyy) * (cxx - cyy) + cxy * cxy).sqrt();
+        let (l1, l2) = (half_tr + root, (half_tr - root).max(0.0));
+        let theta = 0.5 * (2.0 * cxy).atan2(cxx - cyy);
+        (glam::DVec2::from_angle(theta), l1.sqrt(), l2.sqrt())
+    }
 }
 
 impl Cluster {
@@ -70,6 +127,7 @@ pub struct ClusterAcc {
     max: Vec3,
     azimuth: (f32, f32),
     points: u32,
+    footprint: Footprint,
 }
 
 impl Default for ClusterAcc {
@@ -81,6 +139,7 @@ impl Default for ClusterAcc {
             max: Vec3::splat(f32::NEG_INFINITY),
             azimuth: (f32::INFINITY, f32::NEG_INFINITY),
             points: 0,
+            footprint: Footprint::default(),
         }
     }
 }
@@ -100,6 +159,7 @@ impl ClusterAcc {
         let az = xy.y.atan2(xy.x);
         self.azimuth = (self.azimuth.0.min(az), self.azimuth.1.max(az));
         self.points += 1;
+        self.footprint.add(xy.x as f64, xy.y as f64);
     }
 
     /// Points added so far.
@@ -116,6 +176,7 @@ impl ClusterAcc {
             max: self.max,
             points: self.points,
             azimuth: self.azimuth,
+            footprint: self.footprint,
         }
     }
 }

@@ -6,3 +6,4 @@ pub mod cluster;
 pub mod fusion;
 pub mod ground;
 pub mod stage;
+pub mod structure;

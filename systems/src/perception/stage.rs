@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::cluster::{Cluster, ClusterAcc, ClusterParams, ClusterScratch, cluster_points};
 use super::fusion::{FuseSampling, FuseScratch, VoxelGrid, deproject_each, fuse_image};
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
+use super::structure::{StructureParams, StructureScratch, StructureSegment, find_segments};
 use crate::PedriskSet;
 use crate::imu::{AttitudeFilter, AttitudeParams};
 use crate::pf::{ParticleParams, ParticleTracker};
@@ -71,6 +72,8 @@ pub struct PerceptionParams {
     pub ground: GroundParams,
     /// The 3D clustering.
     pub cluster: ClusterParams,
+    /// Pieces of walls and kerbs merged into structure segments.
+    pub structure: StructureParams,
     /// The Kalman tracker.
     pub tracker: TrackerParams,
     /// The IMU attitude filter.
@@ -114,6 +117,7 @@ impl Default for PerceptionParams {
             turn_tau_s: 0.0,
             ground: GroundParams::default(),
             cluster: ClusterParams::default(),
+            structure: StructureParams::default(),
             tracker: TrackerParams::default(),
             attitude: AttitudeParams::default(),
             tracking: TrackerKind::Kalman,
@@ -222,6 +226,7 @@ impl PerceptionParams {
             "perception.tracker.confirm_hits must be in 1..=1000, max_misses at most 1000",
         )?;
         self.particle.validate("perception.particle")?;
+        self.structure.validate()?;
         let a = &self.attitude;
         ok(
             [a.kp, a.ki, a.init_s].iter().all(|v| v.is_finite() && *v >= 0.0) && pos(a.max_gap_s),
@@ -265,6 +270,11 @@ pub struct ClusterSet {
     pub clusters: Vec<Cluster>,
     /// Hole regions (z = 0).
     pub holes: Vec<Cluster>,
+    /// Static structure: object clusters merged into line segments.
+    pub segments: Vec<StructureSegment>,
+    /// Per object cluster, whether it is part of a segment.
+    pub absorbed: Vec<bool>,
+    structure_scratch: StructureScratch,
     hole_points: Vec<Vec3>,
     entities: Vec<Entity>,
     groups: BTreeMap<u16, ClusterAcc>,
@@ -279,8 +289,13 @@ pub struct TrackStage {
     pub kalman: Tracker,
     /// The particle filter + JPDA, when it is the tracker.
     pub particles: ParticleTracker,
+    /// Static structure segments' nearest points, tracked on their own (a
+    /// Kalman filter whatever the object tracker), with ids from
+    /// `STRUCTURE_ID_BASE`.
+    pub structure: Tracker,
     /// This frame's detections, gathered from the cluster entities.
     detections: Vec<DVec2>,
+    structure_detections: Vec<DVec2>,
     last_t: Option<f64>,
 }
 
@@ -347,6 +362,7 @@ pub fn start_filters(
     motion.attitude = AttitudeFilter::new(params.attitude);
     tracking.kalman = Tracker::new(params.tracker);
     tracking.particles = ParticleTracker::new(params.particle);
+    tracking.structure = Tracker::with_first_id(params.tracker, pedrisk_components::STRUCTURE_ID_BASE);
     stabiliser.tracker = ParticleTracker::new(params.particle);
 }
 
@@ -461,11 +477,13 @@ pub fn segment(
 
 /// The Cluster stage: object clusters and hole regions, their detection
 /// points, and one `DetectedCluster` entity each.
+#[allow(clippy::too_many_arguments, reason = "a system's parameters are what it reads and writes")]
 pub fn detect(
     mut commands: Commands,
     params: Res<PerceptionParams>,
     mode: Res<Segmentation>,
     cloud: Res<SceneCloud>,
+    motion: Res<VestMotion>,
     mut set: ResMut<ClusterSet>,
     mut detections: ResMut<Detections>,
     mut entities: Query<&mut DetectedCluster>,
@@ -508,6 +526,18 @@ pub fn detect(
     // sampled evenly over the surface, as the voxel grid does). Compact
     // clusters are moved back by `surface_offset` × half their width
     // across the line of sight.
+    // Pieces of one wall or kerb become one segment, detected at its
+    // nearest point by the structure tracker; they are not objects.
+    find_segments(
+        &state.clusters,
+        &params.structure,
+        motion.frame_yaw,
+        &mut state.structure_scratch,
+        &mut state.segments,
+        &mut state.absorbed,
+    );
+    detections.structure.clear();
+    detections.structure.extend(state.segments.iter().map(|g| g.nearest));
     let compact = params.compact_extent_m;
     detections.positions.clear();
     detections.positions.extend(state.clusters.iter().map(|c| {
@@ -520,9 +550,10 @@ pub fn detect(
     }));
     detections.positions.extend(state.holes.iter().map(|h| h.nearest_xy.as_dvec2()));
     // One entity per cluster; entities are reused, extra ones despawned.
+    let absorbed = state.absorbed.iter().copied().chain(std::iter::repeat(false));
     let all = state.clusters.iter().map(|c| (c, false)).chain(state.holes.iter().map(|h| (h, true)));
     let mut used = 0;
-    for ((c, hole), &detection) in all.zip(&detections.positions) {
+    for (((c, hole), &detection), structure) in all.zip(&detections.positions).zip(absorbed) {
         let data = DetectedCluster {
             centroid: c.centroid,
             nearest_xy: c.nearest_xy,
@@ -530,6 +561,7 @@ pub fn detect(
             max: c.max,
             points: c.points,
             hole,
+            structure,
             detection,
         };
         match state.entities.get(used) {
@@ -568,9 +600,15 @@ pub fn track(
     // that it is reused without borrowing the stage twice.
     let mut detections = std::mem::take(&mut tracking.detections);
     detections.clear();
-    detections.extend(clusters.entities.iter().filter_map(|&e| detected.get(e).ok()).map(|c| c.detection));
-    tracking.step(&params, &mut motion, clock.t_s(), clock.dt_s, &detections, &mut confirmed);
+    detections.extend(
+        clusters.entities.iter().filter_map(|&e| detected.get(e).ok()).filter(|c| !c.structure).map(|c| c.detection),
+    );
+    let mut structure = std::mem::take(&mut tracking.structure_detections);
+    structure.clear();
+    structure.extend(clusters.segments.iter().map(|g| g.nearest));
+    tracking.step(&params, &mut motion, clock.t_s(), clock.dt_s, &detections, &structure, &mut confirmed);
     tracking.detections = detections;
+    tracking.structure_detections = structure;
 }
 
 impl TrackStage {
@@ -579,6 +617,7 @@ impl TrackStage {
         Self {
             kalman: Tracker::new(params.tracker),
             particles: ParticleTracker::new(params.particle),
+            structure: Tracker::with_first_id(params.tracker, pedrisk_components::STRUCTURE_ID_BASE),
             ..Self::default()
         }
     }
@@ -586,9 +625,11 @@ impl TrackStage {
     /// One frame of the Track stage, shared by the system and by sources
     /// that bring their own detections (experiment 1 through the tracker):
     /// `detections` at sensor time `t` (s) into the configured tracker,
-    /// turned by `motion.frame_yaw`; its confirmed tracks, with the apparent
-    /// motion of the wearer's turn, into `out`. `nominal_dt` is the step
-    /// assumed before the first frame.
+    /// turned by `motion.frame_yaw`, and `structure` (segments' nearest
+    /// points) into the structure tracker; their confirmed tracks, with the
+    /// apparent motion of the wearer's turn, into `out`. `nominal_dt` is the
+    /// step assumed before the first frame.
+    #[allow(clippy::too_many_arguments, reason = "one frame's inputs, shared by the system and the sources")]
     pub fn step(
         &mut self,
         params: &PerceptionParams,
@@ -596,6 +637,7 @@ impl TrackStage {
         t: f64,
         nominal_dt: f64,
         detections: &[DVec2],
+        structure: &[DVec2],
         out: &mut ConfirmedTracks,
     ) {
         let dt = self.last_t.map_or(nominal_dt, |last| t - last);
@@ -617,6 +659,14 @@ impl TrackStage {
                 confirmed.extend(self.particles.confirmed());
                 out.covariances.extend(self.particles.confirmed_covariances());
             }
+        }
+        // Structure only when there is some, so that runs without it keep
+        // the tracker's state (and its outputs) as before.
+        if !structure.is_empty() || !self.structure.tracks.is_empty() {
+            self.structure.rotate_frame(motion.frame_yaw);
+            self.structure.step(dt, structure);
+            confirmed.extend(self.structure.confirmed());
+            out.covariances.extend(self.structure.confirmed_covariances());
         }
         // The tracks' velocities are relative to a frame that does not turn;
         // the assessment's ego frame turns with the wearer's walking direction,
@@ -659,11 +709,13 @@ impl Stabiliser {
     pub fn step(&mut self, frame_yaw: f64, confirmed: &mut ConfirmedTracks) {
         self.tracker.rotate_frame(frame_yaw);
         self.positions.clear();
-        self.positions.extend(confirmed.tracks.iter().map(|(_, s)| s.p));
+        self.positions.extend(confirmed.tracks.iter().filter(|(id, _)| !TrackId(*id).is_structure()).map(|(_, s)| s.p));
         self.tracker.step(confirmed.dt, &self.positions);
-        confirmed.tracks.clear();
+        // Structure is static and already one track per segment: it is
+        // not re-tracked, it passes through.
+        confirmed.tracks.retain(|(id, _)| TrackId(*id).is_structure());
+        confirmed.covariances.retain(|(id, _)| TrackId(*id).is_structure());
         confirmed.tracks.extend(self.tracker.confirmed());
-        confirmed.covariances.clear();
         confirmed.covariances.extend(self.tracker.confirmed_covariances());
     }
 }
