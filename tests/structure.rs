@@ -111,3 +111,15 @@ fn a_walker_who_stops_beside_a_wall_stays_one_track() {
     let s = &t["structure"];
     assert!(s["recalled"].as_f64().unwrap() / s["truth_in_view"].as_f64().unwrap() >= 0.8, "{s}");
 }
+
+#[test]
+fn a_far_drop_off_is_one_hole_region_not_rows_of_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = pedrisk(&["evaluate", "--experiment", "3", "--scene", "drop_off", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = json(&out.join("drop_off/report.json"))["tracking"].clone();
+    // Before the rows were merged: 252 false positives, MOTA −0.93.
+    assert!(t["false_positives"].as_u64().unwrap() <= 80, "{t}");
+    assert!(t["mota"].as_f64().unwrap() >= 0.45, "{t}");
+}

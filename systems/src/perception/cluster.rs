@@ -112,6 +112,21 @@ impl Cluster {
         2.0 * range * ((self.azimuth.1 - self.azimuth.0) / 2.0).clamp(0.0, std::f32::consts::FRAC_PI_2).sin()
     }
 
+    /// The cluster of both point sets.
+    pub fn merged(&self, o: &Cluster) -> Cluster {
+        let n = (self.points + o.points).max(1) as f32;
+        let nearest = if self.nearest_xy.length() <= o.nearest_xy.length() { self.nearest_xy } else { o.nearest_xy };
+        Cluster {
+            centroid: (self.centroid * self.points as f32 + o.centroid * o.points as f32) / n,
+            nearest_xy: nearest,
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+            points: self.points + o.points,
+            azimuth: (self.azimuth.0.min(o.azimuth.0), self.azimuth.1.max(o.azimuth.1)),
+            footprint: self.footprint.pooled(&o.footprint),
+        }
+    }
+
     /// Width of its footprint along the wider ground axis, m.
     pub fn extent_m(&self) -> f32 {
         (self.max - self.min).truncate().max_element()

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::cluster::{Cluster, ClusterAcc, ClusterParams, ClusterScratch, cluster_points};
 use super::fusion::{FuseSampling, FuseScratch, VoxelGrid, deproject_each, fuse_image};
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
-use super::structure::{StructureParams, StructureScratch, StructureSegment, find_segments};
+use super::structure::{StructureParams, StructureScratch, StructureSegment, find_segments, merge_hole_regions};
 use crate::PedriskSet;
 use crate::imu::{AttitudeFilter, AttitudeParams};
 use crate::pf::{ParticleParams, ParticleTracker};
@@ -275,6 +275,7 @@ pub struct ClusterSet {
     /// Per object cluster, whether it is part of a segment.
     pub absorbed: Vec<bool>,
     structure_scratch: StructureScratch,
+    hole_parent: Vec<usize>,
     hole_points: Vec<Vec3>,
     entities: Vec<Entity>,
     groups: BTreeMap<u16, ClusterAcc>,
@@ -515,6 +516,8 @@ pub fn detect(
     state.hole_points.extend(cloud.holes.iter().map(|p| p.truncate().extend(0.0)));
     let hole_params = ClusterParams { voxel_m: params.cluster.voxel_m, min_points: params.cluster.min_points };
     cluster_points(&state.hole_points, &hole_params, &mut state.scratch, &mut state.holes);
+    // The rows of a far drop-off are one region (see `merge_hole_regions`).
+    merge_hole_regions(&mut state.holes, &params.structure, &mut state.hole_parent);
     let min = params.hole_min_m;
     state.holes.retain(|h| (h.max - h.min).truncate().min_element() >= min);
     // Like the ground truth: a compact (person-sized) object at its centroid,

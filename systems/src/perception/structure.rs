@@ -65,6 +65,14 @@ pub struct StructureParams {
     /// whose line runs through the cameras; a wall whose line runs through
     /// the wearer is seen end-on and shows almost nothing.
     pub min_offset_m: f64,
+    /// Hole regions (points below the ground, clustered in 2D) closer than
+    /// this multiple of the ground's sample spacing at their range are one
+    /// region (0: off). The ground is seen at a grazing angle, so its
+    /// samples lie about r²·Δθ/h apart along the line of sight (h the
+    /// cameras' height) and a far drop-off falls apart into rows.
+    pub hole_gap_factor: f64,
+    /// h of that spacing: the cameras' height above the ground, m.
+    pub camera_height_m: f64,
     /// Pieces on the line of last frame's segment stay structure down to
     /// this length, m: a wall whose visible part shortens as the wearer
     /// passes its end stays a wall instead of turning into new objects.
@@ -86,6 +94,8 @@ impl Default for StructureParams {
             min_length_m: 1.5,
             line_lateral_m: 0.08,
             min_offset_m: 0.3,
+            hole_gap_factor: 3.0,
+            camera_height_m: 1.2,
             continue_length_m: 0.3,
         }
     }
@@ -107,6 +117,8 @@ impl StructureParams {
             ("min_length_m", self.min_length_m),
             ("line_lateral_m", self.line_lateral_m),
             ("min_offset_m", self.min_offset_m),
+            ("hole_gap_factor", self.hole_gap_factor),
+            ("camera_height_m", self.camera_height_m),
             ("continue_length_m", self.continue_length_m),
         ];
         for (key, v) in fields {
@@ -165,6 +177,61 @@ struct Piece {
     along: f64,
     across: f64,
     used: bool,
+}
+
+/// Merges hole regions (`holes`, ground-projected) whose bounding boxes are
+/// closer than `hole_gap_factor` × the ground's sample spacing at their
+/// range (clamped to `min_gap_m`…`max_gap_m`): the rows of one far
+/// drop-off become one region. Deterministic: regions join towards the
+/// lower index, and the result keeps the order of the first member.
+pub fn merge_hole_regions(holes: &mut Vec<Cluster>, params: &StructureParams, parent: &mut Vec<usize>) {
+    if !params.enabled || params.hole_gap_factor <= 0.0 || holes.len() < 2 {
+        return;
+    }
+    let n = holes.len();
+    parent.clear();
+    parent.extend(0..n);
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let h = params.camera_height_m.max(0.1);
+    for i in 0..n {
+        for j in i + 1..n {
+            let (a, b) = (&holes[i], &holes[j]);
+            let gap =
+                (a.min.truncate() - b.max.truncate()).max(b.min.truncate() - a.max.truncate()).max(glam::Vec2::ZERO);
+            let r = a.nearest_xy.length().min(b.nearest_xy.length()) as f64;
+            let spacing = r * params.angular_step_rad * (r * r + h * h).sqrt() / h;
+            let allowed =
+                (params.hole_gap_factor * spacing).clamp(params.min_gap_m, params.max_gap_m.max(params.min_gap_m));
+            if (gap.length() as f64) <= allowed {
+                let (ra, rb) = (root(parent, i), root(parent, j));
+                if ra != rb {
+                    parent[ra.max(rb)] = ra.min(rb);
+                }
+            }
+        }
+    }
+    let mut merged = 0;
+    for i in 0..n {
+        let r = root(parent, i);
+        if r != i {
+            holes[r] = holes[r].merged(&holes[i]);
+            merged += 1;
+        }
+    }
+    if merged > 0 {
+        let mut k = 0;
+        holes.retain(|_| {
+            let keep = parent[k] == k;
+            k += 1;
+            keep
+        });
+    }
 }
 
 /// The segments among `clusters` into `out` (cleared first);
@@ -506,9 +573,43 @@ mod tests {
         let cs = clusters(&pts);
         assert_eq!(cs.len(), 1);
         let (segs, absorbed) = fresh_segments(&cs, &StructureParams::default());
-        assert!(segs.is_empty(), "{segs:?}");
+        assert!(segs.is_empty() && !absorbed[0], "{segs:?}");
         let radial = StructureParams { min_offset_m: 0.0, ..Default::default() };
         assert_eq!(fresh_segments(&cs, &radial).0.len(), 1, "without the offset rule it would be");
+    }
+
+    #[test]
+    fn the_rows_of_a_far_drop_off_are_one_hole_region_and_a_near_slab_stays_its_own() {
+        // The lower level beyond a step 4.5 m ahead, seen from 1.2 m: rows
+        // r²·Δθ/h apart along the line of sight (0.1 m at 5 m, 0.27 m at
+        // 8 m), each row 2 m wide; and a missing slab 0.6 m across at 2.2 m.
+        let mut pts = Vec::new();
+        let mut r = 4.5f32;
+        while r <= 8.0 {
+            for k in 0..40 {
+                pts.push(Vec3::new(r, -1.0 + k as f32 * 0.05, 0.0));
+            }
+            r += 0.005 * r * r / 1.2;
+        }
+        for i in 0..12 {
+            for k in 0..12 {
+                pts.push(Vec3::new(1.9 + i as f32 * 0.05, -0.75 + k as f32 * 0.05, 0.0));
+            }
+        }
+        let mut holes = clusters(&pts);
+        assert!(holes.len() > 5, "the far rows fall apart: {}", holes.len());
+        let mut parent = Vec::new();
+        merge_hole_regions(&mut holes, &StructureParams::default(), &mut parent);
+        assert_eq!(holes.len(), 2, "{holes:?}");
+        let far = holes.iter().find(|h| h.centroid.x > 4.0).unwrap();
+        assert!((far.nearest_xy.x - 4.5).abs() < 0.05 && far.max.x > 7.5, "{far:?}");
+        let slab = holes.iter().find(|h| h.centroid.x < 4.0).unwrap();
+        assert_eq!(slab.points, 144);
+        let off = StructureParams { hole_gap_factor: 0.0, ..Default::default() };
+        let mut again = clusters(&pts);
+        let n = again.len();
+        merge_hole_regions(&mut again, &off, &mut parent);
+        assert_eq!(again.len(), n, "0 switches the merge off");
     }
 
     #[test]
