@@ -299,6 +299,12 @@ pub const DOCS: &[(&str, &str, &str)] = &[
     ),
     (
         "perception.structure",
+        "hole_gap_factor",
+        "hole regions closer than this multiple of the ground's sample spacing r²·Δθ/h are one region (0: off)",
+    ),
+    ("perception.structure", "camera_height_m", "h of that spacing: the cameras' height above the ground, m"),
+    (
+        "perception.structure",
         "continue_length_m",
         "pieces on last frame's segment stay structure down to this length, m",
     ),
