@@ -73,28 +73,34 @@ def add(a, b):
     return tuple(x + y for x, y in zip(a, b))
 
 
-def run(binary, out, condition, name, text, files, noise):
+def run(binary, out, condition, name, text, files, noise, extra=()):
+    """The table of one `pedrisk evaluate` run (cached in OUT_DIR)."""
     path = os.path.join(out, f"{condition}_{name}.json")
     if not os.path.exists(path):
         cfg = os.path.join(out, f"{name}.toml")
         with open(cfg, "w") as f:
             f.write(text)
         cmd = [binary, "evaluate", "--config", cfg, "--no-jpdaf", "--seed", "0", "--table-json", path + ".tmp"]
-        cmd += ["--noise-sigma", str(noise), "--trajectories", *files]
+        cmd += ["--noise-sigma", str(noise), "--trajectories", *files, *extra]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         os.replace(path + ".tmp", path)
     with open(path) as f:
         return json.load(f)
 
 
-def main():
+def arguments(doc):
+    """(binary, out_dir, quick, pedestrians_dir) from the command line of a
+    script of this kind; makes out_dir."""
     if len(sys.argv) < 3:
-        raise SystemExit(__doc__)
+        raise SystemExit(doc)
     binary, out = sys.argv[1], sys.argv[2]
-    quick = "--quick" in sys.argv
     data = os.environ.get("PEDRISK_DATA", os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data"))
-    ped = os.path.join(data, "pedestrians")
     os.makedirs(out, exist_ok=True)
+    return binary, out, "--quick" in sys.argv, os.path.join(data, "pedestrians")
+
+
+def main():
+    binary, out, quick, ped = arguments(__doc__)
     eth_files = [os.path.join(ped, s + ".csv") for stems in LOCATIONS.values() for s in stems]
     citr = os.path.join(ped, "citr")
     if quick:

@@ -123,3 +123,30 @@ fn risk_model_runs_each_predictor_on_real_motion() {
     let err = pedrisk_lab::config::Config::load(&bad).unwrap_err().to_string();
     assert!(err.contains("predictor.model") || err.contains("[predictor] model"), "{err}");
 }
+
+/// Risk + Hysteresis IoU of the row of `label` in `evaluate`'s table.
+fn risk_hysteresis(text: &str, label: &str) -> f64 {
+    let row = text.lines().find(|l| l.starts_with(label)).unwrap_or_else(|| panic!("no row {label}: {text}"));
+    let block = row.split('|').nth(2).unwrap();
+    block.split_whitespace().next().unwrap().trim_end_matches('*').parse().unwrap()
+}
+
+#[test]
+fn oracle_paths_bound_the_predictors_and_need_true_states() {
+    let Some(data) = common::shared_data() else {
+        return;
+    };
+    let files = vec![data.join("pedestrians/zara01.csv")];
+    let run = |oracle_paths: bool| {
+        evaluate(&EvaluateArgs { trajectories: files.clone(), oracle_paths, ..Default::default() }).unwrap()
+    };
+    let (linear, oracle) = (run(false), run(true));
+    let (l, o) = (risk_hysteresis(&linear, "1 zara01"), risk_hysteresis(&oracle, "1 zara01"));
+    // Measured 63.69 → 71.05 pooled over ETH/UCY; on zara01 a few points.
+    assert!(o > l + 2.0, "the true future paths are worth {l} → {o} only");
+    let refused =
+        evaluate(&EvaluateArgs { trajectories: files, oracle_paths: true, noise_sigma: 0.1, ..Default::default() })
+            .unwrap_err()
+            .to_string();
+    assert!(refused.contains("--oracle-paths"), "{refused}");
+}

@@ -66,6 +66,9 @@ pub struct EvaluateArgs {
     /// Run only shard K of N of the episodes (every N-th from the K-th, in the unsharded order; needs --out), or `auto` from an array job's environment (Slurm, Kubernetes Indexed Job); `pedrisk merge` pools the shards.
     #[arg(long, value_name = "K/N", requires = "out")]
     pub shard: Option<String>,
+    /// Analysis bound, not a method: the risk model follows each object's true future path from the ground truth instead of a prediction (experiment 1 on true states only: no noise, no id swaps). It measures what a perfect predictor would be worth.
+    #[arg(long)]
+    pub oracle_paths: bool,
 }
 
 impl Default for EvaluateArgs {
@@ -89,6 +92,7 @@ impl Default for EvaluateArgs {
             table_json: None,
             foxglove: false,
             shard: None,
+            oracle_paths: false,
         }
     }
 }
@@ -151,7 +155,13 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
             "--velocity tracker assigns its own ids, so --id-swap would be undone; use --velocity differenced".into(),
         ));
     }
+    if args.oracle_paths && (experiments != [1] || args.noise_sigma > 0.0 || args.id_swap > 0.0) {
+        return Err(EngineError::Usage(
+            "--oracle-paths needs the ground truth's states: experiment 1 without --noise-sigma or --id-swap".into(),
+        ));
+    }
     let opts = RunOptions {
+        oracle_paths: args.oracle_paths,
         noise: StateNoise {
             position_sigma_m: args.noise_sigma,
             id_swap_p: args.id_swap,
@@ -229,20 +239,25 @@ pub fn evaluate_with(args: &EvaluateArgs, config: &Config) -> Result<(String, Su
         None => None,
     };
     let units = scenes.len() * experiments.len() + sets.iter().map(|s| s.users.len()).sum::<usize>();
+    let mut settings = vec![
+        // One experiment keeps the number, so a one-experiment summary reads as before.
+        ("experiment", if let [e] = experiments[..] { json!(e) } else { json!(experiments) }),
+        ("noise_sigma", json!(args.noise_sigma)),
+        ("id_swap", json!(args.id_swap)),
+        ("seed", json!(args.random.seed)),
+        ("velocity", json!(format!("{:?}", args.velocity))),
+        ("no_jpdaf", json!(args.no_jpdaf)),
+        ("max_gap_s", json!(args.max_gap_s)),
+        ("scene_files", json!(!args.scene_files.is_empty())),
+    ];
+    // Only when set, so that other runs' reports stay as they were.
+    if args.oracle_paths {
+        settings.push(("oracle_paths", json!(true)));
+    }
     let mut summary = Summary::begin(RunIdentity {
         command: "evaluate",
         inputs,
-        settings: summary::settings(&[
-            // One experiment keeps the number, so a one-experiment summary reads as before.
-            ("experiment", if let [e] = experiments[..] { json!(e) } else { json!(experiments) }),
-            ("noise_sigma", json!(args.noise_sigma)),
-            ("id_swap", json!(args.id_swap)),
-            ("seed", json!(args.random.seed)),
-            ("velocity", json!(format!("{:?}", args.velocity))),
-            ("no_jpdaf", json!(args.no_jpdaf)),
-            ("max_gap_s", json!(args.max_gap_s)),
-            ("scene_files", json!(!args.scene_files.is_empty())),
-        ]),
+        settings: summary::settings(&settings),
         config,
         noise: serde_json::to_value(opts.noise).unwrap_or(Value::Null),
         units,

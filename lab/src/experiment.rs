@@ -57,6 +57,9 @@ pub struct RunOptions {
     pub capture: bool,
     /// Keep every frame's cue command (with its sensor time), for `pedrisk cues`.
     pub cues: bool,
+    /// Analysis bound: the risk model follows each object's true future
+    /// path (ground-truth states only; see `OraclePaths`).
+    pub oracle_paths: bool,
 }
 
 /// Every frame's cue command, for rendering offline.
@@ -246,6 +249,18 @@ pub fn run_episode_reusing(
         EpisodeSource::Truth(_) | EpisodeSource::States { .. } => None,
     };
     let mut app = engine_app(config, segmentation);
+    if opts.oracle_paths {
+        if !matches!(source, EpisodeSource::Truth(_)) || opts.noise.mode() != StateMode::Truth {
+            return Err(EngineError::Usage(
+                "oracle paths need the ground truth's states: experiment 1 without position noise or id swaps".into(),
+            ));
+        }
+        app.init_resource::<pedrisk_systems::assess::OraclePaths>();
+        app.add_systems(
+            bevy_app::Update,
+            pedrisk_plugins::truth::publish_oracle_paths.in_set(pedrisk_systems::PedriskSet::Track),
+        );
+    }
     let source_kind = match &source {
         EpisodeSource::Recorded { .. } => SourceKind::Recorded,
         _ => SourceKind::Other,

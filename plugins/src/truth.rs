@@ -27,12 +27,15 @@ use std::collections::BTreeMap;
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 use pedrisk_components::{
-    FrameClock, GroundTruthFrame, MetricParams, ObjectState, PosVelCovariance, STRUCTURE_ID_BASE, TruthObject,
+    EgoHeading, FrameClock, GroundTruthFrame, MetricParams, ObjectState, PosVelCovariance, STRUCTURE_ID_BASE,
+    TruthObject,
 };
 use pedrisk_core::{ReportedStates, StateSource, StateSourcePlugin, StateStep};
 use pedrisk_scenes::Episode;
+use pedrisk_systems::assess::OraclePaths;
 use pedrisk_systems::metrics::ideal_warning;
 use pedrisk_systems::perception::stage::{PerceptionParams, Stabiliser, TrackStage, VecTracks, VestMotion};
+use pedrisk_systems::predict::{PREDICTED, STEP_S};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -215,6 +218,46 @@ pub fn publish_frame(
         ideal,
         structure: o.structure,
     }));
+}
+
+/// Where object `id` is at frame `j`, relative to the wearer, in the
+/// heading-fixed frame (the world's axes); `None` if it is not in that frame.
+fn relative_in_world(episode: &Episode, j: usize, id: u32) -> Option<DVec2> {
+    let o = episode.frames.get(j)?.objects.iter().find(|o| o.id == id)?;
+    let heading = episode.user.get(j).map_or(0.0, |u| u.heading);
+    heading.is_finite().then(|| EgoHeading(heading).to_fixed(o.p))
+}
+
+/// Analysis only (`evaluate --oracle-paths`): each object of the frame just
+/// ingested gets its true future path, its position relative to the wearer
+/// every [`STEP_S`] for [`PREDICTED`] steps, interpolated between the
+/// episode's frames and expressed in this frame's ego frame, so the wearer's
+/// own future walk and turns are in it as they happen. The source runs on
+/// true states, so a track's id is the object's id. An object that vanishes,
+/// or whose path runs past the episode's end, within those 4.8 s gets no
+/// path and stays linear; structure stays linear as with every predictor.
+pub fn publish_oracle_paths(source: Res<TruthSource>, mut oracle: ResMut<OraclePaths>) {
+    oracle.0.clear();
+    let Some(f) = source.next_frame.checked_sub(1) else { return };
+    let episode = &source.episode;
+    let Some(frame) = episode.frames.get(f) else { return };
+    let Some(now) = episode.user.get(f).map(|u| EgoHeading(u.heading)).filter(|h| h.0.is_finite()) else { return };
+    for o in frame.objects.iter().filter(|o| o.structure.is_none()) {
+        let path: Option<Vec<DVec2>> = (1..=PREDICTED)
+            .map(|k| {
+                let u = f as f64 + k as f64 * STEP_S * episode.fps;
+                let j = u.floor() as usize;
+                let frac = u - j as f64;
+                let a = relative_in_world(episode, j, o.id)?;
+                let b = if frac > 1e-9 { relative_in_world(episode, j + 1, o.id)? } else { a };
+                Some(now.to_ego(a + (b - a) * frac))
+            })
+            .collect();
+        if let Some(path) = path {
+            oracle.0.push((o.id, std::array::from_fn(|k| path[k])));
+        }
+    }
+    oracle.0.sort_unstable_by_key(|(id, _)| *id);
 }
 
 /// The episode being replayed, and its per-frame cursor.
@@ -454,5 +497,88 @@ mod tests {
             ids.sort();
             assert_eq!(ids, vec![1, 2, 3], "a swap keeps the id set");
         }
+    }
+}
+
+#[cfg(test)]
+mod oracle_tests {
+    use super::*;
+    use bevy_ecs::system::RunSystemOnce;
+    use pedrisk_scenes::path::PathSample;
+    use pedrisk_scenes::{EgoFrame, EgoFromWorld, EgoObject};
+
+    /// The wearer walks along x while turning; object 1 walks a parabola
+    /// and vanishes after 5.5 s; object 2 stays. In the world, analytically.
+    fn wearer(t: f64) -> PathSample {
+        PathSample { p: DVec2::new(t, 0.0), v: DVec2::X, heading: 0.3 * t, yaw_rate: 0.3 }
+    }
+    fn object(id: u32, t: f64) -> DVec2 {
+        if id == 1 { DVec2::new(5.0 - t, 1.0 + 0.5 * t * t) } else { DVec2::new(2.0, -3.0) }
+    }
+
+    fn episode(fps: f64) -> Episode {
+        let n = (6.0 * fps) as usize;
+        let frames = (0..n)
+            .map(|f| {
+                let t = f as f64 / fps;
+                let ego = EgoFromWorld::new(wearer(t));
+                let ids: &[u32] = if t <= 5.5 { &[1, 2] } else { &[2] };
+                let objects = ids
+                    .iter()
+                    .map(|&id| EgoObject {
+                        id,
+                        p: ego.point(object(id, t)),
+                        v: DVec2::ZERO,
+                        is_static: false,
+                        structure: None,
+                    })
+                    .collect();
+                EgoFrame { t_s: t, objects }
+            })
+            .collect();
+        let user = (0..n).map(|f| wearer(f as f64 / fps)).collect();
+        Episode { name: "oracle".into(), intent: String::new(), fps, frames, user }
+    }
+
+    fn oracle_at(episode: Episode, f: usize) -> Vec<(u32, PredictedPathOf)> {
+        let mut world = World::new();
+        let mut source =
+            TruthSource::new(episode, StateNoise::default(), &MetricParams::default(), &PerceptionParams::default());
+        source.next_frame = f + 1;
+        world.insert_resource(source);
+        world.init_resource::<OraclePaths>();
+        world.run_system_once(publish_oracle_paths).expect("the system runs");
+        world.resource::<OraclePaths>().0.clone()
+    }
+    type PredictedPathOf = pedrisk_systems::assess::risk::PredictedPath;
+
+    #[test]
+    fn oracle_paths_are_the_true_future_in_the_current_ego_frame() {
+        // At 15 Hz a 0.4 s step is 6 frames: exact. At 14 Hz it is 5.6
+        // frames: interpolated between frames, so within the curve's sag.
+        for (fps, tol) in [(15.0, 1e-12), (14.0, 2e-3)] {
+            let f = (0.5 * fps) as usize;
+            let t = f as f64 / fps;
+            let paths = oracle_at(episode(fps), f);
+            let ids: Vec<u32> = paths.iter().map(|(id, _)| *id).collect();
+            assert_eq!(ids, [1, 2]);
+            for (id, path) in &paths {
+                for (k, p) in path.iter().enumerate() {
+                    let s = t + (k + 1) as f64 * STEP_S;
+                    // Relative to the wearer then, in the ego frame of now.
+                    let want = DVec2::from_angle(-wearer(t).heading).rotate(object(*id, s) - wearer(s).p);
+                    assert!((*p - want).length() < tol, "fps {fps} id {id} k {k}: {p} against {want}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_object_that_vanishes_within_the_path_gets_none() {
+        // At 1 s object 1 vanishes 4.5 s later, inside the 4.8 s path.
+        let paths = oracle_at(episode(15.0), 15);
+        assert_eq!(paths.iter().map(|(id, _)| *id).collect::<Vec<_>>(), [2]);
+        // Near the end of the episode the path runs past it.
+        assert!(oracle_at(episode(15.0), 80).is_empty());
     }
 }

@@ -58,6 +58,20 @@ fn observed_window(history: &MotionHistory, heading: EgoHeading, t: f64, now: DV
     Some(obs)
 }
 
+/// Analysis only, never on a device: each object's true future path, by
+/// track id (sorted), for a source that knows the future (experiment 1 on
+/// true states, `evaluate --oracle-paths`). While this resource exists the
+/// risk model follows these paths instead of its predictor's, which bounds
+/// what any predictor could gain; objects without an entry stay linear.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct OraclePaths(pub Vec<(u32, risk::PredictedPath)>);
+
+impl OraclePaths {
+    fn get(&self, id: u32) -> Option<risk::PredictedPath> {
+        self.0.binary_search_by_key(&id, |(i, _)| *i).ok().map(|k| self.0[k].1)
+    }
+}
+
 /// The risk model couples all objects through one survival function, so the
 /// states are gathered first (into reused scratch), assessed together, and
 /// written back in the same query order. With a non-linear predictor each
@@ -69,6 +83,7 @@ pub fn assess_risk(
     clock: Res<FrameClock>,
     heading: Res<EgoHeading>,
     learned: Option<Res<LearnedPredictor>>,
+    oracle: Option<Res<OraclePaths>>,
     mut scratch: ResMut<RiskScratch>,
     mut tracks: Query<(&ObjectState, &StateCovariance, Option<&TrackId>, &MotionHistory, &mut RiskAssessment)>,
 ) {
@@ -85,7 +100,9 @@ pub fn assess_risk(
         PathPredictor::Turn => Some(constant_turn(obs, damping)),
         PathPredictor::Learned => model.map(|m| m.predict(obs)),
     };
-    if params.predictor != PathPredictor::Linear {
+    if let Some(oracle) = oracle.as_deref() {
+        scratch.paths.extend(tracks.iter().map(|(.., id, _, _)| id.and_then(|id| oracle.get(id.0))));
+    } else if params.predictor != PathPredictor::Linear {
         let t = clock.t_s();
         scratch.paths.extend(tracks.iter().map(|(s, _, id, history, _)| {
             if id.is_some_and(|id| id.is_structure()) {
