@@ -11,11 +11,13 @@ pooled over the held-out folds; CITR held out whole (its grid point chosen
 on all of ETH/UCY). It also prints the best grid point chosen on the data it
 scores (in-sample), an optimistic bound.
 
-    python3 scripts/oracle_bound.py target/release/pedrisk OUT_DIR [--quick]
+    python3 scripts/oracle_bound.py target/release/pedrisk OUT_DIR [--quick | --wide]
 
 writes OUT_DIR/<data>_<predictor>_<config>.json (the runs) and
 OUT_DIR/oracle_bound.json. --quick runs two grid points on seq_hotel and one
-CITR clip (CI's check that the script works).
+CITR clip (CI's check that the script works). --wide adds eight points that
+vary, one at a time around the defaults, what the grid keeps fixed (horizon,
+escape rate, event duration, lateral growth).
 """
 
 import itertools
@@ -39,7 +41,22 @@ def grid(quick):
         name = f"thr{thr}_{g}_s{s0}"
         text = f"[risk]\nthreshold = {thr}\ngrowth_lon = {lon}\ngrowth_base_mps = {base}\nsigma0_m = {s0}\n"
         out.append((name, text))
-    return [out[4], out[1]] if quick else out
+    if quick:
+        return [out[4], out[1]]
+    if "--wide" in sys.argv:
+        # One parameter at a time around the defaults, the ones the grid keeps fixed.
+        for key, value in [
+            ("horizon_s", 2.0),
+            ("horizon_s", 4.0),
+            ("escape_rate_hz", 0.2),
+            ("escape_rate_hz", 1.0),
+            ("event_duration_s", 0.5),
+            ("event_duration_s", 2.0),
+            ("growth_lat", 0.0),
+            ("growth_lat", 0.2),
+        ]:
+            out.append((f"thr0.02_{key}{value}", f"[risk]\nthreshold = 0.02\n{key} = {value}\n"))
+    return out
 
 
 def pooled(loc, n, locations, mv):

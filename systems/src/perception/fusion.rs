@@ -62,6 +62,8 @@ pub struct FuseScratch {
     z: Vec<f32>,
     xn: Vec<f32>,
     multiples: Vec<u8>,
+    /// One sample row's points, handed to the grid as a run.
+    points: Vec<Vec3>,
 }
 
 /// Largest depth-adaptive thinning, in sample steps along each axis.
@@ -139,7 +141,7 @@ pub fn fuse_image(
     }
     let stride = sampling.stride.max(1);
     let ncols = w.div_ceil(stride);
-    let FuseScratch { cols, z: zs, xn, multiples } = scratch;
+    let FuseScratch { cols, z: zs, xn, multiples, points } = scratch;
     cols.clear();
     cols.resize(ncols, 0);
     zs.clear();
@@ -173,10 +175,11 @@ pub fn fuse_image(
         }
         let yn = (v as f32 - k.cy) / k.fy;
         let row: Vec3A = m.y_axis * yn + m.z_axis;
-        for (&c, &z) in cols[..n].iter().zip(&zs[..n]) {
-            let p: Vec3 = (t + (row + m.x_axis * xn[c as usize]) * z).into();
-            grid.add(p);
-        }
+        points.clear();
+        points.extend(
+            cols[..n].iter().zip(&zs[..n]).map(|(&c, &z)| Vec3::from(t + (row + m.x_axis * xn[c as usize]) * z)),
+        );
+        grid.add_run(points);
         total += n;
     }
     total
@@ -212,9 +215,20 @@ pub struct VoxelGrid {
     /// enough for L1: the voxels of the row above are usually still in it,
     /// so most points skip the table, whose probes miss the cache.
     recent: Vec<(u64, u32)>,
+    /// The keys of the run being added ([`VoxelGrid::add_run`]).
+    run_keys: Vec<u64>,
 }
 
 const RECENT: usize = 1024;
+
+/// Not a voxel key (keys use 63 bits): a point that is not finite or out of range.
+const NO_KEY: u64 = u64::MAX;
+
+/// The table slot a key's probe starts at (Fibonacci hashing).
+#[inline]
+fn home_slot(key: u64, mask: usize) -> usize {
+    (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask
+}
 
 /// Marks an empty table slot.
 const EMPTY: u32 = u32::MAX;
@@ -262,11 +276,52 @@ impl VoxelGrid {
         self.add_indexed(p);
     }
 
+    /// Adds a run of points (one sample row of an image), as [`Self::add`]
+    /// would one by one, in the same order and with the same result.
+    ///
+    /// Why a run: fusion's time is the table probe of a voxel the recent
+    /// cache does not hold, and that load misses the cache (perf annotate:
+    /// a fifth of the grid's time on the one compare after it). Added one
+    /// by one, each miss waits for the previous point's. Here the run's
+    /// keys are computed first and their home slots read in a loop whose
+    /// loads do not depend on each other, so the misses overlap; the
+    /// insertion pass then finds those lines in the cache. (Safe code: a
+    /// plain load is the prefetch, and the workspace denies `unsafe`.)
+    pub fn add_run(&mut self, points: &[Vec3]) {
+        let mut keys = std::mem::take(&mut self.run_keys);
+        keys.clear();
+        keys.extend(points.iter().map(|&p| voxel_key(p, self.inv).unwrap_or(NO_KEY)));
+        let mask = self.table.len().wrapping_sub(1);
+        if !self.table.is_empty() {
+            let mut seen = 0u32;
+            let mut prev = NO_KEY;
+            for &k in &keys {
+                if k != prev && k != NO_KEY {
+                    seen ^= self.table[home_slot(k, mask)];
+                    prev = k;
+                }
+            }
+            std::hint::black_box(seen);
+        }
+        for (&p, &k) in points.iter().zip(&keys) {
+            if k != NO_KEY {
+                self.add_key(p, k);
+            }
+        }
+        self.run_keys = keys;
+    }
+
     /// Adds one point and returns the index of its voxel (None for a
     /// non-finite point).
     #[inline]
     pub fn add_indexed(&mut self, p: Vec3) -> Option<u32> {
         let key = voxel_key(p, self.inv)?;
+        Some(self.add_key(p, key))
+    }
+
+    /// Adds point `p` of voxel `key`; returns the voxel's index.
+    #[inline]
+    fn add_key(&mut self, p: Vec3, key: u64) -> u32 {
         // Points arrive in scanline order: most share the previous voxel.
         if let Some((k, i)) = self.last
             && k == key
@@ -274,7 +329,7 @@ impl VoxelGrid {
             let v = &mut self.voxels[i as usize];
             v.1 += p;
             v.2 += 1;
-            return Some(i);
+            return i;
         }
         let h = key.wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let r = (h >> 54) as usize & (RECENT - 1);
@@ -284,7 +339,7 @@ impl VoxelGrid {
             v.1 += p;
             v.2 += 1;
             self.last = Some((key, i));
-            return Some(i);
+            return i;
         }
         if 2 * self.voxels.len() + 2 > self.table.len() {
             self.grow();
@@ -305,7 +360,7 @@ impl VoxelGrid {
         };
         self.last = Some((key, i));
         self.recent[r] = (key, i);
-        Some(i)
+        i
     }
 
     /// The voxel with this key, or the empty slot where it would go.
@@ -313,7 +368,7 @@ impl VoxelGrid {
     fn slot(&self, key: u64) -> Result<u32, usize> {
         let mask = self.table.len() - 1;
         // Fibonacci hashing, linear probing.
-        let mut s = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+        let mut s = home_slot(key, mask);
         loop {
             match self.table[s] {
                 EMPTY => return Err(s),
@@ -418,6 +473,45 @@ mod tests {
         assert_eq!(deproject_into(&cam, &[1000; 16], 1, (0.1, 10.0), &mut out), 0, "NaN intrinsics");
         cam.intrinsics.fx = f32::INFINITY;
         assert!(!cam.is_valid());
+    }
+
+    #[test]
+    fn a_run_of_points_fills_the_grid_as_one_by_one() {
+        // Rows of a noisy surface with invalid points among them, and enough
+        // voxels that the table grows in the middle of a run.
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let rows: Vec<Vec<Vec3>> = (0..120)
+            .map(|r| {
+                (0..300)
+                    .map(|c| match (r * 300 + c) % 97 {
+                        0 => Vec3::NAN,
+                        1 => Vec3::splat(1e30),
+                        _ => Vec3::new(1.0 + 6.0 * next(), c as f32 * 0.02 - 3.0, r as f32 * 0.02 + 0.01 * next()),
+                    })
+                    .collect()
+            })
+            .collect();
+        let (mut one, mut run) = (VoxelGrid::default(), VoxelGrid::default());
+        one.begin(0.05, 16);
+        run.begin(0.05, 16);
+        for row in &rows {
+            row.iter().for_each(|&p| one.add(p));
+            run.add_run(row);
+        }
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        one.finish_into(&mut a);
+        run.finish_into(&mut b);
+        assert!(a.len() > 10_000, "{} voxels", a.len());
+        assert_eq!(a.len(), b.len());
+        // The same voxels in the same order, bit for bit.
+        assert!(a.iter().zip(&b).all(|(p, q)| p.to_array().map(f32::to_bits) == q.to_array().map(f32::to_bits)));
+        assert_eq!(one.neighbour(0, (0, 1, 0)), run.neighbour(0, (0, 1, 0)));
     }
 
     #[test]
