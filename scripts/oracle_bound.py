@@ -79,7 +79,10 @@ def main():
         cit = {n: run(binary, out, f"citr_{tag}", n, t, [citr], 0.0, extra) for n, t in configs}
         loc = {
             n: {
-                L: {mv: tuple(sum(counts(eth[n], s)[mv][k] for s in stems) for k in range(3)) for mv in keys()}
+                L: {
+                    mv: tuple(sum(counts(eth[n], s)[mv][k] for s in stems) for k in range(3))
+                    for mv in [("risk", v) for v in VARIANTS]
+                }
                 for L, stems in locations.items()
             }
             for n in names
@@ -101,19 +104,14 @@ def main():
                 "citr_config": best_all,
                 "citr_iou": iou(counts_all(cit[best_all], mv)),
             }
-            predictor = "oracle" if oracle else "linear"
-            result[f"{predictor}/{variant}"] = r
+            result[f"{tag}/{variant}"] = r
             print(
-                f"{predictor:9} {variant:10} | {100 * r['eth_ucy_held_out_iou']:16.2f} |"
+                f"{tag:9} {variant:10} | {100 * r['eth_ucy_held_out_iou']:16.2f} |"
                 f" {100 * r['eth_ucy_in_sample_best_iou']:14.2f} | {100 * r['eth_ucy_default_iou']:13.2f} |"
                 f" {100 * r['citr_iou']:13.2f}   folds {chosen}"
             )
     with open(os.path.join(out, "oracle_bound.json"), "w") as f:
         json.dump(result, f, indent=1, sort_keys=True)
-
-
-def keys():
-    return [("risk", v) for v in VARIANTS]
 
 
 if __name__ == "__main__":

@@ -224,7 +224,7 @@ pub fn publish_frame(
 /// heading-fixed frame (the world's axes); `None` if it is not in that frame.
 fn relative_in_world(episode: &Episode, j: usize, id: u32) -> Option<DVec2> {
     let o = episode.frames.get(j)?.objects.iter().find(|o| o.id == id)?;
-    let heading = episode.user.get(j).map_or(0.0, |u| u.heading);
+    let heading = episode.user.get(j)?.heading;
     heading.is_finite().then(|| EgoHeading(heading).to_fixed(o.p))
 }
 
@@ -242,19 +242,19 @@ pub fn publish_oracle_paths(source: Res<TruthSource>, mut oracle: ResMut<OracleP
     let episode = &source.episode;
     let Some(frame) = episode.frames.get(f) else { return };
     let Some(now) = episode.user.get(f).map(|u| EgoHeading(u.heading)).filter(|h| h.0.is_finite()) else { return };
+    let at = |id: u32, k: usize| {
+        let u = f as f64 + (k + 1) as f64 * STEP_S * episode.fps;
+        let j = u.floor() as usize;
+        let frac = u - j as f64;
+        let a = relative_in_world(episode, j, id)?;
+        let b = if frac > 1e-9 { relative_in_world(episode, j + 1, id)? } else { a };
+        Some(now.to_ego(a + (b - a) * frac))
+    };
     for o in frame.objects.iter().filter(|o| o.structure.is_none()) {
-        let path: Option<Vec<DVec2>> = (1..=PREDICTED)
-            .map(|k| {
-                let u = f as f64 + k as f64 * STEP_S * episode.fps;
-                let j = u.floor() as usize;
-                let frac = u - j as f64;
-                let a = relative_in_world(episode, j, o.id)?;
-                let b = if frac > 1e-9 { relative_in_world(episode, j + 1, o.id)? } else { a };
-                Some(now.to_ego(a + (b - a) * frac))
-            })
-            .collect();
-        if let Some(path) = path {
-            oracle.0.push((o.id, std::array::from_fn(|k| path[k])));
+        let mut path = [DVec2::ZERO; PREDICTED];
+        let complete = path.iter_mut().enumerate().all(|(k, slot)| at(o.id, k).map(|p| *slot = p).is_some());
+        if complete {
+            oracle.0.push((o.id, path));
         }
     }
     oracle.0.sort_unstable_by_key(|(id, _)| *id);

@@ -393,7 +393,7 @@ impl VoxelGrid {
         self.table.resize(cap, EMPTY);
         let mask = cap - 1;
         for (i, v) in self.voxels.iter().enumerate() {
-            let mut s = (v.0.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+            let mut s = home_slot(v.0, mask);
             while self.table[s] != EMPTY {
                 s = (s + 1) & mask;
             }
