@@ -215,6 +215,7 @@ impl Reference {
                     sin: 0.0,
                     z0: 0.0,
                     z1: 4.0,
+                    tilt: glam::Vec2::ZERO,
                 },
                 label: LABEL_FIRST_INSTANCE + i as u16,
                 material: Material::Concrete,

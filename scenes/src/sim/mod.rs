@@ -6,7 +6,9 @@
 //! their shoulders with a sphere for the head; a cyclist a box along their
 //! heading with a rider; a cart a box along its heading; poles cylinders;
 //! walls 2 cm thick boxes centred on their segment; boxes as given (raised
-//! by `elevation_m` for signs and branches); holes pits in the ground.
+//! by `elevation_m` for signs and branches); holes pits in the ground. On
+//! sloped ground every box is sheared to follow the slope, so heights are
+//! above the ground under each point of it.
 
 pub mod body;
 pub mod render;
@@ -133,7 +135,7 @@ fn default_material(kind: ObjectKind, id: u32) -> Material {
     }
 }
 
-fn yawed_box(center: DVec2, half: DVec2, yaw: f64, z0: f64, z1: f64) -> Shape {
+fn yawed_box(center: DVec2, half: DVec2, yaw: f64, (z0, z1): (f64, f64), tilt: DVec2) -> Shape {
     Shape::Box {
         center: center.as_vec2(),
         half: half.as_vec2(),
@@ -141,6 +143,7 @@ fn yawed_box(center: DVec2, half: DVec2, yaw: f64, z0: f64, z1: f64) -> Shape {
         sin: yaw.sin() as f32,
         z0: z0 as f32,
         z1: z1 as f32,
+        tilt: tilt.as_vec2(),
     }
 }
 
@@ -254,7 +257,9 @@ impl Simulator {
         let w = &mut self.world;
         w.primitives.clear();
         w.ground.pits.clear();
-        let ground_z = |p: DVec2| self.body.slope.dot(p);
+        // Boxes follow the ground's slope: heights are above the ground under them.
+        let slope = self.body.slope;
+        let ground_z = |p: DVec2| slope.dot(p);
         for (i, o) in self.scene.objects.iter().enumerate() {
             let label = LABEL_FIRST_INSTANCE + i as u16;
             let material = w.label_material[label as usize];
@@ -277,7 +282,7 @@ impl Simulator {
                     push(Shape::Sphere { center: s.p.extend(z + h - head).as_vec3(), radius: head as f32 });
                 }
                 ObjectKind::Cyclist => {
-                    push(yawed_box(s.p, DVec2::new(0.85, 0.25), s.heading, z, z + 1.0));
+                    push(yawed_box(s.p, DVec2::new(0.85, 0.25), s.heading, (z, z + 1.0), slope));
                     push(Shape::Cylinder {
                         center: s.p.as_vec2(),
                         radius: 0.2,
@@ -291,8 +296,8 @@ impl Simulator {
                         s.p,
                         DVec2::new(o.radius_m.max(0.5), 0.5 * o.radius_m.max(0.5)),
                         s.heading,
-                        z,
-                        z + h,
+                        (z, z + h),
+                        slope,
                     ));
                 }
             }
@@ -316,11 +321,11 @@ impl Simulator {
                     let d = to - from;
                     let c = 0.5 * (from + to);
                     let z = ground_z(c);
-                    yawed_box(c, DVec2::new(0.5 * d.length(), 0.01), d.y.atan2(d.x), z + e0 - 0.5, z + e1)
+                    yawed_box(c, DVec2::new(0.5 * d.length(), 0.01), d.y.atan2(d.x), (z + e0 - 0.5, z + e1), slope)
                 }
                 ObstacleShape::Box { center, half, yaw } => {
                     let z = ground_z(center);
-                    yawed_box(center, half, yaw, z + e0, z + e1)
+                    yawed_box(center, half, yaw, (z + e0, z + e1), slope)
                 }
                 ObstacleShape::Hole { center, half, yaw, depth } => {
                     w.ground.pits.push(Pit {

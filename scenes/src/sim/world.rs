@@ -59,7 +59,11 @@ pub enum Shape {
         center: Vec3,
         radius: f32,
     },
-    /// Box rotated by `yaw` about z: `half` extents in its own x/y.
+    /// Box rotated by `yaw` about z: `half` extents in its own x/y, its
+    /// bottom and top `z0`, `z1` at its centre and sheared by `tilt` (dz per
+    /// m along world x and y), so that a box standing on sloped ground
+    /// follows it: a level 14 m kerb on a 2 % slope would sink into the
+    /// ground at one end while its ground truth stays.
     Box {
         center: Vec2,
         half: Vec2,
@@ -67,6 +71,7 @@ pub enum Shape {
         sin: f32,
         z0: f32,
         z1: f32,
+        tilt: Vec2,
     },
 }
 
@@ -214,10 +219,17 @@ pub fn intersect(shape: &Shape, ray: &Ray, t_min: f32) -> Option<f32> {
             }
             best.is_finite().then_some(best)
         }
-        Shape::Box { center, half, cos, sin, z0, z1 } => {
+        Shape::Box { center, half, cos, sin, z0, z1, tilt } => {
             let p = ray.o.truncate() - center;
-            let o = Vec3::new(cos * p.x + sin * p.y, -sin * p.x + cos * p.y, ray.o.z - 0.5 * (z0 + z1));
-            let d = Vec3::new(cos * ray.d.x + sin * ray.d.y, -sin * ray.d.x + cos * ray.d.y, ray.d.z);
+            // In the box's sheared frame (z less the tilt's rise) it is
+            // axis-aligned. With no tilt the rise is ±0 and the hit is the
+            // level box's, bit for bit.
+            let o = Vec3::new(cos * p.x + sin * p.y, -sin * p.x + cos * p.y, ray.o.z - 0.5 * (z0 + z1) - tilt.dot(p));
+            let d = Vec3::new(
+                cos * ray.d.x + sin * ray.d.y,
+                -sin * ray.d.x + cos * ray.d.y,
+                ray.d.z - tilt.dot(ray.d.truncate()),
+            );
             let h = Vec3::new(half.x, half.y, 0.5 * (z1 - z0));
             let inv = d.recip();
             let ta = (-h - o) * inv;
@@ -239,10 +251,11 @@ pub fn bounds(shape: &Shape) -> (Vec3, Vec3) {
         Shape::Cylinder { center, radius, z0, z1 } => {
             (center.extend(z0) - Vec3::new(radius, radius, 0.0), center.extend(z1) + Vec3::new(radius, radius, 0.0))
         }
-        Shape::Box { center, half, cos, sin, z0, z1 } => {
+        Shape::Box { center, half, cos, sin, z0, z1, tilt } => {
             let ex =
                 Vec2::new((cos * half.x).abs() + (sin * half.y).abs(), (sin * half.x).abs() + (cos * half.y).abs());
-            ((center - ex).extend(z0), (center + ex).extend(z1))
+            let rise = tilt.abs().dot(ex);
+            ((center - ex).extend(z0 - rise), (center + ex).extend(z1 + rise))
         }
     }
 }
@@ -271,14 +284,32 @@ mod tests {
         // Direction not unit: t scales inversely.
         assert!((intersect(&c, &ray([0.0, 0.0, 1.0], [2.0, 0.0, 0.0]), 0.0).unwrap() - 1.4).abs() < 1e-5);
 
-        let b =
-            Shape::Box { center: Vec2::new(4.0, 0.0), half: Vec2::new(0.5, 1.0), cos: 1.0, sin: 0.0, z0: 0.0, z1: 0.8 };
+        // A 1 × 2 × 0.8 m box 4 m ahead, turned by (cos, sin) of its yaw, on ground rising by `tilt`.
+        let box_at = |(cos, sin): (f32, f32), tilt: Vec2| Shape::Box {
+            center: Vec2::new(4.0, 0.0),
+            half: Vec2::new(0.5, 1.0),
+            cos,
+            sin,
+            z0: 0.0,
+            z1: 0.8,
+            tilt,
+        };
+        let b = box_at((1.0, 0.0), Vec2::ZERO);
         assert!((intersect(&b, &ray([0.0, 0.0, 0.5], [1.0, 0.0, 0.0]), 0.0).unwrap() - 3.5).abs() < 1e-5);
         assert!(intersect(&b, &ray([0.0, 0.0, 0.9], [1.0, 0.0, 0.0]), 0.0).is_none());
         // Rotated by 90°: the long side now faces the ray, 1 m from the centre.
-        let r =
-            Shape::Box { center: Vec2::new(4.0, 0.0), half: Vec2::new(0.5, 1.0), cos: 0.0, sin: 1.0, z0: 0.0, z1: 0.8 };
+        let r = box_at((0.0, 1.0), Vec2::ZERO);
         assert!((intersect(&r, &ray([0.0, 0.0, 0.5], [1.0, 0.0, 0.0]), 0.0).unwrap() - 3.0).abs() < 1e-5);
+
+        // On ground rising 10 % along x: at the near face (x = 3.5) the box
+        // spans z −0.05 to 0.75, and its top is 0.8 + 0.1·(x − 4).
+        let t = box_at((1.0, 0.0), Vec2::new(0.1, 0.0));
+        let hit = |z: f32| intersect(&t, &ray([0.0, 0.0, z], [1.0, 0.0, 0.0]), 0.0);
+        assert!((hit(0.77).unwrap() - 3.7).abs() < 1e-5, "over the near face, onto the rising top");
+        assert!((hit(-0.03).unwrap() - 3.5).abs() < 1e-5, "below the level box's bottom");
+        assert!(hit(0.86).is_none(), "over the far end's top (0.85)");
+        let (lo, hi) = bounds(&t);
+        assert!((lo.z + 0.05).abs() < 1e-6 && (hi.z - 0.85).abs() < 1e-6, "{lo} {hi}");
     }
 
     #[test]

@@ -83,7 +83,7 @@ impl Default for StructureParams {
     fn default() -> Self {
         Self {
             enabled: true,
-            piece_lateral_m: 0.05,
+            piece_lateral_m: 0.12,
             seed_length_m: 0.3,
             line_gate_m: 0.15,
             max_angle_deg: 20.0,
@@ -92,7 +92,7 @@ impl Default for StructureParams {
             min_gap_m: 0.2,
             max_gap_m: 1.5,
             min_length_m: 1.5,
-            line_lateral_m: 0.08,
+            line_lateral_m: 0.12,
             min_offset_m: 0.3,
             hole_gap_factor: 3.0,
             camera_height_m: 1.2,
@@ -141,6 +141,8 @@ struct Piece {
     /// Bounding box of the footprint.
     min: DVec2,
     max: DVec2,
+    /// The cluster's footprint point nearest the wearer.
+    nearest: DVec2,
     axis: DVec2,
     along: f64,
     across: f64,
@@ -230,6 +232,7 @@ pub fn find_segments(
                 footprint: c.footprint,
                 min: c.min.truncate().as_dvec2(),
                 max: c.max.truncate().as_dvec2(),
+                nearest: c.nearest_xy.as_dvec2(),
                 axis,
                 along,
                 across,
@@ -282,12 +285,14 @@ fn grow_line(
     absorbed: &mut [bool],
 ) {
     let cos_max = params.max_angle_deg.to_radians().cos();
-    let (seed_piece, (mut mean, mut dir)) = match seed {
-        LineSeed::Piece(k) => (Some(k), (s.pieces[k].footprint.mean(), s.pieces[k].axis)),
-        LineSeed::Previous(m, d) => (None, (m, d)),
+    let (seed_piece, (mut mean, mut dir), mut half_width) = match seed {
+        LineSeed::Piece(k) => {
+            (Some(k), (s.pieces[k].footprint.mean(), s.pieces[k].axis), half_width(s.pieces[k].across))
+        }
+        LineSeed::Previous(m, d) => (None, (m, d), 0.0),
     };
     for _ in 0..2 {
-        gather(&s.pieces, seed_piece, mean, dir, params, cos_max, &mut s.members);
+        gather(&s.pieces, seed_piece, Line { mean, dir, half_width }, params, cos_max, &mut s.members);
         if s.members.is_empty() {
             return;
         }
@@ -295,10 +300,12 @@ fn grow_line(
         mean = pooled.mean();
         // One column alone has no direction of its own: keep the line's.
         if s.members.len() > 1 || seed_piece.is_some() {
-            dir = pooled.axis().0;
+            let (axis, _, across) = pooled.axis();
+            dir = axis;
+            half_width = self::half_width(across);
         }
     }
-    gather(&s.pieces, seed_piece, mean, dir, params, cos_max, &mut s.members);
+    gather(&s.pieces, seed_piece, Line { mean, dir, half_width }, params, cos_max, &mut s.members);
     // Along the line, in order of their means; each piece spans its
     // bounding box projected on the line (the points are denser near the
     // wearer, so a spread-based span would misplace the ends).
@@ -333,27 +340,50 @@ fn grow_line(
     }
 }
 
-/// The unused pieces that lie on the line through `mean` along `dir`
-/// (and the seed itself), into `members` as (0, piece).
+/// Half the width of a uniform band of σ `across` (√3 σ).
+fn half_width(across: f64) -> f64 {
+    3f64.sqrt() * across
+}
+
+/// A line pieces gather on: through `mean` along `dir`, `half_width` each
+/// side of it (a wall's face is thin, a kerb's top 30 cm wide).
+#[derive(Clone, Copy)]
+struct Line {
+    mean: DVec2,
+    dir: DVec2,
+    half_width: f64,
+}
+
+/// The unused pieces that lie on `line` (and the seed itself), into
+/// `members` as (0, piece).
+///
+/// A piece joins when its mean is within `line_gate_m` of the line and it
+/// points along the line or lies inside its band (√3 σ each side of its
+/// mean across the line, within the gate plus the line's half-width). The
+/// band matters for wide structure: the far end of a kerb is seen as short
+/// patches across its width, elongated the other way, while a person beside
+/// a thin wall spans more than its band.
 fn gather(
     pieces: &[Piece],
     seed: Option<usize>,
-    mean: DVec2,
-    dir: DVec2,
+    line: Line,
     params: &StructureParams,
     cos_max: f64,
     members: &mut Vec<(f64, usize)>,
 ) {
     members.clear();
+    let normal = line.dir.perp();
     for (k, p) in pieces.iter().enumerate() {
         let is_seed = seed == Some(k);
         if !is_seed && p.used {
             continue;
         }
-        let off = p.footprint.mean() - mean;
-        let across = off.perp_dot(dir).abs();
+        let off = p.footprint.mean() - line.mean;
+        let across = off.perp_dot(line.dir).abs();
         let elongated = p.along >= 2.0 * p.across;
-        let aligned = !elongated || p.axis.dot(dir).abs() >= cos_max;
+        let spread = (p.along * p.axis.dot(normal)).hypot(p.across * p.axis.perp().dot(normal));
+        let in_band = across + half_width(spread) <= params.line_gate_m + line.half_width;
+        let aligned = !elongated || p.axis.dot(line.dir).abs() >= cos_max || in_band;
         if is_seed || (across <= params.line_gate_m && aligned) {
             members.push((0.0, k));
         }
@@ -407,6 +437,18 @@ fn segment_of(
     if m.perp_dot(dir).abs() < params.min_offset_m {
         return None;
     }
+    // The line runs through the middle of the points, but what the wearer
+    // meets is the near edge (the ground truth's nearest point): a kerb's
+    // top is 30 cm wide, a wall's face a few cm of noise. Move the line
+    // towards the wearer as far as the pieces' nearest points lie off it,
+    // at most its half-width.
+    let toward = if m.perp_dot(dir) > 0.0 { -1.0 } else { 1.0 };
+    let edge = run
+        .iter()
+        .map(|&(_, k)| toward * (pieces[k].nearest - m).perp_dot(dir))
+        .fold(0.0, f64::max)
+        .min(half_width(across));
+    let m = m - dir.perp() * (toward * edge);
     let shift = (m - mean).dot(dir);
     let a = m + dir * (lo - shift);
     let b = m + dir * (hi - shift);
@@ -485,6 +527,36 @@ mod tests {
         assert!((g.a.x.min(g.b.x) - 1.5).abs() < 0.1 && (g.a.x.max(g.b.x) - far).abs() < 0.1, "{g:?}");
         assert!((g.nearest.x - 1.5).abs() < 0.1, "{g:?}");
         assert!(absorbed.iter().all(|&a| a), "every piece is the wall's");
+    }
+
+    /// A kerb 30 cm wide, its near edge along y = −0.95, from x = 0.5 to
+    /// 7.5 m, as a stride-3 image samples it: rows across its top and its
+    /// near face r·Δθ/sin α apart, dense near the wearer and, beyond about
+    /// 4.5 m, separate patches elongated across the kerb.
+    fn kerb(out: &mut Vec<Vec3>) {
+        let mut x = 0.5f32;
+        while x <= 7.5 {
+            for k in 0..=6 {
+                out.push(Vec3::new(x, -0.95 - 0.05 * k as f32, 0.14));
+            }
+            out.push(Vec3::new(x, -0.95, 0.1));
+            x += (0.005 * x * x / 1.1).max(0.05);
+        }
+    }
+
+    #[test]
+    fn a_wide_kerb_and_its_far_patches_are_one_segment_at_its_near_edge() {
+        let mut pts = Vec::new();
+        kerb(&mut pts);
+        let cs = clusters(&pts);
+        assert!(cs.len() > 5, "the far kerb is in patches: {}", cs.len());
+        let (segs, absorbed) = fresh_segments(&cs, &StructureParams::default());
+        assert_eq!(segs.len(), 1, "{segs:?}");
+        let g = segs[0];
+        assert!(absorbed.iter().all(|&a| a), "every patch is the kerb's: {absorbed:?}");
+        assert!((g.a.x.min(g.b.x) - 0.5).abs() < 0.1 && g.a.x.max(g.b.x) > 7.0, "{g:?}");
+        // The near edge, not the middle line at −1.1.
+        assert!((g.nearest.y + 0.95).abs() < 0.03 && (g.nearest.x - 0.5).abs() < 0.1, "{g:?}");
     }
 
     #[test]
