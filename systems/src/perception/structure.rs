@@ -285,14 +285,14 @@ fn grow_line(
     absorbed: &mut [bool],
 ) {
     let cos_max = params.max_angle_deg.to_radians().cos();
-    let (seed_piece, (mut mean, mut dir), mut half_width) = match seed {
+    let (seed_piece, (mut mean, mut dir), mut band) = match seed {
         LineSeed::Piece(k) => {
             (Some(k), (s.pieces[k].footprint.mean(), s.pieces[k].axis), half_width(s.pieces[k].across))
         }
         LineSeed::Previous(m, d) => (None, (m, d), 0.0),
     };
     for _ in 0..2 {
-        gather(&s.pieces, seed_piece, Line { mean, dir, half_width }, params, cos_max, &mut s.members);
+        gather(&s.pieces, seed_piece, Line { mean, dir, half_width: band }, params, cos_max, &mut s.members);
         if s.members.is_empty() {
             return;
         }
@@ -302,10 +302,10 @@ fn grow_line(
         if s.members.len() > 1 || seed_piece.is_some() {
             let (axis, _, across) = pooled.axis();
             dir = axis;
-            half_width = self::half_width(across);
+            band = half_width(across);
         }
     }
-    gather(&s.pieces, seed_piece, Line { mean, dir, half_width }, params, cos_max, &mut s.members);
+    gather(&s.pieces, seed_piece, Line { mean, dir, half_width: band }, params, cos_max, &mut s.members);
     // Along the line, in order of their means; each piece spans its
     // bounding box projected on the line (the points are denser near the
     // wearer, so a spread-based span would misplace the ends).
@@ -442,13 +442,10 @@ fn segment_of(
     // top is 30 cm wide, a wall's face a few cm of noise. Move the line
     // towards the wearer as far as the pieces' nearest points lie off it,
     // at most its half-width.
-    let toward = if m.perp_dot(dir) > 0.0 { -1.0 } else { 1.0 };
-    let edge = run
-        .iter()
-        .map(|&(_, k)| toward * (pieces[k].nearest - m).perp_dot(dir))
-        .fold(0.0, f64::max)
-        .min(half_width(across));
-    let m = m - dir.perp() * (toward * edge);
+    let to_wearer = if m.perp_dot(dir) > 0.0 { dir.perp() } else { -dir.perp() };
+    let edge =
+        run.iter().map(|&(_, k)| (pieces[k].nearest - m).dot(to_wearer)).fold(0.0, f64::max).min(half_width(across));
+    let m = m + to_wearer * edge;
     let shift = (m - mean).dot(dir);
     let a = m + dir * (lo - shift);
     let b = m + dir * (hi - shift);
