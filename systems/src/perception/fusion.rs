@@ -59,7 +59,7 @@ pub fn deproject_each(
 #[derive(Clone, Debug, Default)]
 pub struct FuseScratch {
     cols: Vec<u32>,
-    z: Vec<f32>,
+    depth: Vec<u16>,
     xn: Vec<f32>,
     multiples: Vec<u8>,
     /// One sample row's points, handed to the grid as a run.
@@ -107,6 +107,36 @@ impl FuseSampling {
     }
 }
 
+/// The first raw depth value d ≥ 1 whose depth `d · scale` passes `test`,
+/// or 2¹⁶ when none does. `test` must be false up to some depth and true
+/// beyond it: `d · scale` is monotonic in d (scale > 0), so a test on the
+/// depth in metres becomes a comparison of the raw value, bit for bit the
+/// same decision.
+fn first_raw(scale: f32, test: impl Fn(f32) -> bool) -> u32 {
+    let (mut lo, mut hi) = (1u32, 1 << 16);
+    // The answer is in [lo, hi]: values below lo fail.
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        if test(mid as f32 * scale) { hi = mid } else { lo = mid + 1 }
+    }
+    lo
+}
+
+/// `!(z <= bound)`: true beyond the bound and for a NaN bound.
+fn not_at_most(z: f32, bound: f32) -> bool {
+    z.partial_cmp(&bound).is_none_or(std::cmp::Ordering::is_gt)
+}
+
+/// The raw depth values d of [`deproject_each`]'s test `d != 0` and
+/// `lo ≤ d·scale ≤ hi`, as `(first, last)`; None when no value passes.
+fn raw_range(range_m: (f32, f32), scale: f32) -> Option<(u32, u32)> {
+    let first = first_raw(scale, |z| z >= range_m.0);
+    // The last value with z ≤ hi is one before the first with !(z ≤ hi)
+    // (the negation keeps a NaN bound false for every depth, as the test is).
+    let last = first_raw(scale, |z| not_at_most(z, range_m.1)) as i64 - 1;
+    (first as i64 <= last).then_some((first, last as u32))
+}
+
 /// Deprojects one depth image sampled as `sampling` says (with no thinning,
 /// the pixels of [`deproject_each`]), rotated by `level` after
 /// `ego_from_camera`, and adds the points to `grid`. Returns how many points
@@ -140,49 +170,100 @@ pub fn fuse_image(
         return 0;
     }
     let stride = sampling.stride.max(1);
+    let scale = cam.depth_scale;
+    let Some((first, last)) = raw_range(range_m, scale) else { return 0 };
     let ncols = w.div_ceil(stride);
-    let FuseScratch { cols, z: zs, xn, multiples, points } = scratch;
+    let FuseScratch { cols, depth: ds, xn, multiples, points } = scratch;
     cols.clear();
     cols.resize(ncols, 0);
-    zs.clear();
-    zs.resize(ncols, 0.0);
+    ds.clear();
+    ds.resize(ncols, 0);
     xn.clear();
     xn.extend((0..w).step_by(stride).map(|u| (u as f32 - k.cx) / k.fx));
     // Bit t set when the index is a multiple of t (t = 1..=MAX_THINNING).
     let multiple_bits = |i: usize| (1..=MAX_THINNING).fold(0u8, |b, t| b | ((i.is_multiple_of(t) as u8) << t));
     multiples.clear();
     multiples.extend((0..ncols).map(multiple_bits));
-    let [t2, t3, t4] = sampling.thresholds(k.fx.min(k.fy));
+    let thresholds = sampling.thresholds(k.fx.min(k.fy));
+    let thinned = thresholds[0] > f32::NEG_INFINITY;
+    // Thinning t applies below the first raw depth that is not within its threshold.
+    let thin_below = thresholds.map(|t| first_raw(scale, |z| not_at_most(z, t)));
+    let row_test = RowTest { first, span: last - first, thin_below };
     let level_from_camera = glam::Affine3A::from_quat(level) * cam.ego_from_camera;
     let m = level_from_camera.matrix3;
     let t: Vec3A = level_from_camera.translation;
-    let (lo, hi, scale) = (range_m.0, range_m.1, cam.depth_scale);
     let mut total = 0;
     for (r, v) in (0..h).step_by(stride).enumerate() {
         let line = &depth[v * w..(v + 1) * w];
-        let row_bits = multiple_bits(r);
-        let mut n = 0;
-        for (c, &d) in line.iter().step_by(stride).enumerate() {
-            let z = d as f32 * scale;
-            cols[n] = c as u32;
-            zs[n] = z;
-            // The test of deproject_each: depth 0 is invalid, and a depth
-            // outside the range is skipped (z, from a u16 and a finite
-            // scale, is never NaN). Then the thinning of a near sample.
-            let thinning = 1 + (z <= t2) as u32 + (z <= t3) as u32 + (z <= t4) as u32;
-            let kept = (row_bits & multiples[c]) >> thinning & 1;
-            n += (d != 0 && z >= lo && z <= hi && kept == 1) as usize;
-        }
+        let n = if thinned {
+            row_test.compact::<true>(line, stride, multiples, multiple_bits(r), cols, ds)
+        } else {
+            row_test.compact::<false>(line, stride, multiples, 0, cols, ds)
+        };
         let yn = (v as f32 - k.cy) / k.fy;
         let row: Vec3A = m.y_axis * yn + m.z_axis;
         points.clear();
-        points.extend(
-            cols[..n].iter().zip(&zs[..n]).map(|(&c, &z)| Vec3::from(t + (row + m.x_axis * xn[c as usize]) * z)),
-        );
+        points.extend(cols[..n].iter().zip(&ds[..n]).map(|(&c, &d)| {
+            let z = d as f32 * scale;
+            Vec3::from(t + (row + m.x_axis * xn[c as usize]) * z)
+        }));
         grid.add_run(points);
         total += n;
     }
     total
+}
+
+/// Which samples of a row [`fuse_image`] keeps, on raw depth values.
+struct RowTest {
+    /// Valid raw depths are `first ..= first + span`.
+    first: u32,
+    span: u32,
+    /// Thinning is at least t + 2 for raw depths below `thin_below[t]`.
+    thin_below: [u32; MAX_THINNING - 1],
+}
+
+impl RowTest {
+    /// Compacts one sample row (depth, and which thinning factors its
+    /// column index is a multiple of) to the kept samples' column indices
+    /// and raw depths; returns how many.
+    ///
+    /// No branch per sample: about half the samples are invalid or out of
+    /// range in no predictable pattern, and a mispredicted branch there was
+    /// the hottest instruction of fusion (perf annotate). The tests are on
+    /// the raw u16 (one subtraction and compare for validity and range) so
+    /// that the compiler keeps them as arithmetic: the float form
+    /// `d != 0 && z >= lo && z <= hi` compiled to branches.
+    /// (An index loop: `step_by` zipped with the column bits compiled to an
+    /// iterator state machine spilled to the stack.)
+    #[inline]
+    fn compact<const THINNED: bool>(
+        &self,
+        line: &[u16],
+        stride: usize,
+        column_bits: &[u8],
+        row_bits: u8,
+        cols: &mut [u32],
+        ds: &mut [u16],
+    ) -> usize {
+        let ncols = cols.len().min(ds.len()).min(column_bits.len()).min(line.len().div_ceil(stride));
+        let mut n = 0;
+        for c in 0..ncols {
+            let d = line[c * stride];
+            let raw = d as u32;
+            cols[n] = c as u32;
+            ds[n] = d;
+            let valid = raw.wrapping_sub(self.first) <= self.span;
+            let kept = if THINNED {
+                let [b2, b3, b4] = self.thin_below;
+                let thinning = 1 + (raw < b2) as u32 + (raw < b3) as u32 + (raw < b4) as u32;
+                (row_bits & column_bits[c]) >> thinning & 1 == 1
+            } else {
+                true
+            };
+            n += (valid & kept) as usize;
+        }
+        n
+    }
 }
 
 /// Appends the valid pixels of one depth image, deprojected into the ego
@@ -473,6 +554,38 @@ mod tests {
         assert_eq!(deproject_into(&cam, &[1000; 16], 1, (0.1, 10.0), &mut out), 0, "NaN intrinsics");
         cam.intrinsics.fx = f32::INFINITY;
         assert!(!cam.is_valid());
+    }
+
+    /// Every raw depth value is kept or dropped by the raw-value tests
+    /// exactly as by the float tests they replace, for range bounds on,
+    /// between and beyond the values of several scales, and NaN bounds.
+    #[test]
+    fn raw_depth_tests_decide_as_the_float_tests() {
+        for scale in [0.001f32, 0.000_125, 0.000_1, 0.01, 1.0] {
+            for range in [
+                (0.2, 8.0),
+                (0.3, 10.0),
+                (0.0, f32::INFINITY),
+                (0.001, 0.002),
+                (5.0, 1.0),
+                (f32::NAN, 8.0),
+                (0.2, f32::NAN),
+            ] {
+                let bounds = raw_range(range, scale);
+                for t in [f32::NEG_INFINITY, 0.0, 0.8, 1.5, 1e9] {
+                    let below = first_raw(scale, |z| not_at_most(z, t));
+                    for d in 0..=u16::MAX {
+                        let z = d as f32 * scale;
+                        let float = d != 0 && z >= range.0 && z <= range.1;
+                        let raw = bounds.is_some_and(|(first, last)| (d as u32).wrapping_sub(first) <= last - first);
+                        assert_eq!(raw, float, "scale {scale}, range {range:?}, d {d}");
+                        if d != 0 {
+                            assert_eq!((d as u32) < below, z <= t, "scale {scale}, threshold {t}, d {d}");
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
