@@ -195,6 +195,12 @@ pub fn fuse_image(
     let mut total = 0;
     for (r, v) in (0..h).step_by(stride).enumerate() {
         let line = &depth[v * w..(v + 1) * w];
+        // Touch every cache line of the next sample row first: these loads
+        // do not depend on each other, so their misses overlap (safe code's
+        // prefetch, as in `VoxelGrid::add_run`).
+        if let Some(next) = depth.get((v + stride) * w..(v + stride + 1) * w) {
+            std::hint::black_box(next.iter().step_by(32).fold(0u16, |a, &d| a ^ d));
+        }
         let n = if thinned {
             row_test.compact::<true>(line, stride, multiples, multiple_bits(r), cols, ds)
         } else {
@@ -317,22 +323,29 @@ const EMPTY: u32 = u32::MAX;
 /// floor() without the libm call (baseline x86-64 has no SSE4.1 `roundps`:
 /// `f32::floor` was 11 % of fusion time). Exact for |x| < 2³¹.
 #[inline]
-fn floor_i64(x: f32) -> i64 {
-    let i = x as i64;
-    i - ((i as f32) > x) as i64
+fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    i - ((i as f32) > x) as i32
 }
 
+/// A point's voxel key, or [`NO_KEY`] for a point that is not finite or out
+/// of range. Without a branch: computed for every sample of a row, where a
+/// branch on the point would mispredict.
 #[inline]
-fn voxel_key(p: Vec3, inv: f32) -> Option<u64> {
+fn voxel_key_or_none(p: Vec3, inv: f32) -> u64 {
     // 21 bits per axis around the origin: ±52 km at 5 cm, far beyond any range.
     const LIM: f32 = (1 << 20) as f32;
     let q = p * inv;
     // Also false for NaN.
-    if !(q.x.abs() < LIM && q.y.abs() < LIM && q.z.abs() < LIM) {
-        return None;
-    }
-    let f = |x: f32| (floor_i64(x) + (1 << 20)) as u64;
-    Some(f(q.x) << 42 | f(q.y) << 21 | f(q.z))
+    let inside = q.x.abs() < LIM && q.y.abs() < LIM && q.z.abs() < LIM;
+    let f = |x: f32| (floor_i32(x) + (1 << 20)) as u32 as u64;
+    let key = f(q.x) << 42 | f(q.y) << 21 | f(q.z);
+    if inside { key } else { NO_KEY }
+}
+
+#[inline]
+fn voxel_key(p: Vec3, inv: f32) -> Option<u64> {
+    Some(voxel_key_or_none(p, inv)).filter(|&k| k != NO_KEY)
 }
 
 impl VoxelGrid {
@@ -371,17 +384,13 @@ impl VoxelGrid {
     pub fn add_run(&mut self, points: &[Vec3]) {
         let mut keys = std::mem::take(&mut self.run_keys);
         keys.clear();
-        keys.extend(points.iter().map(|&p| voxel_key(p, self.inv).unwrap_or(NO_KEY)));
+        keys.extend(points.iter().map(|&p| voxel_key_or_none(p, self.inv)));
         let mask = self.table.len().wrapping_sub(1);
         if !self.table.is_empty() {
-            let mut seen = 0u32;
-            let mut prev = NO_KEY;
-            for &k in &keys {
-                if k != prev && k != NO_KEY {
-                    seen ^= self.table[home_slot(k, mask)];
-                    prev = k;
-                }
-            }
+            // Every key's slot, repeats and NO_KEY too: a test for a new key
+            // here was a mispredicted branch (four in ten samples repeat the
+            // previous voxel), and a repeat's slot is already in L1.
+            let seen = keys.iter().fold(0u32, |seen, &k| seen ^ self.table[home_slot(k, mask)]);
             std::hint::black_box(seen);
         }
         for (&p, &k) in points.iter().zip(&keys) {
@@ -655,9 +664,12 @@ mod tests {
             grid.add(Vec3::new(i as f32 * 0.1 + 0.01, 0.0, 0.0));
         }
         assert_eq!(grid.len(), 5000);
-        assert_eq!(floor_i64(-0.5), -1);
-        assert_eq!(floor_i64(-1.0), -1);
-        assert_eq!(floor_i64(2.7), 2);
+        assert_eq!(floor_i32(-0.5), -1);
+        assert_eq!(floor_i32(-1.0), -1);
+        assert_eq!(floor_i32(2.7), 2);
+        assert_eq!(voxel_key(Vec3::new(f32::NAN, 0.0, 0.0), 20.0), None);
+        assert_eq!(voxel_key(Vec3::new(6e4, 0.0, 0.0), 20.0), None, "beyond ±52 km");
+        assert_eq!(voxel_key(Vec3::new(-5e4, 0.0, 0.0), 20.0).map(|k| k >> 42), Some((1 << 20) - 1_000_000));
     }
 
     /// A wall facing the camera at 0.8, 1.5 and 4 m through a 424 px lens
