@@ -229,18 +229,19 @@ struct RowTest {
 }
 
 impl RowTest {
+    /// Whether a raw depth is valid and inside the range: one subtraction
+    /// and compare, which the compiler keeps as arithmetic where the float
+    /// form `d != 0 && z >= lo && z <= hi` compiled to branches.
+    #[inline]
+    fn valid(&self, raw: u32) -> bool {
+        raw.wrapping_sub(self.first) <= self.span
+    }
+
     /// Compacts one sample row (depth, and which thinning factors its
     /// column index is a multiple of) to the kept samples' column indices
-    /// and raw depths; returns how many.
-    ///
-    /// No branch per sample: about half the samples are invalid or out of
-    /// range in no predictable pattern, and a mispredicted branch there was
-    /// the hottest instruction of fusion (perf annotate). The tests are on
-    /// the raw u16 (one subtraction and compare for validity and range) so
-    /// that the compiler keeps them as arithmetic: the float form
-    /// `d != 0 && z >= lo && z <= hi` compiled to branches.
-    /// (An index loop: `step_by` zipped with the column bits compiled to an
-    /// iterator state machine spilled to the stack.)
+    /// and raw depths, without a branch per sample (see [`fuse_image`]);
+    /// returns how many. An index loop: `step_by` zipped with the column
+    /// bits compiled to an iterator state machine spilled to the stack.
     #[inline]
     fn compact<const THINNED: bool>(
         &self,
@@ -258,7 +259,7 @@ impl RowTest {
             let raw = d as u32;
             cols[n] = c as u32;
             ds[n] = d;
-            let valid = raw.wrapping_sub(self.first) <= self.span;
+            let valid = self.valid(raw);
             let kept = if THINNED {
                 let [b2, b3, b4] = self.thin_below;
                 let thinning = 1 + (raw < b2) as u32 + (raw < b3) as u32 + (raw < b4) as u32;
@@ -580,13 +581,17 @@ mod tests {
                 (f32::NAN, 8.0),
                 (0.2, f32::NAN),
             ] {
-                let bounds = raw_range(range, scale);
+                let bounds = raw_range(range, scale).map(|(first, last)| RowTest {
+                    first,
+                    span: last - first,
+                    thin_below: [0; MAX_THINNING - 1],
+                });
                 for t in [f32::NEG_INFINITY, 0.0, 0.8, 1.5, 1e9] {
                     let below = first_raw(scale, |z| not_at_most(z, t));
                     for d in 0..=u16::MAX {
                         let z = d as f32 * scale;
                         let float = d != 0 && z >= range.0 && z <= range.1;
-                        let raw = bounds.is_some_and(|(first, last)| (d as u32).wrapping_sub(first) <= last - first);
+                        let raw = bounds.as_ref().is_some_and(|test| test.valid(d as u32));
                         assert_eq!(raw, float, "scale {scale}, range {range:?}, d {d}");
                         if d != 0 {
                             assert_eq!((d as u32) < below, z <= t, "scale {scale}, threshold {t}, d {d}");
