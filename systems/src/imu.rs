@@ -29,11 +29,15 @@ pub struct AttitudeParams {
     pub init_s: f64,
     /// Longest gap between samples that is integrated through, s.
     pub max_gap_s: f64,
+    /// The wearer's stride period, s: the torso's yaw swing about the
+    /// walking direction is averaged out over it ([`WalkingHeading`]); 0
+    /// keeps the tracks in the torso's yaw.
+    pub stride_s: f64,
 }
 
 impl Default for AttitudeParams {
     fn default() -> Self {
-        Self { kp: 0.15, ki: 0.005, init_s: 2.2, max_gap_s: 0.1 }
+        Self { kp: 0.15, ki: 0.005, init_s: 2.2, max_gap_s: 0.1, stride_s: 1.0 / 0.9 }
     }
 }
 
@@ -128,5 +132,169 @@ impl AttitudeFilter {
         self.gyro_bias -= err * (self.params.ki * dt);
         self.yaw_rad += (gyro - self.gyro_bias).dot(self.up_in_imu()) * dt;
         self.q = step(self.q, gyro - self.gyro_bias + err * self.params.kp);
+    }
+}
+
+/// The walking direction's yaw, from the torso's integrated yaw: the torso
+/// swings about the walking direction once per stride (a few degrees each
+/// way), so the mean over one stride is the walking direction half a stride
+/// ago, and the mean turn rate over that stride (the yaw's change across it,
+/// in which the swing cancels) brings it forward to now. For a steady turn
+/// this is exact; a stride-long average alone would lag a turn by half a
+/// stride (0.1–0.3 rad in a corner). Holding the tracks in this frame keeps
+/// the swing out of their bearings.
+///
+/// The yaw is kept at most every `stride_s / 256` in a ring allocated once,
+/// so memory is bounded at any IMU rate.
+#[derive(Clone, Debug, Default)]
+pub struct WalkingHeading {
+    stride_s: f64,
+    samples: std::collections::VecDeque<(f64, f64)>,
+}
+
+/// Samples kept per stride (the ring holds a few more).
+const HEADING_SAMPLES: usize = 256;
+
+/// The stride's mean turn rate at which the swing correction is off, rad/s.
+/// In a 1 rad/s corner the heading is then at most 3.6° off at the onset
+/// (7.9° without the fade, 3° with no correction at all); on a 0.1 rad/s
+/// curve two thirds of the swing is still removed.
+const TURN_FADE_RAD_S: f64 = 0.3;
+
+impl WalkingHeading {
+    /// An estimator over strides of `stride_s` (0 or less: off, `walking_yaw` is always `None`).
+    pub fn new(stride_s: f64) -> Self {
+        let stride_s = if stride_s.is_finite() && stride_s > 0.0 { stride_s } else { 0.0 };
+        let cap = if stride_s > 0.0 { HEADING_SAMPLES + 8 } else { 0 };
+        Self { stride_s, samples: std::collections::VecDeque::with_capacity(cap) }
+    }
+
+    /// Forgets the history (after an IMU gap, when the yaw is not continuous).
+    pub fn reset(&mut self) {
+        self.samples.clear();
+    }
+
+    /// Feeds the integrated yaw at time `t`.
+    pub fn push(&mut self, t: f64, yaw: f64) {
+        if self.stride_s <= 0.0 || !(t.is_finite() && yaw.is_finite()) {
+            return;
+        }
+        if let Some(&(last, _)) = self.samples.back() {
+            if t < last {
+                self.samples.clear();
+            } else if t - last < self.stride_s / HEADING_SAMPLES as f64 {
+                return;
+            }
+        }
+        // Keep one sample at or before the window's start, to interpolate it.
+        while self.samples.len() >= 2 && self.samples[1].0 <= t - self.stride_s {
+            self.samples.pop_front();
+        }
+        if self.samples.len() == self.samples.capacity() {
+            self.samples.pop_front();
+        }
+        self.samples.push_back((t, yaw));
+    }
+
+    /// The walking direction's yaw now (at the last sample), in the same
+    /// angle as the integrated yaw; `None` until a whole stride is held.
+    pub fn walking_yaw(&self) -> Option<f64> {
+        let &(t, yaw) = self.samples.back()?;
+        let t0 = t - self.stride_s;
+        let &(first, _) = self.samples.front()?;
+        if first > t0 || self.stride_s <= 0.0 {
+            return None;
+        }
+        // The yaw's integral over [t0, t] by trapezoids, the first clipped at t0.
+        let mut integral = 0.0;
+        let mut yaw_t0 = yaw;
+        for (&(ta, ya), &(tb, yb)) in self.samples.iter().zip(self.samples.iter().skip(1)) {
+            if tb <= t0 {
+                continue;
+            }
+            let (ta, ya) = if ta < t0 {
+                let y0 = ya + (yb - ya) * (t0 - ta) / (tb - ta);
+                yaw_t0 = y0;
+                (t0, y0)
+            } else {
+                if ta == t0 {
+                    yaw_t0 = ya;
+                }
+                (ta, ya)
+            };
+            integral += 0.5 * (ya + yb) * (tb - ta);
+        }
+        let mean = integral / self.stride_s;
+        let walking = mean + 0.5 * (yaw - yaw_t0);
+        // A turn's onset looks like swing to the average (up to ω·stride/8:
+        // 8° at 1 rad/s, more than the swing), so the correction fades out
+        // as the stride's mean turn rate rises.
+        let turn_rate = (yaw - yaw_t0) / self.stride_s;
+        let kept = (1.0 - turn_rate.abs() / TURN_FADE_RAD_S).clamp(0.0, 1.0);
+        Some(yaw - kept * (yaw - walking))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const STRIDE_S: f64 = 1.0 / 0.9;
+    const SWING_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
+
+    /// The walking direction's yaw error (rad) at 200 Hz over 12 s, of a
+    /// path yawing by `walk(t)` with the torso swinging ±3° per stride.
+    fn errors(walk: impl Fn(f64) -> f64) -> Vec<(f64, f64)> {
+        let mut heading = WalkingHeading::new(STRIDE_S);
+        let mut out = Vec::new();
+        for i in 0..2400 {
+            let t = i as f64 / 200.0;
+            let torso = walk(t) + SWING_RAD * (std::f64::consts::PI * 1.8 * t).sin();
+            heading.push(t, torso);
+            if let Some(w) = heading.walking_yaw() {
+                out.push((t, w - walk(t)));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_swing_is_removed_when_walking_straight_or_on_a_steady_curve() {
+        // On a 0.1 rad/s curve a third of the swing is left (the fade).
+        for (rate, left) in [(0.0, 0.0), (0.1, 0.1 / TURN_FADE_RAD_S)] {
+            let e = errors(|t| 0.4 + rate * t);
+            assert!(e.first().is_some_and(|&(t, _)| t < STRIDE_S + 0.02), "a heading once a stride is held");
+            let worst = e.iter().map(|&(_, e)| e.abs()).fold(0.0, f64::max);
+            assert!(worst < (left + 0.01) * SWING_RAD, "{worst}");
+        }
+    }
+
+    #[test]
+    fn a_sharp_turn_is_followed_about_as_well_as_without_the_correction() {
+        // 1 rad/s from 4 to 5.6 s: the stride average alone lags it by up
+        // to 7.9°, no correction is 3° off, this 3.6° at the onset.
+        let walk = |t: f64| (t.clamp(4.0, 5.6) - 4.0) * 1.0;
+        let worst = errors(walk).iter().map(|&(_, e)| e.abs()).fold(0.0, f64::max);
+        assert!(worst < 1.25 * SWING_RAD, "{}", worst.to_degrees());
+    }
+
+    #[test]
+    fn off_reset_and_bad_samples_give_no_heading() {
+        let mut off = WalkingHeading::new(0.0);
+        let mut on = WalkingHeading::new(STRIDE_S);
+        for i in 0..400 {
+            off.push(i as f64 / 200.0, 0.1);
+            on.push(i as f64 / 200.0, 0.1);
+            on.push(f64::NAN, 0.1);
+        }
+        assert_eq!(off.walking_yaw(), None);
+        assert!(on.walking_yaw().is_some_and(|w| (w - 0.1).abs() < 1e-12));
+        on.reset();
+        assert_eq!(on.walking_yaw(), None);
+        // Time going backwards forgets the history.
+        on.push(5.0, 0.1);
+        on.push(1.0, 0.1);
+        assert_eq!(on.walking_yaw(), None);
+        assert!(on.samples.capacity() <= HEADING_SAMPLES + 8);
     }
 }

@@ -30,7 +30,7 @@ use super::fusion::{FuseSampling, FuseScratch, VoxelGrid, deproject_each, fuse_i
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
 use super::structure::{StructureParams, StructureScratch, StructureSegment, find_segments, merge_hole_regions};
 use crate::PedriskSet;
-use crate::imu::{AttitudeFilter, AttitudeParams};
+use crate::imu::{AttitudeFilter, AttitudeParams, WalkingHeading};
 use crate::pf::{ParticleFilterBank, ParticleParams, ParticleTrack};
 use crate::track::{KalmanFilterBank, KalmanTrack, TrackerParams};
 use crate::track_store::{EndedTracks, EntityTracks, TrackEntities, TrackFilter, TrackStore};
@@ -200,6 +200,7 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.attitude.ki", "IMU attitude: gyro bias gain, 1/s²", attitude.ki).min(0.0),
         real_param!("perception.attitude.init_s", "IMU attitude: levelling window, s", attitude.init_s).min(0.0).unit("s"),
         real_param!("perception.attitude.max_gap_s", "IMU attitude: longest gap integrated through, s", attitude.max_gap_s).above(0.0).unit("s"),
+        real_param!("perception.attitude.stride_s", "stride period the torso's yaw swing is averaged over, s (0: off)", attitude.stride_s).min(0.0).max(10.0).unit("s"),
     ];
 }
 
@@ -213,6 +214,11 @@ pub struct VestMotion {
     pub frame_yaw: f64,
     /// Smoothed yaw rate, rad/s.
     pub turn_rate: f64,
+    /// The walking direction, from the torso's yaw.
+    pub heading: WalkingHeading,
+    /// The torso's yaw from the walking direction at the last frame, rad:
+    /// the cloud is turned back by it.
+    pub swing: f64,
 }
 
 /// The last ground plane found; kept through frames without one.
@@ -297,6 +303,8 @@ pub fn start_filters(
     mut entities: ResMut<TrackEntityOrder>,
 ) {
     motion.attitude = AttitudeFilter::new(params.attitude);
+    motion.heading = WalkingHeading::new(params.attitude.stride_s);
+    motion.swing = 0.0;
     *tracking = TrackStage::new(&params);
     *stabiliser = Stabiliser::new(&params);
     entities.clear(|e| {
@@ -321,11 +329,26 @@ pub fn fuse(
     let state = &mut *buffers;
     let (gaps, yaw) = (motion.attitude.gaps, motion.attitude.yaw_rad);
     for (t, g, a) in &imu.samples {
+        let before = motion.attitude.gaps;
         motion.attitude.update(*t, *g, *a);
+        if motion.attitude.gaps != before {
+            motion.heading.reset();
+        }
+        motion.heading.push(*t, motion.attitude.yaw_rad);
     }
-    // The torso's turn since the last frame; none across a gap.
-    motion.frame_yaw =
-        if motion.attitude.gaps == gaps && params.yaw_compensation { motion.attitude.yaw_rad - yaw } else { 0.0 };
+    // The cloud is held in the walking direction: the torso's swing about it
+    // is turned back. The frame's turn since the last frame is the torso's
+    // less the change of that swing; none across a gap.
+    let swing = match motion.heading.walking_yaw() {
+        Some(walking) if params.yaw_compensation && motion.attitude.is_level() => motion.attitude.yaw_rad - walking,
+        _ => 0.0,
+    };
+    motion.frame_yaw = if motion.attitude.gaps == gaps && params.yaw_compensation {
+        motion.attitude.yaw_rad - yaw - (swing - motion.swing)
+    } else {
+        0.0
+    };
+    motion.swing = swing;
     degraded.imu_gap = motion.attitude.gaps > gaps || !motion.attitude.is_level();
     // Level the vest frame: rotate the estimated up onto z, keeping the yaw.
     let level = frames
@@ -339,7 +362,7 @@ pub fn fuse(
             let up_vest = (r * glam::Vec3A::from(up_imu)).into();
             Quat::from_rotation_arc(up_vest, Vec3::Z)
         })
-        .unwrap_or(Quat::IDENTITY);
+        .map_or(Quat::IDENTITY, |level| Quat::from_rotation_z(swing as f32) * level);
     cloud.points.clear();
     state.labels.clear();
     degraded.cameras_missing = 0;
