@@ -279,3 +279,53 @@ fn perceive_writes_the_clouds_and_results_for_cross_checks() {
     let o = common::pedrisk(&["perceive", "crowd", "--frame", "100000", "--out", out]);
     assert_eq!(o.status.code(), Some(2), "a frame past the end is a usage error");
 }
+
+/// The walking direction from the simulated vest's IMU at a step rate other
+/// than the default stride assumes: the step period is found from the
+/// accelerometer, and the torso's swing about the walking direction is
+/// removed (what Fuse turns the cloud by).
+#[test]
+fn the_walking_direction_follows_the_wearers_own_step_rate() {
+    use pedrisk_scenes::sim::body::{GaitParams, ImuGenerator, ImuParams};
+    use pedrisk_systems::imu::{AttitudeFilter, AttitudeParams, StepPeriod, WalkingHeading};
+    for step_hz in [1.6, 2.2] {
+        let config = SimConfig { gait: GaitParams { step_hz, ..GaitParams::default() }, ..SimConfig::default() };
+        let sim = Simulator::new(builtin_scene("head_on").unwrap().unwrap(), config, 3).unwrap();
+        let vest_from_imu = sim.vest_from_imu();
+        let world_from_imu = |t: f64| sim.body().world_from_vest(t).mul(&vest_from_imu);
+        let mut samples = Vec::new();
+        ImuGenerator::new(ImuParams::default(), 11).samples_until(9.0, &world_from_imu, &mut samples);
+        let params = AttitudeParams::default();
+        let mut filter = AttitudeFilter::new(params);
+        let mut steps = StepPeriod::new();
+        let (mut estimated, mut fixed) = (WalkingHeading::new(params.stride_s), WalkingHeading::new(params.stride_s));
+        let (mut sum_est, mut sum_fixed, mut sum_swing, mut period) = (0.0, 0.0, 0.0, None);
+        for (i, s) in samples.iter().enumerate() {
+            filter.update(s.t_s, s.gyro, s.accel);
+            steps.push(s.t_s, s.accel);
+            estimated.push(s.t_s, filter.yaw_rad);
+            fixed.push(s.t_s, filter.yaw_rad);
+            if i % 13 == 0 {
+                period = steps.period_s().or(period);
+                if let Some(p) = period {
+                    estimated.set_stride(2.0 * p);
+                }
+            }
+            if s.t_s > 5.0 && i % 13 == 0 {
+                let (swing, _, _) = sim.body().ego_from_vest(s.t_s).rot.to_euler(glam::EulerRot::ZYX);
+                let left = |h: &WalkingHeading| swing - (filter.yaw_rad - h.walking_yaw().unwrap());
+                sum_est += left(&estimated).powi(2);
+                sum_fixed += left(&fixed).powi(2);
+                sum_swing += swing * swing;
+            }
+        }
+        let p = period.expect("a step period while walking");
+        assert!((p * step_hz - 1.0).abs() < 0.03, "step period {p:.3} s at {step_hz} Hz");
+        let (est, fixed, swing) = (sum_est.sqrt(), sum_fixed.sqrt(), sum_swing.sqrt());
+        eprintln!("{step_hz} Hz: swing left {:.2} (estimated stride), {:.2} (fixed)", est / swing, fixed / swing);
+        assert!(
+            est < 0.2 * swing && est < 0.6 * fixed,
+            "swing left: {est:.3} estimated, {fixed:.3} fixed, of {swing:.3}"
+        );
+    }
+}

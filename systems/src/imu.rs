@@ -29,9 +29,10 @@ pub struct AttitudeParams {
     pub init_s: f64,
     /// Longest gap between samples that is integrated through, s.
     pub max_gap_s: f64,
-    /// The wearer's stride period, s: the torso's yaw swing about the
-    /// walking direction is averaged out over it ([`WalkingHeading`]); 0
-    /// keeps the tracks in the torso's yaw.
+    /// The stride period the torso's yaw swing about the walking direction
+    /// is averaged out over ([`WalkingHeading`]) until the accelerometer's
+    /// step rhythm gives the wearer's ([`StepPeriod`]), s; 0 keeps the
+    /// tracks in the torso's yaw.
     pub stride_s: f64,
 }
 
@@ -144,16 +145,23 @@ impl AttitudeFilter {
 /// stride (0.1–0.3 rad in a corner). Holding the tracks in this frame keeps
 /// the swing out of their bearings.
 ///
-/// The yaw is kept at most every `stride_s / 256` in a ring allocated once,
-/// so memory is bounded at any IMU rate.
+/// The stride period is the configured one until [`StepPeriod`] finds the
+/// wearer's from the accelerometer. The yaw is kept at most every
+/// `LONGEST_STRIDE_S / 256` in a ring allocated once, so memory is bounded
+/// at any IMU rate.
 #[derive(Clone, Debug, Default)]
 pub struct WalkingHeading {
     stride_s: f64,
     samples: std::collections::VecDeque<(f64, f64)>,
+    /// The last sample, kept or not (the window ends at it).
+    latest: Option<(f64, f64)>,
 }
 
-/// Samples kept per stride (the ring holds a few more).
+/// Samples kept over the longest stride (the ring holds a few more).
 const HEADING_SAMPLES: usize = 256;
+
+/// The longest stride averaged over, s (a slow walk's 0.7 Hz).
+const LONGEST_STRIDE_S: f64 = 1.44;
 
 /// The stride's mean turn rate at which the swing correction is off, rad/s.
 /// In a 1 rad/s corner the heading is then at most 3.6° off at the onset
@@ -164,14 +172,32 @@ const TURN_FADE_RAD_S: f64 = 0.3;
 impl WalkingHeading {
     /// An estimator over strides of `stride_s` (0 or less: off, `walking_yaw` is always `None`).
     pub fn new(stride_s: f64) -> Self {
-        let stride_s = if stride_s.is_finite() && stride_s > 0.0 { stride_s } else { 0.0 };
+        let stride_s = if stride_s.is_finite() && stride_s > 0.0 {
+            stride_s.clamp(2.0 * STEP_RANGE_S.0, LONGEST_STRIDE_S)
+        } else {
+            0.0
+        };
         let cap = if stride_s > 0.0 { HEADING_SAMPLES + 8 } else { 0 };
-        Self { stride_s, samples: std::collections::VecDeque::with_capacity(cap) }
+        Self { stride_s, samples: std::collections::VecDeque::with_capacity(cap), latest: None }
+    }
+
+    /// The stride period, s.
+    pub fn stride_s(&self) -> f64 {
+        self.stride_s
+    }
+
+    /// Averages over strides of `stride_s` from now on (kept within the
+    /// history held; ignored when the estimator is off or it is not finite).
+    pub fn set_stride(&mut self, stride_s: f64) {
+        if self.stride_s > 0.0 && stride_s.is_finite() {
+            self.stride_s = stride_s.clamp(2.0 * STEP_RANGE_S.0, LONGEST_STRIDE_S);
+        }
     }
 
     /// Forgets the history (after an IMU gap, when the yaw is not continuous).
     pub fn reset(&mut self) {
         self.samples.clear();
+        self.latest = None;
     }
 
     /// Feeds the integrated yaw at time `t`.
@@ -179,15 +205,17 @@ impl WalkingHeading {
         if self.stride_s <= 0.0 || !(t.is_finite() && yaw.is_finite()) {
             return;
         }
-        if let Some(&(last, _)) = self.samples.back() {
-            if t < last {
-                self.samples.clear();
-            } else if t - last < self.stride_s / HEADING_SAMPLES as f64 {
-                return;
-            }
+        if self.latest.is_some_and(|(last, _)| t < last) {
+            self.reset();
         }
-        // Keep one sample at or before the window's start, to interpolate it.
-        while self.samples.len() >= 2 && self.samples[1].0 <= t - self.stride_s {
+        self.latest = Some((t, yaw));
+        if let Some(&(last, _)) = self.samples.back()
+            && t - last < LONGEST_STRIDE_S / HEADING_SAMPLES as f64
+        {
+            return;
+        }
+        // Keep one sample at or before the longest window's start, to interpolate it.
+        while self.samples.len() >= 2 && self.samples[1].0 <= t - LONGEST_STRIDE_S {
             self.samples.pop_front();
         }
         if self.samples.len() == self.samples.capacity() {
@@ -199,7 +227,7 @@ impl WalkingHeading {
     /// The walking direction's yaw now (at the last sample), in the same
     /// angle as the integrated yaw; `None` until a whole stride is held.
     pub fn walking_yaw(&self) -> Option<f64> {
-        let &(t, yaw) = self.samples.back()?;
+        let (t, yaw) = self.latest?;
         let t0 = t - self.stride_s;
         let &(first, _) = self.samples.front()?;
         if first > t0 || self.stride_s <= 0.0 {
@@ -208,7 +236,8 @@ impl WalkingHeading {
         // The yaw's integral over [t0, t] by trapezoids, the first clipped at t0.
         let mut integral = 0.0;
         let mut yaw_t0 = yaw;
-        for (&(ta, ya), &(tb, yb)) in self.samples.iter().zip(self.samples.iter().skip(1)) {
+        let head = self.samples.back().is_some_and(|&(tb, _)| tb < t).then_some((t, yaw));
+        for ((ta, ya), (tb, yb)) in self.samples.iter().copied().zip(self.samples.iter().copied().skip(1).chain(head)) {
             if tb <= t0 {
                 continue;
             }
@@ -232,6 +261,99 @@ impl WalkingHeading {
         let turn_rate = (yaw - yaw_t0) / self.stride_s;
         let kept = (1.0 - turn_rate.abs() / TURN_FADE_RAD_S).clamp(0.0, 1.0);
         Some(yaw - kept * (yaw - walking))
+    }
+}
+
+/// The wearer's step period, from the accelerometer: the torso bobs once per
+/// step, so |a| is periodic at the step rate whichever way the IMU points.
+/// The period is the lag of the largest normalised autocorrelation of |a|
+/// (binned to 50 Hz, over the last 4 s) among human step periods, refined
+/// by a parabola through its neighbours. Standing, turning on the spot or
+/// shuffling give no clear peak, and then no period.
+#[derive(Clone, Debug, Default)]
+pub struct StepPeriod {
+    /// |a| − g per 20 ms bin, oldest first.
+    bins: std::collections::VecDeque<f64>,
+    /// The bin being filled: its start time, sum and count.
+    open: Option<(f64, f64, u32)>,
+    /// Autocorrelation per lag, reused.
+    r: Vec<f64>,
+}
+
+const STEP_BIN_S: f64 = 0.02;
+const STEP_WINDOW_BINS: usize = 200;
+/// Step periods looked for, s: 1.4–2.5 steps/s. The range is less than an
+/// octave, so the autocorrelation's peak at twice the period is outside it.
+const STEP_RANGE_S: (f64, f64) = (0.4, 0.72);
+/// Smallest normalised autocorrelation taken as walking.
+const STEP_MIN_CORRELATION: f64 = 0.5;
+
+impl StepPeriod {
+    /// An estimator with its buffers allocated.
+    pub fn new() -> Self {
+        let lags = (STEP_RANGE_S.1 / STEP_BIN_S).ceil() as usize + 2;
+        Self {
+            bins: std::collections::VecDeque::with_capacity(STEP_WINDOW_BINS + 1),
+            open: None,
+            r: Vec::with_capacity(lags + 1),
+        }
+    }
+
+    /// Forgets the history.
+    pub fn reset(&mut self) {
+        self.bins.clear();
+        self.open = None;
+    }
+
+    /// Feeds one accelerometer sample at time `t`.
+    pub fn push(&mut self, t: f64, accel: DVec3) {
+        let a = accel.length() - G;
+        if !(t.is_finite() && a.is_finite()) {
+            return;
+        }
+        match self.open {
+            Some((t0, sum, n)) if t >= t0 && t < t0 + STEP_BIN_S => self.open = Some((t0, sum + a, n + 1)),
+            Some((t0, sum, n)) if t >= t0 + STEP_BIN_S && t < t0 + 5.0 * STEP_BIN_S => {
+                if self.bins.len() == STEP_WINDOW_BINS {
+                    self.bins.pop_front();
+                }
+                self.bins.push_back(sum / f64::from(n));
+                self.open = Some((t0 + STEP_BIN_S * ((t - t0) / STEP_BIN_S).floor(), a, 1));
+            }
+            // The first sample, or a gap or a jump back: start again.
+            _ => {
+                self.bins.clear();
+                self.open = Some((t, a, 1));
+            }
+        }
+    }
+
+    /// The step period, s, or `None` without a full window or a clear peak.
+    pub fn period_s(&mut self) -> Option<f64> {
+        let n = self.bins.len();
+        if n < STEP_WINDOW_BINS {
+            return None;
+        }
+        let mean = self.bins.iter().sum::<f64>() / n as f64;
+        let var = self.bins.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>();
+        if var <= 0.0 {
+            return None;
+        }
+        let (lo, hi) = ((STEP_RANGE_S.0 / STEP_BIN_S) as usize, (STEP_RANGE_S.1 / STEP_BIN_S).ceil() as usize);
+        self.r.clear();
+        for lag in 0..=hi + 1 {
+            let c: f64 = (0..n - lag).map(|i| (self.bins[i] - mean) * (self.bins[i + lag] - mean)).sum();
+            // Unbiased: each lag normalised by the pairs it has.
+            self.r.push(c / var * n as f64 / (n - lag) as f64);
+        }
+        let best = (lo..=hi).max_by(|&a, &b| self.r[a].total_cmp(&self.r[b]))?;
+        if self.r[best] < STEP_MIN_CORRELATION || best == lo || best == hi {
+            return None;
+        }
+        let (ym, y0, yp) = (self.r[best - 1], self.r[best], self.r[best + 1]);
+        let denom = ym - 2.0 * y0 + yp;
+        let shift = if denom < 0.0 { (0.5 * (ym - yp) / denom).clamp(-0.5, 0.5) } else { 0.0 };
+        Some((best as f64 + shift) * STEP_BIN_S)
     }
 }
 
@@ -276,6 +398,30 @@ mod tests {
         let walk = |t: f64| (t.clamp(4.0, 5.6) - 4.0) * 1.0;
         let worst = errors(walk).iter().map(|&(_, e)| e.abs()).fold(0.0, f64::max);
         assert!(worst < 1.25 * SWING_RAD, "{}", worst.to_degrees());
+    }
+
+    #[test]
+    fn the_step_period_is_found_from_the_bob_at_any_rate() {
+        for step_hz in [1.5, 1.8, 2.3] {
+            let mut steps = StepPeriod::new();
+            for i in 0..1000 {
+                let t = i as f64 / 200.0;
+                // 2 cm of bob: (2π f)² · 0.02 m/s², with a tilt that |a| ignores.
+                let bob =
+                    0.02 * (std::f64::consts::TAU * step_hz).powi(2) * (std::f64::consts::TAU * step_hz * t).cos();
+                let noise = 0.3 * ((i * 7919) % 101) as f64 / 101.0;
+                steps.push(t, DVec3::new(0.1 * t.sin(), 0.0, G + bob + noise));
+            }
+            let p = steps.period_s().expect("walking");
+            assert!((p * step_hz - 1.0).abs() < 0.02, "{step_hz} Hz: {p} s");
+        }
+        // Standing still: no period.
+        let mut still = StepPeriod::new();
+        for i in 0..1000 {
+            still.push(i as f64 / 200.0, DVec3::new(0.0, 0.0, G + 0.02 * ((i * 7919) % 101) as f64 / 101.0));
+        }
+        assert_eq!(still.period_s(), None);
+        assert!(still.bins.capacity() <= STEP_WINDOW_BINS + 1);
     }
 
     #[test]

@@ -30,7 +30,7 @@ use super::fusion::{FuseSampling, FuseScratch, VoxelGrid, deproject_each, fuse_i
 use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
 use super::structure::{StructureParams, StructureScratch, StructureSegment, find_segments, merge_hole_regions};
 use crate::PedriskSet;
-use crate::imu::{AttitudeFilter, AttitudeParams, WalkingHeading};
+use crate::imu::{AttitudeFilter, AttitudeParams, StepPeriod, WalkingHeading};
 use crate::pf::{ParticleFilterBank, ParticleParams, ParticleTrack};
 use crate::track::{KalmanFilterBank, KalmanTrack, TrackerParams};
 use crate::track_store::{EndedTracks, EntityTracks, TrackEntities, TrackFilter, TrackStore};
@@ -200,7 +200,7 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.attitude.ki", "IMU attitude: gyro bias gain, 1/s²", attitude.ki).min(0.0),
         real_param!("perception.attitude.init_s", "IMU attitude: levelling window, s", attitude.init_s).min(0.0).unit("s"),
         real_param!("perception.attitude.max_gap_s", "IMU attitude: longest gap integrated through, s", attitude.max_gap_s).above(0.0).unit("s"),
-        real_param!("perception.attitude.stride_s", "stride period the torso's yaw swing is averaged over, s (0: off)", attitude.stride_s).min(0.0).max(10.0).unit("s"),
+        real_param!("perception.attitude.stride_s", "stride period assumed until the steps give the wearer's, s (0: no walking frame; at least 0.8)", attitude.stride_s).min(0.0).max(1.44).unit("s"),
     ];
 }
 
@@ -216,6 +216,8 @@ pub struct VestMotion {
     pub turn_rate: f64,
     /// The walking direction, from the torso's yaw.
     pub heading: WalkingHeading,
+    /// The wearer's step period, from the accelerometer.
+    pub steps: StepPeriod,
     /// The torso's yaw from the walking direction at the last frame, rad:
     /// the cloud is turned back by it.
     pub swing: f64,
@@ -304,6 +306,7 @@ pub fn start_filters(
 ) {
     motion.attitude = AttitudeFilter::new(params.attitude);
     motion.heading = WalkingHeading::new(params.attitude.stride_s);
+    motion.steps = StepPeriod::new();
     motion.swing = 0.0;
     *tracking = TrackStage::new(&params);
     *stabiliser = Stabiliser::new(&params);
@@ -333,8 +336,14 @@ pub fn fuse(
         motion.attitude.update(*t, *g, *a);
         if motion.attitude.gaps != before {
             motion.heading.reset();
+            motion.steps.reset();
         }
         motion.heading.push(*t, motion.attitude.yaw_rad);
+        motion.steps.push(*t, *a);
+    }
+    // A stride is two steps; without a clear step rhythm the last stride stays.
+    if let Some(step) = motion.steps.period_s() {
+        motion.heading.set_stride(2.0 * step);
     }
     // The cloud is held in the walking direction: the torso's swing about it
     // is turned back. The frame's turn since the last frame is the torso's
