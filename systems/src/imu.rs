@@ -274,7 +274,7 @@ impl WalkingHeading {
 pub struct StepPeriod {
     /// |a| − g per 20 ms bin, oldest first.
     bins: std::collections::VecDeque<f64>,
-    /// The bin being filled: its start time, sum and count.
+    /// The bin being filled: its number (time / bin width), sum and count.
     open: Option<(f64, f64, u32)>,
     /// Autocorrelation per lag, reused.
     r: Vec<f64>,
@@ -311,19 +311,26 @@ impl StepPeriod {
         if !(t.is_finite() && a.is_finite()) {
             return;
         }
+        // Bins are numbered from absolute time, so that their edges do not
+        // drift with rounding.
+        let bin = (t / STEP_BIN_S).floor();
         match self.open {
-            Some((t0, sum, n)) if t >= t0 && t < t0 + STEP_BIN_S => self.open = Some((t0, sum + a, n + 1)),
-            Some((t0, sum, n)) if t >= t0 + STEP_BIN_S && t < t0 + 5.0 * STEP_BIN_S => {
-                if self.bins.len() == STEP_WINDOW_BINS {
-                    self.bins.pop_front();
+            Some((open, sum, n)) if bin == open => self.open = Some((open, sum + a, n + 1)),
+            Some((open, sum, n)) if bin > open && bin - open <= 4.0 => {
+                // Bins without a sample (an accelerometer slower than 50 Hz)
+                // hold the last value, so that lags stay times.
+                for _ in 0..(bin - open) as usize {
+                    if self.bins.len() == STEP_WINDOW_BINS {
+                        self.bins.pop_front();
+                    }
+                    self.bins.push_back(sum / f64::from(n));
                 }
-                self.bins.push_back(sum / f64::from(n));
-                self.open = Some((t0 + STEP_BIN_S * ((t - t0) / STEP_BIN_S).floor(), a, 1));
+                self.open = Some((bin, a, 1));
             }
             // The first sample, or a gap or a jump back: start again.
             _ => {
                 self.bins.clear();
-                self.open = Some((t, a, 1));
+                self.open = Some((bin, a, 1));
             }
         }
     }
@@ -402,10 +409,11 @@ mod tests {
 
     #[test]
     fn the_step_period_is_found_from_the_bob_at_any_rate() {
-        for step_hz in [1.5, 1.8, 2.3] {
+        // At 200 Hz, and with an accelerometer slower than the 50 Hz bins.
+        for (step_hz, rate_hz) in [(1.5, 200.0), (1.8, 200.0), (2.3, 200.0), (1.8, 31.0)] {
             let mut steps = StepPeriod::new();
-            for i in 0..1000 {
-                let t = i as f64 / 200.0;
+            for i in 0..(5.0 * rate_hz) as usize {
+                let t = i as f64 / rate_hz;
                 // 2 cm of bob: (2π f)² · 0.02 m/s², with a tilt that |a| ignores.
                 let bob =
                     0.02 * (std::f64::consts::TAU * step_hz).powi(2) * (std::f64::consts::TAU * step_hz * t).cos();
@@ -413,7 +421,7 @@ mod tests {
                 steps.push(t, DVec3::new(0.1 * t.sin(), 0.0, G + bob + noise));
             }
             let p = steps.period_s().expect("walking");
-            assert!((p * step_hz - 1.0).abs() < 0.02, "{step_hz} Hz: {p} s");
+            assert!((p * step_hz - 1.0).abs() < 0.02, "{step_hz} Hz at {rate_hz} Hz: {p} s");
         }
         // Standing still: no period.
         let mut still = StepPeriod::new();
