@@ -345,20 +345,6 @@ pub fn fuse(
     if let Some(step) = motion.steps.period_s() {
         motion.heading.set_stride(2.0 * step);
     }
-    // The cloud is held in the walking direction: the torso's swing about it
-    // is turned back. The frame's turn since the last frame is the torso's
-    // less the change of that swing; none across a gap.
-    let swing = match motion.heading.walking_yaw() {
-        Some(walking) if params.yaw_compensation && motion.attitude.is_level() => motion.attitude.yaw_rad - walking,
-        _ => 0.0,
-    };
-    motion.frame_yaw = if motion.attitude.gaps == gaps && params.yaw_compensation {
-        motion.attitude.yaw_rad - yaw - (swing - motion.swing)
-    } else {
-        0.0
-    };
-    motion.swing = swing;
-    degraded.imu_gap = motion.attitude.gaps > gaps || !motion.attitude.is_level();
     // Level the vest frame: rotate the estimated up onto z, keeping the yaw.
     let level = frames
         .imu_camera
@@ -370,8 +356,23 @@ pub fn fuse(
             let up_imu = motion.attitude.up_in_imu().as_vec3();
             let up_vest = (r * glam::Vec3A::from(up_imu)).into();
             Quat::from_rotation_arc(up_vest, Vec3::Z)
-        })
-        .map_or(Quat::IDENTITY, |level| Quat::from_rotation_z(swing as f32) * level);
+        });
+    // The cloud is held in the walking direction: the torso's swing about it
+    // is turned back (only with the levelling, which it is part of). The
+    // frame's turn since the last frame is the torso's less the change of
+    // that swing; none across a gap.
+    let swing = match motion.heading.walking_yaw() {
+        Some(walking) if params.yaw_compensation && level.is_some() => motion.attitude.yaw_rad - walking,
+        _ => 0.0,
+    };
+    motion.frame_yaw = if motion.attitude.gaps == gaps && params.yaw_compensation {
+        motion.attitude.yaw_rad - yaw - (swing - motion.swing)
+    } else {
+        0.0
+    };
+    motion.swing = swing;
+    degraded.imu_gap = motion.attitude.gaps > gaps || !motion.attitude.is_level();
+    let level = level.map_or(Quat::IDENTITY, |level| Quat::from_rotation_z(swing as f32) * level);
     cloud.points.clear();
     state.labels.clear();
     degraded.cameras_missing = 0;
