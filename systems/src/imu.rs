@@ -172,25 +172,21 @@ const TURN_FADE_RAD_S: f64 = 0.3;
 impl WalkingHeading {
     /// An estimator over strides of `stride_s` (0 or less: off, `walking_yaw` is always `None`).
     pub fn new(stride_s: f64) -> Self {
-        let stride_s = if stride_s.is_finite() && stride_s > 0.0 {
-            stride_s.clamp(2.0 * STEP_RANGE_S.0, LONGEST_STRIDE_S)
-        } else {
-            0.0
-        };
+        let stride_s = if stride_s.is_finite() && stride_s > 0.0 { Self::within_range(stride_s) } else { 0.0 };
         let cap = if stride_s > 0.0 { HEADING_SAMPLES + 8 } else { 0 };
         Self { stride_s, samples: std::collections::VecDeque::with_capacity(cap), latest: None }
     }
 
-    /// The stride period, s.
-    pub fn stride_s(&self) -> f64 {
-        self.stride_s
+    /// A stride of two of the shortest steps looked for, up to the longest stride held.
+    fn within_range(stride_s: f64) -> f64 {
+        stride_s.clamp(2.0 * STEP_RANGE_S.0, LONGEST_STRIDE_S)
     }
 
     /// Averages over strides of `stride_s` from now on (kept within the
     /// history held; ignored when the estimator is off or it is not finite).
     pub fn set_stride(&mut self, stride_s: f64) {
         if self.stride_s > 0.0 && stride_s.is_finite() {
-            self.stride_s = stride_s.clamp(2.0 * STEP_RANGE_S.0, LONGEST_STRIDE_S);
+            self.stride_s = Self::within_range(stride_s);
         }
     }
 
@@ -241,14 +237,11 @@ impl WalkingHeading {
             if tb <= t0 {
                 continue;
             }
-            let (ta, ya) = if ta < t0 {
+            let (ta, ya) = if ta <= t0 {
                 let y0 = ya + (yb - ya) * (t0 - ta) / (tb - ta);
                 yaw_t0 = y0;
                 (t0, y0)
             } else {
-                if ta == t0 {
-                    yaw_t0 = ya;
-                }
                 (ta, ya)
             };
             integral += 0.5 * (ya + yb) * (tb - ta);
@@ -276,7 +269,7 @@ pub struct StepPeriod {
     bins: std::collections::VecDeque<f64>,
     /// The bin being filled: its number (time / bin width), sum and count.
     open: Option<(f64, f64, u32)>,
-    /// Autocorrelation per lag, reused.
+    /// Autocorrelation at the lags looked at and their two neighbours, reused.
     r: Vec<f64>,
 }
 
@@ -291,12 +284,17 @@ const STEP_MIN_CORRELATION: f64 = 0.5;
 impl StepPeriod {
     /// An estimator with its buffers allocated.
     pub fn new() -> Self {
-        let lags = (STEP_RANGE_S.1 / STEP_BIN_S).ceil() as usize + 2;
+        let (lo, hi) = Self::lags();
         Self {
             bins: std::collections::VecDeque::with_capacity(STEP_WINDOW_BINS + 1),
             open: None,
-            r: Vec::with_capacity(lags + 1),
+            r: Vec::with_capacity(hi - lo + 3),
         }
+    }
+
+    /// The lags of the step periods looked for, in bins.
+    fn lags() -> (usize, usize) {
+        ((STEP_RANGE_S.0 / STEP_BIN_S) as usize, (STEP_RANGE_S.1 / STEP_BIN_S).ceil() as usize)
     }
 
     /// Forgets the history.
@@ -346,18 +344,21 @@ impl StepPeriod {
         if var <= 0.0 {
             return None;
         }
-        let (lo, hi) = ((STEP_RANGE_S.0 / STEP_BIN_S) as usize, (STEP_RANGE_S.1 / STEP_BIN_S).ceil() as usize);
+        let (lo, hi) = Self::lags();
+        // Only the lags looked at and their neighbours (for the parabola):
+        // r[i] is lag lo − 1 + i.
         self.r.clear();
-        for lag in 0..=hi + 1 {
+        for lag in lo - 1..=hi + 1 {
             let c: f64 = (0..n - lag).map(|i| (self.bins[i] - mean) * (self.bins[i + lag] - mean)).sum();
             // Unbiased: each lag normalised by the pairs it has.
             self.r.push(c / var * n as f64 / (n - lag) as f64);
         }
-        let best = (lo..=hi).max_by(|&a, &b| self.r[a].total_cmp(&self.r[b]))?;
-        if self.r[best] < STEP_MIN_CORRELATION || best == lo || best == hi {
+        let r = |lag: usize| self.r[lag + 1 - lo];
+        let best = (lo..=hi).max_by(|&a, &b| r(a).total_cmp(&r(b)))?;
+        if r(best) < STEP_MIN_CORRELATION || best == lo || best == hi {
             return None;
         }
-        let (ym, y0, yp) = (self.r[best - 1], self.r[best], self.r[best + 1]);
+        let (ym, y0, yp) = (r(best - 1), r(best), r(best + 1));
         let denom = ym - 2.0 * y0 + yp;
         let shift = if denom < 0.0 { (0.5 * (ym - yp) / denom).clamp(-0.5, 0.5) } else { 0.0 };
         Some((best as f64 + shift) * STEP_BIN_S)
