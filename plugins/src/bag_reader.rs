@@ -172,6 +172,9 @@ pub fn read_messages(path: &Path, visit: impl FnMut(&BagMessage<'_>)) -> Result<
         return Ok(read_ros1_messages(&file, visit)?);
     }
     let f = std::fs::File::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    // The reader asks for each record header and each zstd block apart
+    // (about 90 reads per frame of three images, most under 64 bytes).
+    let f = std::io::BufReader::with_capacity(1 << 20, f);
     Ok(read_messages_from(&file.display().to_string(), f, visit)?)
 }
 

@@ -123,13 +123,20 @@ pub fn image_u16_in(buf: &[u8], wire: Wire, out: &mut ImageU16) -> Result<(), De
     out.encoding = encoding.to_string();
     out.data.clear();
     out.data.reserve(w * h);
-    for row in 0..h {
-        let bytes = &data[row * step..row * step + w * 2];
-        out.data.extend(
-            bytes
-                .chunks_exact(2)
-                .map(|b| if big_endian { u16::from_be_bytes([b[0], b[1]]) } else { u16::from_le_bytes([b[0], b[1]]) }),
-        );
+    // One loop per byte order, over whole rows when they are not padded: a
+    // byte-order test per pixel kept this loop scalar, and it was an eighth
+    // of a replay's time (perf); without it the compiler vectorises it.
+    let (runs, run_bytes) = if step == w * 2 { (1, w * h * 2) } else { (h, w * 2) };
+    for run in 0..runs {
+        let bytes = &data[run * step..run * step + run_bytes];
+        // Arrays of two, not `chunks_exact(2)`: its chunk size is a runtime
+        // value inside `extend`, which kept the loop scalar.
+        let pixels = bytes.as_chunks::<2>().0.iter();
+        if big_endian {
+            out.data.extend(pixels.map(|&b| u16::from_be_bytes(b)));
+        } else {
+            out.data.extend(pixels.map(|&b| u16::from_le_bytes(b)));
+        }
     }
     Ok(())
 }
@@ -190,7 +197,7 @@ pub fn compressed_depth_in(buf: &[u8], wire: Wire, out: &mut ImageU16) -> Result
     out.data.clear();
     // PNG stores 16-bit samples big-endian.
     out.data
-        .extend(bytes.chunks_exact(2).take(width as usize * height as usize).map(|b| u16::from_be_bytes([b[0], b[1]])));
+        .extend(bytes.as_chunks::<2>().0.iter().take(width as usize * height as usize).map(|&b| u16::from_be_bytes(b)));
     Ok(())
 }
 
@@ -321,6 +328,36 @@ mod tests {
     use super::super::cdr::CdrWriter;
     use super::super::msgs;
     use super::*;
+
+    #[test]
+    fn padded_rows_and_either_byte_order_decode_alike() {
+        let depth: Vec<u16> = (0..12).map(|i| i * 1000 + 7).collect();
+        let (width, height) = (4u32, 3u32);
+        for big_endian in [false, true] {
+            for pad in [0usize, 3] {
+                let mut w = CdrWriter::default();
+                w.begin();
+                msgs::header(&mut w, 5, "cam");
+                w.u32(height);
+                w.u32(width);
+                w.string("16UC1");
+                w.u8(big_endian as u8);
+                let step = width as usize * 2 + pad;
+                w.u32(step as u32);
+                let mut bytes = Vec::new();
+                for row in depth.chunks(width as usize) {
+                    for &d in row {
+                        bytes.extend_from_slice(&if big_endian { d.to_be_bytes() } else { d.to_le_bytes() });
+                    }
+                    bytes.extend(std::iter::repeat_n(0xAB, pad));
+                }
+                w.bytes(&bytes);
+                let mut img = ImageU16::default();
+                image_u16(&w.buf[..], &mut img).unwrap();
+                assert_eq!(img.data, depth, "big endian {big_endian}, {pad} bytes of padding");
+            }
+        }
+    }
 
     #[test]
     fn every_message_round_trips_through_the_encoders() {
