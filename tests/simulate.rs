@@ -11,34 +11,10 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use common::pedrisk;
+use common::{SHORT_SCENE as SCENE, pedrisk};
 use pedrisk_plugins::ros2::cdr::CdrReader;
 use pedrisk_scenes::sim::render::DepthNoise;
 use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
-
-const SCENE: &str = r#"
-name = "short"
-intent = "two seconds: a walker ahead, a pole and a missing slab"
-duration_s = 2
-[user]
-start = [0, 0]
-path = [{ to = [3, 0], speed = 1.2 }]
-[[objects]]
-id = 1
-start = [5, 0.3]
-path = [{ to = [2, 0.3], speed = 1.0 }]
-[[obstacles]]
-id = 2
-kind = "pole"
-at = [3, -1]
-radius_m = 0.1
-[[obstacles]]
-id = 3
-kind = "hole"
-center = [2.5, 0.8]
-size = [0.6, 0.6]
-depth_m = 0.15
-"#;
 
 /// Writes SCENE to `dir` and simulates it into `dir/name` with the
 /// realsense profile; returns the bag folder.

@@ -40,6 +40,9 @@ pub struct ReplayArgs {
     /// Serve the outputs live to the Foxglove app on ws://127.0.0.1:PORT (one recording; needs --out; implies --foxglove).
     #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765", requires = "out")]
     pub live: Option<u16>,
+    /// Also write the run (first pass) as a Rerun recording to FILE (one recording; a build with `--features rerun`): cloud, ground, clusters, tracks, per-track values, warnings, camera transforms.
+    #[arg(long, value_name = "FILE")]
+    pub rerun: Option<PathBuf>,
     /// The tf frame that is the ego frame: each camera's pose is the /tf_static chain from it to the camera's optical frame (default: `[replay] base_frame`, base_link).
     #[arg(long, value_name = "FRAME")]
     pub base_frame: Option<String>,
@@ -73,6 +76,21 @@ pub fn replay_with(args: &ReplayArgs, config: &Config) -> Result<(String, Option
     if args.live.is_some() && args.recordings.len() != 1 {
         return Err(EngineError::Usage("--live serves one recording at a time".into()));
     }
+    if let Some(file) = &args.rerun {
+        if !cfg!(feature = "rerun") {
+            return Err(EngineError::Usage(format!("--rerun {}: {}", file.display(), crate::experiment::NO_RERUN)));
+        }
+        if args.recordings.len() != 1 {
+            return Err(EngineError::Usage("--rerun FILE writes one recording at a time".into()));
+        }
+        // As a used --out directory is: bad input, before anything runs.
+        if std::fs::symlink_metadata(file).is_ok() {
+            return Err(EngineError::Usage(format!(
+                "--rerun {}: exists; a recording is never written over",
+                file.display()
+            )));
+        }
+    }
     let segmentation = if args.masks { Segmentation::Masks } else { Segmentation::Clusters };
     // Each recording's run files go to <out>/<name>/: two recordings of one
     // name (a/bag and b/bag) would write into each other.
@@ -93,6 +111,7 @@ pub fn replay_with(args: &ReplayArgs, config: &Config) -> Result<(String, Option
         single_pass: args.single_pass,
         foxglove: args.foxglove || args.live.is_some(),
         live_port: args.live,
+        rerun: args.rerun.clone(),
         realtime: args.realtime,
         base_frame: args.base_frame.clone(),
         cameras: args.cameras.clone(),

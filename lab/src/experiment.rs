@@ -49,6 +49,9 @@ pub struct RunOptions {
     pub foxglove: bool,
     /// Serve the first pass live on ws://127.0.0.1:PORT (Foxglove app).
     pub live_port: Option<u16>,
+    /// Write the first pass as a Rerun recording to this file (feature
+    /// `rerun`; one episode).
+    pub rerun: Option<PathBuf>,
     /// Pace frames at the recording's own rate instead of as fast as possible.
     pub realtime: bool,
     /// One bar per episode in this set (frames done of frames expected).
@@ -107,6 +110,30 @@ fn count_warnings(
 /// The episode's progress bar, ticked once per frame.
 #[derive(bevy_ecs::prelude::Resource)]
 struct FrameProgress(indicatif::ProgressBar);
+
+/// The Rerun recorder of a run (feature `rerun`).
+#[cfg(feature = "rerun")]
+fn add_rerun(app: &mut bevy_app::App, path: &std::path::Path, config: &Config) -> Result<(), EngineError> {
+    use pedrisk_plugins::rerun_sink::{RerunOptions, RerunPlugin, RerunRecorder};
+    let options = RerunOptions {
+        camera_frames: config.sim.rig.cameras.iter().map(|c| format!("{}_depth_optical_frame", c.name)).collect(),
+        ..Default::default()
+    };
+    app.insert_resource(RerunRecorder::create(path, options)?);
+    app.add_plugins(RerunPlugin);
+    Ok(())
+}
+
+/// Without the `rerun` feature, `--rerun` is refused (the commands check
+/// first, so this is the library's own guard).
+#[cfg(not(feature = "rerun"))]
+fn add_rerun(_: &mut bevy_app::App, path: &std::path::Path, _: &Config) -> Result<(), EngineError> {
+    Err(EngineError::Usage(format!("--rerun {}: {NO_RERUN}", path.display())))
+}
+
+/// Why `--rerun` fails in a build without the feature.
+pub const NO_RERUN: &str =
+    "this build has no Rerun support; build with `cargo build --release --features rerun` (docs/recordings.md)";
 
 fn tick_progress(bar: bevy_ecs::prelude::Res<FrameProgress>) {
     bar.0.inc(1);
@@ -366,12 +393,20 @@ pub fn run_episode_reusing(
         app.insert_resource(rec);
         app.add_plugins(FoxglovePlugin);
     }
+    // Like the live server, the first pass only: one file, one run.
+    if let Some(path) = opts.rerun.as_ref().filter(|_| !config.perception.stabilise) {
+        add_rerun(&mut app, path, config)?;
+    }
     let frames = run_headless(&mut app, max_frames + 1, opts.realtime);
     if let Some(bar) = app.world_mut().remove_resource::<FrameProgress>() {
         bar.0.finish_and_clear();
     }
     let world = app.world_mut();
     if let Some(mut rec) = world.get_resource_mut::<FoxgloveRecorder>() {
+        rec.finish()?;
+    }
+    #[cfg(feature = "rerun")]
+    if let Some(mut rec) = world.get_resource_mut::<pedrisk_plugins::rerun_sink::RerunRecorder>() {
         rec.finish()?;
     }
     if let Some(replay) = world.get_resource::<ReplaySource>()

@@ -183,6 +183,24 @@ impl PendingFile {
         Ok(PendingFile { path: path.to_path_buf(), tmp, published: false })
     }
 
+    /// [`PendingFile::reserve`] for an output that must be new: anything at
+    /// `path` (a file, a directory, a link) is refused, naming it as `what`.
+    pub fn reserve_new(path: &Path, what: &'static str) -> Result<PendingFile, OutputError> {
+        if std::fs::symlink_metadata(path).is_ok() {
+            return Err(OutputError::Exists { path: path.to_path_buf(), what });
+        }
+        Self::reserve(path)
+    }
+
+    /// Publishes what was written unless the writer met an error: then the
+    /// temporary is removed and the error returned.
+    pub fn publish_unless(pending: Option<PendingFile>, error: Option<String>) -> Result<(), String> {
+        if let Some(e) = error {
+            return Err(e);
+        }
+        pending.map_or(Ok(()), PendingFile::publish).map_err(|e| e.to_string())
+    }
+
     /// Where to write.
     pub fn tmp(&self) -> &Path {
         &self.tmp

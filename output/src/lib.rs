@@ -75,6 +75,15 @@ pub enum OutputError {
         /// The directory.
         dir: PathBuf,
     },
+    /// A recording that is never written over a file was asked for where
+    /// one exists.
+    #[error("{}: exists; a {what} is never written over a file", path.display())]
+    Exists {
+        /// The output's path.
+        path: PathBuf,
+        /// What the output is (`Foxglove recording`).
+        what: &'static str,
+    },
     /// Ctrl-C arrived: no new output is started.
     #[error("interrupted")]
     Interrupted,

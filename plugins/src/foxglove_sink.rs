@@ -142,10 +142,7 @@ impl FoxgloveRecorder {
     /// server. The recording is written to a temporary beside `path` and
     /// renamed into place by [`FoxgloveRecorder::finish`].
     pub fn create(path: &Path, options: RecorderOptions) -> Result<Self, crate::OutputError> {
-        if std::fs::symlink_metadata(path).is_ok() {
-            return Err(format!("{}: exists; a Foxglove recording is never written over a file", path.display()).into());
-        }
-        let pending = pedrisk_output::PendingFile::reserve(path)?;
+        let pending = pedrisk_output::PendingFile::reserve_new(path, "Foxglove recording")?;
         // The writer creates its file itself and insists it is new.
         let _ = std::fs::remove_file(pending.tmp());
         let ctx = Context::new();
@@ -218,11 +215,7 @@ impl FoxgloveRecorder {
         {
             self.error.get_or_insert(format!("Foxglove recording: {e}"));
         }
-        let pending = self.pending.take();
-        if let Some(e) = self.error.take() {
-            return Err(crate::OutputError(e));
-        }
-        Ok(pending.map_or(Ok(()), pedrisk_output::PendingFile::publish)?)
+        Ok(pedrisk_output::PendingFile::publish_unless(self.pending.take(), self.error.take())?)
     }
 
     fn cloud(&mut self, points: &[Vec3], t: Timestamp) -> PointCloud {

@@ -13,13 +13,15 @@
 //! * `sim_record` (feature `mcap`): a simulated run as a rosbag2 MCAP bag.
 //! * `foxglove_sink` (feature `foxglove`, live server with `live`): the
 //!   engine's outputs as a Foxglove-viewable MCAP.
+//! * `rerun_sink` (feature `rerun`, off by default): the same outputs as a
+//!   Rerun recording (`.rrd`).
 //! * [`states_source`]: a run's object states and ground truth recorded and
 //!   played back, for tuning the methods without re-running perception.
 //! * [`preview`]: a PNG of a simulated frame and the scene from above.
 //! * [`depth_stats`]: valid-pixel ratio and plane residuals of depth images,
 //!   real and simulated, to ground the noise profile.
 //!
-//! Hardware and heavy formats (RealSense, audio, MCAP, Foxglove) are cargo
+//! Hardware and heavy formats (RealSense, audio, MCAP, Foxglove, Rerun) are cargo
 //! features, so that a firmware build (`--no-default-features`) takes none.
 #![allow(
     missing_docs,
@@ -42,6 +44,8 @@ pub mod preview;
 pub mod realsense_source;
 #[cfg(feature = "mcap")]
 pub mod replay_source;
+#[cfg(feature = "rerun")]
+pub mod rerun_sink;
 pub mod ros2;
 pub mod run_files;
 #[cfg(feature = "mcap")]

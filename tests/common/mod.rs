@@ -8,6 +8,31 @@
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+/// Two seconds: a walker ahead, a pole and a missing slab (31 frames).
+pub const SHORT_SCENE: &str = r#"
+name = "short"
+intent = "two seconds: a walker ahead, a pole and a missing slab"
+duration_s = 2
+[user]
+start = [0, 0]
+path = [{ to = [3, 0], speed = 1.2 }]
+[[objects]]
+id = 1
+start = [5, 0.3]
+path = [{ to = [2, 0.3], speed = 1.0 }]
+[[obstacles]]
+id = 2
+kind = "pole"
+at = [3, -1]
+radius_m = 0.1
+[[obstacles]]
+id = 3
+kind = "hole"
+center = [2.5, 0.8]
+size = [0.6, 0.6]
+depth_m = 0.15
+"#;
+
 pub fn pedrisk(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_pedrisk")).args(args).output().expect("the pedrisk binary runs")
 }
