@@ -10,12 +10,18 @@ clusters of at least `cluster_min_points` points. Then it times Open3D's
 voxel grid + RANSAC + DBSCAN on the full cloud and prints it beside
 pedrisk's time (writes DIR/open3d.json).
 
-    python3 scripts/check_open3d.py DIR [--eps 0.2] [--repeats 3]
+pedrisk's time is one thread's (`perceive` times its stages on one thread),
+so Open3D is timed on one thread too (OpenMP limited to one thread, in a
+child process: the limit must be set before Open3D is loaded), and also with
+its default threads, for reference; the like-for-like ratio is the first.
+
+    python3 scripts/check_open3d.py DIR [--eps 0.2] [--repeats 5]
 """
 import argparse
 import json
 import math
 import os
+import subprocess
 import sys
 import time
 
@@ -48,16 +54,34 @@ def clusters_above(points, n, d, band, top, eps, min_points):
     return int((sizes >= min_points).sum()), obj
 
 
+def time_open3d(full, prm, args):
+    """Median wall time (ms) of Open3D's voxel grid + RANSAC + DBSCAN on the full cloud."""
+    times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(full))
+        down = cloud.voxel_down_sample(prm["voxel_m"])
+        n2, d2, _ = plane_of(down, prm["inlier_m"], args.iterations)
+        clusters_above(np.asarray(down.points), n2, d2, prm["ground_band_m"], prm["max_height_m"], args.eps,
+                       prm["cluster_min_points"])
+        times.append(time.perf_counter() - t0)
+    return sorted(times)[len(times) // 2] * 1e3
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("dir")
     ap.add_argument("--eps", type=float, default=0.2, help="DBSCAN radius, m")
     ap.add_argument("--iterations", type=int, default=1000, help="Open3D RANSAC iterations")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--time-only", action="store_true", help="only time Open3D; print {\"open3d_ms\": …}")
     args = ap.parse_args()
     o3d.utility.random.seed(0)
     ours = json.load(open(os.path.join(args.dir, "perception.json")))
     prm = ours["params"]
+    if args.time_only:
+        print(json.dumps({"open3d_ms": time_open3d(load(os.path.join(args.dir, "cloud_full.f32")), prm, args)}))
+        return
     if ours["plane"] is None:
         print("check_open3d: FAIL: pedrisk found no ground in this frame")
         sys.exit(1)
@@ -79,22 +103,20 @@ def main():
 
     # Open3D's whole pipeline on the full cloud, for the runtime comparison.
     full = load(os.path.join(args.dir, "cloud_full.f32"))
-    times = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(full))
-        down = cloud.voxel_down_sample(prm["voxel_m"])
-        n2, d2, _ = plane_of(down, prm["inlier_m"], args.iterations)
-        clusters_above(np.asarray(down.points), n2, d2, prm["ground_band_m"], prm["max_height_m"], args.eps,
-                       prm["cluster_min_points"])
-        times.append(time.perf_counter() - t0)
-    o3d_ms = sorted(times)[len(times) // 2] * 1e3
+    o3d_ms = time_open3d(full, prm, args)
+    one = subprocess.run([sys.executable, __file__, args.dir, "--time-only", "--eps", str(args.eps),
+                          "--iterations", str(args.iterations), "--repeats", str(args.repeats)],
+                         env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True, check=True)
+    o3d_one_ms = json.loads(one.stdout)["open3d_ms"]
     our_ms = ours["timing_ms"]["total"]
-    print(f"  runtime: Open3D voxel + RANSAC + DBSCAN on {len(full)} points {o3d_ms:.0f} ms (median of "
-          f"{args.repeats}); pedrisk {our_ms:.2f} ms (median of {ours['timing_ms']['repeats']}): "
-          f"{o3d_ms / our_ms:.0f}× faster")
+    print(f"  runtime: Open3D voxel + RANSAC + DBSCAN on {len(full)} points, median of {args.repeats}: one thread "
+          f"{o3d_one_ms:.0f} ms, default threads ({os.cpu_count()} CPUs) {o3d_ms:.0f} ms; pedrisk {our_ms:.2f} ms "
+          f"(one thread, median of {ours['timing_ms']['repeats']})")
+    print(f"  runtime ratio: {o3d_one_ms / our_ms:.0f}× faster than Open3D on one thread "
+          f"({o3d_ms / our_ms:.0f}× against its default threads)")
     json.dump({"open3d_version": o3d.__version__, "angle_deg": angle, "offset_diff_m": dd, "clusters_open3d": count,
-               "clusters_pedrisk": len(ours["clusters"]), "open3d_ms": o3d_ms, "pedrisk_ms": our_ms,
+               "clusters_pedrisk": len(ours["clusters"]), "open3d_ms": o3d_ms, "open3d_one_thread_ms": o3d_one_ms,
+               "pedrisk_ms": our_ms, "ratio_one_thread": o3d_one_ms / our_ms,
                "points_full": len(full), "agree": bool(ok)},
               open(os.path.join(args.dir, "open3d.json"), "w"), indent=2)
     if not ok:
