@@ -411,7 +411,13 @@ impl VoxelGrid {
     }
 
     /// Adds point `p` of voxel `key`; returns the voxel's index.
-    #[inline]
+    ///
+    /// Inlined into the row loop: four in ten samples repeat the previous
+    /// voxel and most others are in the recent cache, and as a call each
+    /// paid its pushes and pops (perf annotate). The table probe stays out
+    /// of line. Measured 0.91× (criterion, 12 interleaved pairs), bit for
+    /// bit the same output.
+    #[inline(always)]
     fn add_key(&mut self, p: Vec3, key: u64) -> u32 {
         // Points arrive in scanline order: most share the previous voxel.
         if let Some((k, i)) = self.last
@@ -432,6 +438,13 @@ impl VoxelGrid {
             self.last = Some((key, i));
             return i;
         }
+        self.add_key_from_table(p, key, r)
+    }
+
+    /// [`Self::add_key`] of a voxel in neither the last nor the recent slot
+    /// `r`: the table probe, and the insertion of a new voxel.
+    #[inline(never)]
+    fn add_key_from_table(&mut self, p: Vec3, key: u64, r: usize) -> u32 {
         if 2 * self.voxels.len() + 2 > self.table.len() {
             self.grow();
         }
