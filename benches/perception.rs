@@ -109,6 +109,7 @@ fn world_with(sim: &Simulator) -> World {
     world.insert_resource(Segmentation::Clusters);
     world.init_resource::<ImuSamples>();
     world.init_resource::<FrameClock>();
+    world.init_resource::<pedrisk_components::EgoHeading>();
     let k = sim.config.rig.intrinsics();
     world.insert_resource(DepthFrames {
         cameras: sim

@@ -15,6 +15,8 @@
 //!
 //!     cargo bench --bench replay
 //!
+//! `cargo bench --bench replay -- --test` runs it once (CI does).
+//!
 //! The recording is simulated once into target/bench-data/ and reused.
 #![allow(missing_docs, reason = "criterion_group! generates undocumented functions")]
 #![allow(
@@ -52,8 +54,15 @@ fn recording() -> PathBuf {
 }
 
 fn main() {
-    // `cargo bench` passes --bench; any other argument is a filter we do not use.
-    let reps: usize = std::env::var("PEDRISK_BENCH_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(3).max(1);
+    // `cargo bench` passes --bench; `-- --test` (criterion's check that a
+    // bench runs, which CI uses) asks for one repetition; any other argument
+    // is a filter we do not use.
+    let test = std::env::args().any(|a| a == "--test");
+    let reps: usize = if test {
+        1
+    } else {
+        std::env::var("PEDRISK_BENCH_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(3).max(1)
+    };
     let bag = recording();
     let bytes: u64 = std::fs::read_dir(&bag).unwrap().filter_map(|e| e.ok()?.metadata().ok()).map(|m| m.len()).sum();
 
