@@ -62,8 +62,9 @@ pub struct FuseScratch {
     depth: Vec<u16>,
     xn: Vec<f32>,
     multiples: Vec<u8>,
-    /// One sample row's points, handed to the grid as a run.
-    points: Vec<Vec3>,
+    /// One sample row's points, handed to the grid as a run (in registers'
+    /// layout: the key and the sum read them as one load each).
+    points: Vec<Vec3A>,
 }
 
 /// Largest depth-adaptive thinning, in sample steps along each axis.
@@ -211,7 +212,7 @@ pub fn fuse_image(
         points.clear();
         points.extend(cols[..n].iter().zip(&ds[..n]).map(|(&c, &d)| {
             let z = d as f32 * scale;
-            Vec3::from(t + (row + m.x_axis * xn[c as usize]) * z)
+            t + (row + m.x_axis * xn[c as usize]) * z
         }));
         grid.add_run(points);
         total += n;
@@ -330,8 +331,8 @@ fn floor_i32(x: f32) -> i32 {
 }
 
 /// A point's voxel key, or [`NO_KEY`] for a point that is not finite or out
-/// of range. Without a branch: computed for every sample of a row, where a
-/// branch on the point would mispredict.
+/// of range: the definition, used one point at a time ([`VoxelGrid::add`]);
+/// a row's keys are [`voxel_key_or_none_a`]'s, the same bit for bit.
 #[inline]
 fn voxel_key_or_none(p: Vec3, inv: f32) -> u64 {
     // 21 bits per axis around the origin: ±52 km at 5 cm, far beyond any range.
@@ -341,6 +342,28 @@ fn voxel_key_or_none(p: Vec3, inv: f32) -> u64 {
     let inside = q.x.abs() < LIM && q.y.abs() < LIM && q.z.abs() < LIM;
     let f = |x: f32| (floor_i32(x) + (1 << 20)) as u32 as u64;
     let key = f(q.x) << 42 | f(q.y) << 21 | f(q.z);
+    if inside { key } else { NO_KEY }
+}
+
+/// [`voxel_key_or_none`] of a point in a vector register, the same key bit
+/// for bit, with no float-to-integer conversion. The scalar form spent most
+/// of its instructions on the saturating `f32 as i32` (a NaN and two range
+/// fix-ups per axis), and the row's key pass was a fifth of fusion's time
+/// (perf annotate). Here the three axes are scaled, floored and tested in
+/// one register (glam's SSE2 floor), and each integer is read from the bits
+/// of a float: for an integer y with 0 ≤ y < 2²³, y + 2²³ is exact and its
+/// low 23 bits are y.
+#[inline]
+fn voxel_key_or_none_a(p: Vec3A, inv: f32) -> u64 {
+    const LIM: f32 = (1 << 20) as f32;
+    const BIAS: f32 = ((1 << 23) + (1 << 20)) as f32;
+    let q = p * inv;
+    // Also false for NaN.
+    let inside = q.abs().cmplt(Vec3A::splat(LIM)).all();
+    // floor(q) + 2²⁰ in [0, 2²¹) for an inside point: exact, as is adding 2²³.
+    let f = q.floor() + Vec3A::splat(BIAS);
+    let bits = |x: f32| (x.to_bits() & 0x1F_FFFF) as u64;
+    let key = bits(f.x) << 42 | bits(f.y) << 21 | bits(f.z);
     if inside { key } else { NO_KEY }
 }
 
@@ -382,10 +405,10 @@ impl VoxelGrid {
     /// loads do not depend on each other, so the misses overlap; the
     /// insertion pass then finds those lines in the cache. (Safe code: a
     /// plain load is the prefetch, and the workspace denies `unsafe`.)
-    pub fn add_run(&mut self, points: &[Vec3]) {
+    pub fn add_run(&mut self, points: &[Vec3A]) {
         let mut keys = std::mem::take(&mut self.run_keys);
         keys.clear();
-        keys.extend(points.iter().map(|&p| voxel_key_or_none(p, self.inv)));
+        keys.extend(points.iter().map(|&p| voxel_key_or_none_a(p, self.inv)));
         let mask = self.table.len().wrapping_sub(1);
         if !self.table.is_empty() {
             // Every key's slot, repeats and NO_KEY too: a test for a new key
@@ -396,7 +419,7 @@ impl VoxelGrid {
         }
         for (&p, &k) in points.iter().zip(&keys) {
             if k != NO_KEY {
-                self.add_key(p, k);
+                self.add_key(p.into(), k);
             }
         }
         self.run_keys = keys;
@@ -642,7 +665,7 @@ mod tests {
         run.begin(0.05, 16);
         for row in &rows {
             row.iter().for_each(|&p| one.add(p));
-            run.add_run(row);
+            run.add_run(&row.iter().map(|&p| p.into()).collect::<Vec<_>>());
         }
         let (mut a, mut b) = (Vec::new(), Vec::new());
         one.finish_into(&mut a);
@@ -688,6 +711,33 @@ mod tests {
         assert_eq!(voxel_key(Vec3::new(f32::NAN, 0.0, 0.0), 20.0), None);
         assert_eq!(voxel_key(Vec3::new(6e4, 0.0, 0.0), 20.0), None, "beyond ±52 km");
         assert_eq!(voxel_key(Vec3::new(-5e4, 0.0, 0.0), 20.0).map(|k| k >> 42), Some((1 << 20) - 1_000_000));
+    }
+
+    /// The register form of the key is the scalar form bit for bit: on a
+    /// dense sweep across voxel boundaries at several voxel sizes, on exact
+    /// boundaries, signed zeros, the ±2²⁰-voxel limit and non-finite values.
+    #[test]
+    fn the_register_key_is_the_scalar_key() {
+        let mut special = vec![0.0, -0.0, 1.0, -1.0, 0.05, -0.05, f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
+        for inv in [20.0f32, 10.0, 1.0 / 0.03] {
+            let lim = (1 << 20) as f32 / inv;
+            special.extend([lim, -lim, lim.next_down(), (-lim).next_up(), lim * 1.5, f32::MAX, f32::MIN_POSITIVE]);
+        }
+        let mut values = special.clone();
+        // A sweep from -12 m to 12 m in steps that land on and beside boundaries.
+        values.extend((-240_000..240_000).map(|i| i as f32 * 5e-5));
+        let mut checked = 0;
+        for inv in [20.0f32, 10.0, 1.0 / 0.03] {
+            for (i, &x) in values.iter().enumerate() {
+                let y = special[i % special.len()];
+                let z = values[(i * 7919) % values.len()];
+                for p in [Vec3::new(x, y, z), Vec3::new(z, x, y), Vec3::new(y, z, x)] {
+                    assert_eq!(voxel_key_or_none_a(p.into(), inv), voxel_key_or_none(p, inv), "{p:?} at {inv}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 4_000_000);
     }
 
     /// A wall facing the camera at 0.8, 1.5 and 4 m through a 424 px lens
