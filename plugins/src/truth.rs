@@ -36,6 +36,7 @@ use pedrisk_systems::assess::OraclePaths;
 use pedrisk_systems::metrics::ideal_warning;
 use pedrisk_systems::perception::stage::{PerceptionParams, Stabiliser, TrackStage, VecTracks, VestMotion};
 use pedrisk_systems::predict::{PREDICTED, STEP_S};
+use pedrisk_systems::track::UnseenHold;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -305,6 +306,10 @@ impl DeviceTracking {
         let mut params = *params;
         params.tracker.meas_sigma0_m = sigma_m.max(0.01);
         params.tracker.meas_sigma_per_m2 = 0.0;
+        // Every object is a detection here, in every direction: there is no
+        // view outside which a track could be held unseen.
+        params.tracker.hold = UnseenHold::OFF;
+        params.particle.hold = UnseenHold::OFF;
         let params = &params;
         Self {
             params: *params,

@@ -27,6 +27,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::jpda::{JpdaParams, JpdaScratch, marginals};
 use crate::neighbours::{NeighbourGrid, gate_radius};
+use crate::track::UnseenHold;
 use crate::track_store::TrackStore;
 
 /// The particle filter's motion and measurement models, track logic and JPDA.
@@ -47,6 +48,8 @@ pub struct ParticleParams {
     pub confirm_hits: u32,
     /// Misses after which a track ends.
     pub max_misses: u32,
+    /// Confirmed tracks outside the cameras' view.
+    pub hold: UnseenHold,
     /// Confirmed tracks closer than this (and `merge_mps` in velocity) are one, m.
     pub merge_m: f64,
     /// Velocity difference under which close tracks merge, m/s.
@@ -67,6 +70,9 @@ impl Default for ParticleParams {
             init_speed_sigma: 1.5,
             confirm_hits: 3,
             max_misses: 5,
+            // Chosen on the built-in scenes' training split (experiment 5,
+            // Hyst+JPDAF Risk, with the Kalman tracker's own hold on).
+            hold: UnseenHold { unseen_s: 3.0, half_angle_deg: 85.0, near_m: 0.9 },
             merge_m: 0.3,
             merge_mps: 0.5,
             jpda: JpdaParams::default(),
@@ -148,6 +154,8 @@ pub struct ParticleTrack {
     pub misses: u32,
     /// Whether it has been confirmed.
     pub confirmed: bool,
+    /// Time coasted outside the cameras' view since its last hit, s.
+    pub unseen_s: f64,
 }
 
 /// The particle filter's state without its tracks: parameters, next id,
@@ -180,6 +188,8 @@ pub struct ParticleFilterBank {
     spare: Vec<ParticleSet>,
     /// Whether `associate` ran since `predict` (β is this frame's).
     associated: bool,
+    /// This frame's time step (`predict`'s), s.
+    dt: f64,
 }
 
 /// Particle sets of deleted tracks kept for reuse.
@@ -221,6 +231,7 @@ impl ParticleFilterBank {
             gone: Vec::new(),
             spare: Vec::new(),
             associated: false,
+            dt: 0.0,
         }
     }
 
@@ -280,6 +291,7 @@ impl ParticleFilterBank {
         self.valid.clear();
         self.valid.extend(detections.iter().copied().filter(|z| z.is_finite()));
         self.associated = false;
+        self.dt = dt;
         self.move_particles(tracks, dt);
     }
 
@@ -300,7 +312,10 @@ impl ParticleFilterBank {
             if hit {
                 tr.hits += 1;
                 tr.misses = 0;
+                tr.unseen_s = 0.0;
                 tr.confirmed |= tr.hits >= self.params.confirm_hits;
+            } else if self.params.hold.holds(tr.confirmed, tr.set.mean().0) {
+                tr.unseen_s += self.dt;
             } else {
                 tr.misses += 1;
             }
@@ -312,14 +327,10 @@ impl ParticleFilterBank {
         births.extend(
             (0..m).filter(|&j| (0..t).map(|i| self.beta[i * (m + 1) + 1 + j]).sum::<f64>() < 0.2).map(|j| valid[j]),
         );
-        let max_misses = self.params.max_misses;
-        Self::delete_tracks(
-            &mut self.spare,
-            tracks,
-            |_, t| {
-                if t.confirmed { t.misses <= max_misses } else { t.misses == 0 }
-            },
-        );
+        let (max_misses, hold) = (self.params.max_misses, self.params.hold.unseen_s);
+        Self::delete_tracks(&mut self.spare, tracks, |_, t| {
+            if t.confirmed { t.misses <= max_misses && t.unseen_s <= hold } else { t.misses == 0 }
+        });
         self.merge(tracks);
         for &z in &births {
             self.spawn(tracks, z);
@@ -501,6 +512,7 @@ impl ParticleFilterBank {
             hits: 1,
             misses: 0,
             confirmed: self.params.confirm_hits <= 1,
+            unseen_s: 0.0,
         });
         self.next_id = self.next_id.wrapping_add(1).max(1);
     }
@@ -685,6 +697,31 @@ mod tests {
         eprintln!("swaps in 30 runs: Kalman {kf:?}, particle filter + JPDA {pf:?}");
         assert!(kf.len() >= 5, "the scenario makes the Kalman tracker swap: {kf:?}");
         assert!(pf.len() * 3 <= kf.len(), "particle filter swaps {pf:?}, Kalman {kf:?}");
+    }
+
+    /// The particle filter holds a track outside the cameras' view as the
+    /// Kalman tracker does (`track::tests::tracks_are_held_outside_the_view_and_only_there`).
+    #[test]
+    fn tracks_are_held_outside_the_view() {
+        let ended_after_last_seen = |hold: UnseenHold| {
+            let mut pf = ParticleTracker::new(ParticleParams { hold, ..ParticleParams::default() });
+            let (mut last_seen, mut live) = (0, 0);
+            for f in 0..150 {
+                let p = DVec2::new(3.0 - 1.0 * f as f64 / 15.0, 1.0);
+                let seen = p.y.atan2(p.x).to_degrees() <= 85.0;
+                pf.step(1.0 / 15.0, if seen { std::slice::from_ref(&p) } else { &[] });
+                if seen {
+                    last_seen = f;
+                }
+                if pf.confirmed().count() > 0 {
+                    live = f;
+                }
+            }
+            live - last_seen
+        };
+        assert_eq!(ended_after_last_seen(UnseenHold::OFF), 5, "off: ends at the 6th miss");
+        let hold = UnseenHold { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.0 };
+        assert_eq!(ended_after_last_seen(hold), 30, "held 2 s beside and behind the wearer");
     }
 
     #[test]

@@ -34,6 +34,44 @@ pub struct TrackerParams {
     pub confirm_hits: u32,
     /// Consecutive misses before a confirmed track is deleted.
     pub max_misses: u32,
+    /// Confirmed tracks outside the cameras' view.
+    pub hold: UnseenHold,
+}
+
+/// How long a confirmed track predicted outside the cameras' view is
+/// coasted without counting its misses: the cameras cannot see it there, so
+/// not seeing it is no evidence that it is gone. Objects leave the view
+/// sideways as the wearer passes them, and the ground and low objects below
+/// it when near, while the ideal warning covers them until they are 2 m
+/// away. Shared by both trackers.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UnseenHold {
+    /// Longest coast outside the view, s (0: off, misses count everywhere).
+    pub unseen_s: f64,
+    /// The view: within this angle of straight ahead, degrees.
+    pub half_angle_deg: f64,
+    /// ...and at least this far from the wearer, m.
+    pub near_m: f64,
+}
+
+impl Default for UnseenHold {
+    /// Off, with the vest's view (170° across, ±85°) for when it is turned on.
+    fn default() -> Self {
+        Self { unseen_s: 0.0, half_angle_deg: 85.0, near_m: 0.0 }
+    }
+}
+
+impl UnseenHold {
+    /// Off: misses count everywhere (a source that sees every direction).
+    pub const OFF: Self = Self { unseen_s: 0.0, half_angle_deg: 180.0, near_m: 0.0 };
+
+    /// Whether an unassigned confirmed track at `p` (ego frame, x ahead) is
+    /// held instead of missing.
+    pub fn holds(&self, confirmed: bool, p: DVec2) -> bool {
+        let out = p.y.atan2(p.x).abs().to_degrees() > self.half_angle_deg || p.length() < self.near_m;
+        confirmed && self.unseen_s > 0.0 && out
+    }
 }
 
 impl Default for TrackerParams {
@@ -47,6 +85,9 @@ impl Default for TrackerParams {
             gate_chi2: 9.21,
             confirm_hits: 3,
             max_misses: 5,
+            // Chosen on the built-in scenes' training split (experiment 3,
+            // Risk + Hysteresis; docs/perception.md).
+            hold: UnseenHold { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9 },
         }
     }
 }
@@ -72,6 +113,8 @@ pub struct KalmanTrack {
     pub misses: u32,
     /// Whether it has been confirmed.
     pub confirmed: bool,
+    /// Time coasted outside the cameras' view since its last hit, s.
+    pub unseen_s: f64,
 }
 
 impl KalmanTrack {
@@ -235,14 +278,19 @@ impl KalmanFilterBank {
                     t.update(detections[di], r);
                     t.hits += 1;
                     t.misses = 0;
+                    t.unseen_s = 0.0;
                     t.confirmed |= t.hits >= self.params.confirm_hits;
                     self.det_used[di] = true;
                 }
+                _ if self.params.hold.holds(t.confirmed, t.p) => t.unseen_s += dt,
                 _ => t.misses += 1,
             }
         }
-        let max_misses = self.params.max_misses;
-        tracks.retain(|_, t| if t.confirmed { t.misses <= max_misses } else { t.misses == 0 }, |_| {});
+        let (max_misses, hold) = (self.params.max_misses, self.params.hold.unseen_s);
+        tracks.retain(
+            |_, t| if t.confirmed { t.misses <= max_misses && t.unseen_s <= hold } else { t.misses == 0 },
+            |_| {},
+        );
         for (di, z) in detections.iter().enumerate() {
             if self.det_used[di] || !z.is_finite() {
                 continue;
@@ -259,6 +307,7 @@ impl KalmanFilterBank {
                 hits: 1,
                 misses: 0,
                 confirmed: self.params.confirm_hits <= 1,
+                unseen_s: 0.0,
             });
             self.next_id = self.next_id.wrapping_add(1).max(1);
         }
@@ -431,6 +480,50 @@ mod tests {
         assert!(tr.tracks.is_empty());
         tr.step(DT, &z);
         assert_eq!(tr.tracks[0].id, 3);
+    }
+
+    /// An object the wearer walks past, seen only while within the cameras'
+    /// ±85°: with the hold, its track coasts on beside and behind the
+    /// wearer for `unseen_s` after it leaves the view, then ends; one that
+    /// stops being seen while in view still ends after `max_misses`.
+    #[test]
+    fn tracks_are_held_outside_the_view_and_only_there() {
+        let hold = UnseenHold { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9 };
+        let passing = |hold: UnseenHold| {
+            let mut tr = Tracker::new(TrackerParams { hold, ..TrackerParams::default() });
+            let (mut last_seen, mut ended) = (None, None);
+            for f in 0..150 {
+                let p = DVec2::new(3.0 - 1.0 * f as f64 * DT, 1.0);
+                let seen = p.y.atan2(p.x).to_degrees() <= 85.0;
+                tr.step(DT, if seen { std::slice::from_ref(&p) } else { &[] });
+                if seen {
+                    last_seen = Some(f);
+                }
+                let followed = tr.confirmed().any(|(_, s)| s.p.distance(p) < 0.2);
+                if !followed && ended.is_none() && f > 10 {
+                    ended = Some(f);
+                }
+            }
+            (last_seen.unwrap(), ended.unwrap())
+        };
+        let (seen, ended) = passing(UnseenHold::OFF);
+        assert_eq!(ended - seen, 6, "off: ends after 5 misses");
+        assert_eq!(TrackerParams::default().hold, hold, "the default");
+        let (seen, ended) = passing(hold);
+        assert_eq!(ended - seen, 31, "held 2 s (30 frames) beside and behind the wearer");
+        // Not seen while in view (4 m ahead): the hold does not apply.
+        let mut tr = Tracker::new(TrackerParams { hold, ..TrackerParams::default() });
+        for _ in 0..3 {
+            tr.step(DT, &[DVec2::new(4.0, 0.5)]);
+        }
+        for _ in 0..6 {
+            tr.step(DT, &[]);
+        }
+        assert!(tr.tracks.is_empty());
+        // Nearer than near_m counts as out of view, in any direction.
+        assert!(hold.holds(true, DVec2::new(0.5, 0.0)) && !hold.holds(true, DVec2::new(1.0, 0.0)));
+        assert!(!hold.holds(false, DVec2::new(-1.0, 0.0)), "tentative tracks are not held");
+        assert!(!UnseenHold::OFF.holds(true, DVec2::new(-1.0, 0.0)));
     }
 
     #[test]

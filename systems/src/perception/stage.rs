@@ -155,6 +155,9 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.particle.init_speed_sigma", "σ of a new track's velocity, m/s", particle.init_speed_sigma).above(0.0),
         integer_param!("perception.particle.confirm_hits", "hits (1 − β_i0 ≥ 0.5) before a track is reported", particle.confirm_hits).min(1.0).max(1000.0),
         integer_param!("perception.particle.max_misses", "consecutive misses before a confirmed track is deleted", particle.max_misses).min(0.0).max(1000.0),
+        real_param!("perception.particle.hold.unseen_s", "a confirmed track predicted outside the cameras' view coasts this long without counting misses, s (0: off)", particle.hold.unseen_s).min(0.0).max(60.0).unit("s"),
+        real_param!("perception.particle.hold.half_angle_deg", "the cameras' view for that: within this angle of straight ahead, degrees", particle.hold.half_angle_deg).min(0.0).max(180.0).unit("degrees"),
+        real_param!("perception.particle.hold.near_m", "...and at least this far from the wearer, m", particle.hold.near_m).min(0.0).max(10.0).unit("m"),
         real_param!("perception.particle.merge_m", "confirmed tracks closer than this (and merge_mps) become one, m", particle.merge_m).min(0.0).unit("m"),
         real_param!("perception.particle.merge_mps", "...and whose velocities differ by less than this, m/s", particle.merge_mps).min(0.0).unit("m/s"),
         Param::<Self>::other("perception.particle.seed", ParamKind::Integer, "seed of the particle filter's sampling"),
@@ -196,6 +199,9 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.tracker.gate_chi2", "Mahalanobis² gate (9.21 = 99 %)", tracker.gate_chi2).above(0.0),
         integer_param!("perception.tracker.confirm_hits", "hits before a track is reported", tracker.confirm_hits).min(1.0).max(1000.0),
         integer_param!("perception.tracker.max_misses", "consecutive misses before a track is deleted", tracker.max_misses).min(0.0).max(1000.0),
+        real_param!("perception.tracker.hold.unseen_s", "a confirmed track predicted outside the cameras' view coasts this long without counting misses, s (0: off)", tracker.hold.unseen_s).min(0.0).max(60.0).unit("s"),
+        real_param!("perception.tracker.hold.half_angle_deg", "the cameras' view for that: within this angle of straight ahead, degrees", tracker.hold.half_angle_deg).min(0.0).max(180.0).unit("degrees"),
+        real_param!("perception.tracker.hold.near_m", "...and at least this far from the wearer, m", tracker.hold.near_m).min(0.0).max(10.0).unit("m"),
         real_param!("perception.attitude.kp", "IMU attitude: gravity correction gain, 1/s", attitude.kp).min(0.0),
         real_param!("perception.attitude.ki", "IMU attitude: gyro bias gain, 1/s²", attitude.ki).min(0.0),
         real_param!("perception.attitude.init_s", "IMU attitude: levelling window, s", attitude.init_s).min(0.0).unit("s"),
@@ -961,7 +967,12 @@ impl Stabiliser {
     }
 
     /// The first phase of [`Self::step`]. Structure is static and already
-    /// one track per segment: it is not re-tracked.
+    /// one track per segment: it is not re-tracked. A track the Track stage
+    /// holds outside the cameras' view (`hold`) is a prediction, not a
+    /// measurement: it is not a detection here (the re-tracking filter
+    /// holds its own tracks; fed both, a held track was held twice and
+    /// outlived its object: experiment 5's Hyst+JPDAF Risk 72.2 with both,
+    /// 74.5 with this filter's hold alone).
     pub fn predict(&mut self, params: &PerceptionParams, frame_yaw: f64, dt: f64, tracks: &mut impl StageTracks) {
         fn confirmed_positions<T>(tracks: &impl TrackStore<T>, p: impl Fn(&T) -> Option<DVec2>, out: &mut Vec<DVec2>) {
             out.extend((0..tracks.len()).filter_map(|i| tracks.get(i)).filter_map(p));
@@ -969,10 +980,14 @@ impl Stabiliser {
         self.positions.clear();
         let out = &mut self.positions;
         match params.tracking {
-            TrackerKind::Kalman => confirmed_positions(&tracks.kalman(), |t| t.confirmed.then_some(t.p), out),
-            TrackerKind::Particle => {
-                confirmed_positions(&tracks.particles(), |t| t.confirmed.then(|| t.state().p), out)
+            TrackerKind::Kalman => {
+                confirmed_positions(&tracks.kalman(), |t| (t.confirmed && t.unseen_s == 0.0).then_some(t.p), out)
             }
+            TrackerKind::Particle => confirmed_positions(
+                &tracks.particles(),
+                |t| (t.confirmed && t.unseen_s == 0.0).then(|| t.state().p),
+                out,
+            ),
         }
         let mut stabilised = tracks.stabilised();
         ParticleFilterBank::rotate_frame(&mut stabilised, frame_yaw);
