@@ -247,7 +247,26 @@ pub struct HysteresisParams {
     /// N_on / N_off of the TTC warnings.
     pub ttc: HysteresisCounts,
     /// N_on / N_off of the distance warnings.
+    #[serde(deserialize_with = "distance_counts")]
     pub distance: HysteresisCounts,
+}
+
+/// `[hysteresis.distance]` over distance's own defaults (2 / 16), not
+/// [`HysteresisCounts::default`]'s (2 / 8): a section that sets one count
+/// keeps the other's default.
+fn distance_counts<'de, D: serde::Deserializer<'de>>(d: D) -> Result<HysteresisCounts, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Set {
+        on_frames: Option<u32>,
+        off_frames: Option<u32>,
+    }
+    let set = Set::deserialize(d)?;
+    let base = HysteresisParams::default().distance;
+    Ok(HysteresisCounts {
+        on_frames: set.on_frames.unwrap_or(base.on_frames),
+        off_frames: set.off_frames.unwrap_or(base.off_frames),
+    })
 }
 
 impl Default for HysteresisParams {

@@ -12,8 +12,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use glam::DVec2;
-use pedrisk_systems::pf::ParticleTracker;
-use pedrisk_systems::track::Tracker;
+use pedrisk_systems::pf::{ParticleParams, ParticleTracker};
+use pedrisk_systems::track::{Tracker, TrackerParams, UnseenHold};
 
 use crate::config::Config;
 use crate::error::EngineError;
@@ -102,8 +102,13 @@ fn write_tracks(
     frames: &[(f64, Vec<DVec2>)],
     w: &mut pedrisk_output::AtomicFile,
 ) -> Result<String, EngineError> {
-    let mut kalman = Tracker::new(config.perception.tracker);
-    let mut particle = ParticleTracker::new(config.perception.particle);
+    // A detection file says nothing of the view it was seen in (it may be
+    // every direction, as a simulation's or a tracker benchmark's is), so
+    // no track is held as unseen: a miss is a miss everywhere.
+    let kalman_params = TrackerParams { hold: UnseenHold::OFF, ..config.perception.tracker };
+    let particle_params = ParticleParams { hold: UnseenHold::OFF, ..config.perception.particle };
+    let mut kalman = Tracker::new(kalman_params);
+    let mut particle = ParticleTracker::new(particle_params);
     let path = args.out.as_path();
     let io = |e: std::io::Error| EngineError::Output(format!("{}: {e}", path.display()));
     writeln!(w, "t_s,id,px_m,py_m,vx_mps,vy_mps").map_err(io)?;

@@ -428,6 +428,29 @@ mod tests {
         assert!(!text.contains("#  \n") && !text.lines().any(|l| l.ends_with("# ")), "a key lacks a doc:\n{text}");
     }
 
+    /// A section that sets one key keeps every other key's default: a
+    /// nested table whose own default differs from its parent's would turn
+    /// the others silently to that (as `[perception.tracker.hold]` once did
+    /// to `unseen_s`). Each key of the defaults, alone in its section.
+    #[test]
+    fn one_key_in_a_section_keeps_the_other_defaults() {
+        let text = Config::defaults_toml();
+        let mut section = String::new();
+        let mut checked = 0;
+        for line in text.lines() {
+            if let Some(s) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+                section = s.to_string();
+            } else if let Some((key, _)) = line.split_once(" = ") {
+                let value = line.split_once(" #").map_or(line, |(kv, _)| kv);
+                let one = format!("[{section}]\n{value}\n");
+                let parsed = Config::parse("p.toml", &one).unwrap_or_else(|e| panic!("{one}: {e}"));
+                assert!(parsed == Config::default(), "[{section}] {key} alone changed other defaults");
+                checked += 1;
+            }
+        }
+        assert!(checked > 150, "only {checked} keys checked");
+    }
+
     /// Every row of every table refuses the values just outside its
     /// bounds (and NaN), at the key's line, naming the key.
     #[test]

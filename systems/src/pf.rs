@@ -49,6 +49,7 @@ pub struct ParticleParams {
     /// Misses after which a track ends.
     pub max_misses: u32,
     /// Confirmed tracks outside the cameras' view.
+    #[serde(deserialize_with = "particle_hold")]
     pub hold: UnseenHold,
     /// Confirmed tracks closer than this (and `merge_mps` in velocity) are one, m.
     pub merge_m: f64,
@@ -70,15 +71,18 @@ impl Default for ParticleParams {
             init_speed_sigma: 1.5,
             confirm_hits: 3,
             max_misses: 5,
-            // Chosen on the built-in scenes' training split (experiment 5,
-            // Hyst+JPDAF Risk, with the Kalman tracker's own hold on).
-            hold: UnseenHold { unseen_s: 3.0, half_angle_deg: 85.0, near_m: 0.9 },
+            hold: UnseenHold::PARTICLE,
             merge_m: 0.3,
             merge_mps: 0.5,
             jpda: JpdaParams::default(),
             seed: 0,
         }
     }
+}
+
+/// `[perception.particle.hold]` over the particle filter's default.
+fn particle_hold<'de, D: serde::Deserializer<'de>>(d: D) -> Result<UnseenHold, D::Error> {
+    UnseenHold::over(d, UnseenHold::PARTICLE)
 }
 
 impl ParticleParams {
@@ -314,7 +318,7 @@ impl ParticleFilterBank {
                 tr.misses = 0;
                 tr.unseen_s = 0.0;
                 tr.confirmed |= tr.hits >= self.params.confirm_hits;
-            } else if self.params.hold.holds(tr.confirmed, tr.set.mean().0) {
+            } else if self.params.hold.holds(tr.confirmed, tr.hits, tr.set.mean().0) {
                 tr.unseen_s += self.dt;
             } else {
                 tr.misses += 1;
@@ -720,7 +724,7 @@ mod tests {
             live - last_seen
         };
         assert_eq!(ended_after_last_seen(UnseenHold::OFF), 5, "off: ends at the 6th miss");
-        let hold = UnseenHold { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.0 };
+        let hold = UnseenHold { unseen_s: 2.0, near_m: 0.0, ..UnseenHold::PARTICLE };
         assert_eq!(ended_after_last_seen(hold), 30, "held 2 s beside and behind the wearer");
     }
 

@@ -35,6 +35,7 @@ pub struct TrackerParams {
     /// Consecutive misses before a confirmed track is deleted.
     pub max_misses: u32,
     /// Confirmed tracks outside the cameras' view.
+    #[serde(deserialize_with = "kalman_hold")]
     pub hold: UnseenHold,
 }
 
@@ -44,8 +45,11 @@ pub struct TrackerParams {
 /// sideways as the wearer passes them, and the ground and low objects below
 /// it when near, while the ideal warning covers them until they are 2 m
 /// away. Shared by both trackers.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
+///
+/// Each tracker has its own default ([`UnseenHold::KALMAN`],
+/// [`UnseenHold::PARTICLE`]), and a config section that sets some keys
+/// keeps that tracker's default for the others ([`UnseenHold::over`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct UnseenHold {
     /// Longest coast outside the view, s (0: off, misses count everywhere).
     pub unseen_s: f64,
@@ -53,25 +57,54 @@ pub struct UnseenHold {
     pub half_angle_deg: f64,
     /// ...and at least this far from the wearer, m.
     pub near_m: f64,
-}
-
-impl Default for UnseenHold {
-    /// Off, with the vest's view (170° across, ±85°) for when it is turned on.
-    fn default() -> Self {
-        Self { unseen_s: 0.0, half_angle_deg: 85.0, near_m: 0.0 }
-    }
+    /// Only tracks with at least this many hits are held (their velocity
+    /// is what carries them).
+    pub min_hits: u32,
 }
 
 impl UnseenHold {
+    /// The Kalman tracker's default, chosen on the built-in scenes' training
+    /// split (experiment 3 Risk + Hysteresis; docs/perception.md).
+    pub const KALMAN: Self = Self { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9, min_hits: 0 };
+
+    /// The particle filter's, chosen the same way (experiment 5 Hyst+JPDAF
+    /// Risk, with the Kalman tracker's hold on).
+    pub const PARTICLE: Self = Self { unseen_s: 3.0, ..Self::KALMAN };
+
     /// Off: misses count everywhere (a source that sees every direction).
-    pub const OFF: Self = Self { unseen_s: 0.0, half_angle_deg: 180.0, near_m: 0.0 };
+    pub const OFF: Self = Self { unseen_s: 0.0, half_angle_deg: 180.0, near_m: 0.0, min_hits: 0 };
 
     /// Whether an unassigned confirmed track at `p` (ego frame, x ahead) is
     /// held instead of missing.
-    pub fn holds(&self, confirmed: bool, p: DVec2) -> bool {
+    pub fn holds(&self, confirmed: bool, hits: u32, p: DVec2) -> bool {
         let out = p.y.atan2(p.x).abs().to_degrees() > self.half_angle_deg || p.length() < self.near_m;
-        confirmed && self.unseen_s > 0.0 && out
+        confirmed && hits >= self.min_hits && self.unseen_s > 0.0 && out
     }
+
+    /// A config section's keys over `base` (the tracker's own default), so
+    /// that the keys it leaves out keep that default rather than another's.
+    pub fn over<'de, D: serde::Deserializer<'de>>(d: D, base: Self) -> Result<Self, D::Error> {
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Set {
+            unseen_s: Option<f64>,
+            half_angle_deg: Option<f64>,
+            near_m: Option<f64>,
+            min_hits: Option<u32>,
+        }
+        let set = <Set as serde::Deserialize>::deserialize(d)?;
+        Ok(Self {
+            unseen_s: set.unseen_s.unwrap_or(base.unseen_s),
+            half_angle_deg: set.half_angle_deg.unwrap_or(base.half_angle_deg),
+            near_m: set.near_m.unwrap_or(base.near_m),
+            min_hits: set.min_hits.unwrap_or(base.min_hits),
+        })
+    }
+}
+
+/// `[perception.tracker.hold]` over the Kalman tracker's default.
+fn kalman_hold<'de, D: serde::Deserializer<'de>>(d: D) -> Result<UnseenHold, D::Error> {
+    UnseenHold::over(d, UnseenHold::KALMAN)
 }
 
 impl Default for TrackerParams {
@@ -85,9 +118,7 @@ impl Default for TrackerParams {
             gate_chi2: 9.21,
             confirm_hits: 3,
             max_misses: 5,
-            // Chosen on the built-in scenes' training split (experiment 3,
-            // Risk + Hysteresis; docs/perception.md).
-            hold: UnseenHold { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9 },
+            hold: UnseenHold::KALMAN,
         }
     }
 }
@@ -282,7 +313,7 @@ impl KalmanFilterBank {
                     t.confirmed |= t.hits >= self.params.confirm_hits;
                     self.det_used[di] = true;
                 }
-                _ if self.params.hold.holds(t.confirmed, t.p) => t.unseen_s += dt,
+                _ if self.params.hold.holds(t.confirmed, t.hits, t.p) => t.unseen_s += dt,
                 _ => t.misses += 1,
             }
         }
@@ -488,7 +519,7 @@ mod tests {
     /// stops being seen while in view still ends after `max_misses`.
     #[test]
     fn tracks_are_held_outside_the_view_and_only_there() {
-        let hold = UnseenHold { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9 };
+        let hold = UnseenHold::KALMAN;
         let passing = |hold: UnseenHold| {
             let mut tr = Tracker::new(TrackerParams { hold, ..TrackerParams::default() });
             let (mut last_seen, mut ended) = (None, None);
@@ -508,7 +539,7 @@ mod tests {
         };
         let (seen, ended) = passing(UnseenHold::OFF);
         assert_eq!(ended - seen, 6, "off: ends after 5 misses");
-        assert_eq!(TrackerParams::default().hold, hold, "the default");
+
         let (seen, ended) = passing(hold);
         assert_eq!(ended - seen, 31, "held 2 s (30 frames) beside and behind the wearer");
         // Not seen while in view (4 m ahead): the hold does not apply.
@@ -521,9 +552,11 @@ mod tests {
         }
         assert!(tr.tracks.is_empty());
         // Nearer than near_m counts as out of view, in any direction.
-        assert!(hold.holds(true, DVec2::new(0.5, 0.0)) && !hold.holds(true, DVec2::new(1.0, 0.0)));
-        assert!(!hold.holds(false, DVec2::new(-1.0, 0.0)), "tentative tracks are not held");
-        assert!(!UnseenHold::OFF.holds(true, DVec2::new(-1.0, 0.0)));
+        assert!(hold.holds(true, 3, DVec2::new(0.5, 0.0)) && !hold.holds(true, 3, DVec2::new(1.0, 0.0)));
+        assert!(!hold.holds(false, 3, DVec2::new(-1.0, 0.0)), "tentative tracks are not held");
+        assert!(!UnseenHold::OFF.holds(true, 3, DVec2::new(-1.0, 0.0)));
+        let seasoned = UnseenHold { min_hits: 8, ..hold };
+        assert!(!seasoned.holds(true, 7, DVec2::new(-1.0, 0.0)) && seasoned.holds(true, 8, DVec2::new(-1.0, 0.0)));
     }
 
     #[test]
