@@ -123,3 +123,32 @@ fn a_far_drop_off_is_one_hole_region_not_rows_of_them() {
     assert!(t["false_positives"].as_u64().unwrap() <= 80, "{t}");
     assert!(t["mota"].as_f64().unwrap() >= 0.45, "{t}");
 }
+
+#[test]
+fn a_parked_cart_is_static_and_a_crossing_walker_moving() {
+    // The wearer walks at 1.2 m/s past a cart parked beside their line
+    // while a walker crosses ahead. Nothing tells the vest its own speed but
+    // what stands still (docs/perception.md, "Static or moving").
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/parked_cart.toml");
+    let o = pedrisk(&[
+        "evaluate",
+        "--experiment",
+        "3",
+        "--no-jpdaf",
+        "--scene-file",
+        scene,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = json(&out.join("parked_cart/report.json"))["tracking"]["motion"].clone();
+    let n = |k: &str, i: usize| m[k][i].as_u64().unwrap();
+    // Matched track-frames: [classed static, classed moving, not classed].
+    assert!(n("still", 0) >= 40 && n("moving", 1) >= 40, "too few classed: {m}");
+    assert!(n("still", 0) as f64 >= 0.85 * (n("still", 0) + n("still", 1)) as f64, "the cart: {m}");
+    assert!(n("moving", 1) as f64 >= 0.9 * (n("moving", 0) + n("moving", 1)) as f64, "the walker: {m}");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("motion (static or moving)"), "{text}");
+}

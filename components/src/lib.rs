@@ -32,6 +32,7 @@ pub use params::{
 };
 pub use track::{
     EgoHeading, HISTORY_LEN, MotionHistory, ObjectState, PosVelCovariance, STRUCTURE_ID_BASE, StateCovariance, TrackId,
+    TrackMotion,
 };
 pub use truth::{Confusion, GroundTruthFrame, MetricParams, StructureLine, TruthObject, WarningScores};
 pub use warn::{FilteredVariant, HysteresisCounter, MostRelevant, Variant, Warning};

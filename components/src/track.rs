@@ -32,7 +32,8 @@ impl TrackId {
     crate::RiskAssessment,
     crate::Warning,
     StateCovariance,
-    MotionHistory
+    MotionHistory,
+    TrackMotion
 )]
 pub struct ObjectState {
     /// Position, m.
@@ -191,6 +192,33 @@ impl MotionHistory {
         }
         let (ta, pa) = self.get(lo - 1);
         Some(pa.lerp(pb, (t_s - ta) / (tb - ta)))
+    }
+}
+
+/// Whether a track moves over the ground or stands still (a pole, a
+/// parked cart), as the tracker tells it from the wearer's walking speed
+/// (`WalkingSpeed` in the systems crate). `Unknown` while the walking speed
+/// or the track's velocity is not known well enough, and for sources
+/// without a tracker. Plain data, written with the state.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TrackMotion {
+    /// Not told (yet).
+    #[default]
+    Unknown,
+    /// It stands still: its apparent velocity is the wearer's own motion.
+    Static,
+    /// It moves over the ground.
+    Moving,
+}
+
+impl TrackMotion {
+    /// Its name in reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Unknown => "unknown",
+            Self::Static => "static",
+            Self::Moving => "moving",
+        }
     }
 }
 

@@ -21,6 +21,12 @@ pub struct TruthObject {
     /// footprint as a line. Structure is scored in its own table, not as a
     /// tracked object (`StructureScores`).
     pub structure: Option<StructureLine>,
+    /// Whether it moves over the ground this frame (faster than 0.2 m/s),
+    /// where the source knows it: scored against the tracks' [`TrackMotion`]
+    /// (`MotionScores`).
+    ///
+    /// [`TrackMotion`]: crate::TrackMotion
+    pub moving: Option<bool>,
 }
 
 /// The footprint of a long static obstacle in the 2D ego frame: its centre

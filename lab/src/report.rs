@@ -161,6 +161,26 @@ pub fn format_tracking(rows: &[TableRow]) -> String {
             ));
         }
     }
+    // Static or moving, as the tracks were classed, against the truth.
+    let classed = |m: &pedrisk_systems::metrics::MotionScores| m.still[0] + m.still[1] + m.moving[0] + m.moving[1];
+    if rows.iter().any(|r| classed(&r.tracking.motion) > 0) {
+        out.push_str(&format!(
+            "\n{:width$} | still: static  moving: moving  classed  not classed\n",
+            "motion (static or moving)"
+        ));
+        for r in rows {
+            let m = &r.tracking.motion;
+            let (still, moving) = m.recalls();
+            out.push_str(&format!(
+                "{:width$} | {:>13.3} {:>15.3} {:>8} {:>12}\n",
+                r.label,
+                still,
+                moving,
+                classed(m),
+                m.still[2] + m.moving[2]
+            ));
+        }
+    }
     out
 }
 

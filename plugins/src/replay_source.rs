@@ -582,7 +582,7 @@ impl ReplaySource {
                         // scored as structure against that point
                         // (docs/perception.md).
                         let structure = (o.kind == 3).then_some(StructureLine { a: p, b: p, half_width: 0.0 });
-                        TruthObject { id: o.id, p, ideal: flags[&o.id][f], structure }
+                        TruthObject { id: o.id, p, ideal: flags[&o.id][f], structure, moving: None }
                     })
                     .collect();
                 (g.t_ns, objects)

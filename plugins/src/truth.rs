@@ -32,6 +32,7 @@ use pedrisk_components::{
 };
 use pedrisk_core::{ReportedStates, StateSource, StateSourcePlugin, StateStep};
 use pedrisk_scenes::Episode;
+use pedrisk_scenes::path::PathSample;
 use pedrisk_systems::assess::OraclePaths;
 use pedrisk_systems::metrics::ideal_warning;
 use pedrisk_systems::perception::stage::{PerceptionParams, Stabiliser, TrackStage, VecTracks, VestMotion};
@@ -213,12 +214,27 @@ pub fn publish_frame(
     *clock = FrameClock { index: f as u64, t_ns: (frame.t_s * 1e9).round() as u64, dt_s: 1.0 / episode.fps };
     truth.available = true;
     truth.objects.clear();
+    let user = episode.user.get(f).copied();
     truth.objects.extend(frame.objects.iter().zip(&ideal[f]).map(|(o, &ideal)| TruthObject {
         id: o.id,
         p: o.p,
         ideal,
         structure: o.structure,
+        moving: user.and_then(|u| ground_speed(o.p, o.v, u)).map(|s| s > MOVING_MPS),
     }));
+}
+
+/// An object faster than this over the ground moves, m/s.
+const MOVING_MPS: f64 = 0.2;
+
+/// The object's speed over the ground from its ego-frame position `p` and
+/// apparent velocity `v` (which carry the wearer's motion and turning) and
+/// the wearer's true motion `u`: `v` + ω·(−p.y, p.x) + the wearer's
+/// velocity in the ego frame.
+fn ground_speed(p: DVec2, v: DVec2, u: PathSample) -> Option<f64> {
+    let own = DVec2::from_angle(-u.heading).rotate(u.v);
+    let s = (v + u.yaw_rate * DVec2::new(-p.y, p.x) + own).length();
+    s.is_finite().then_some(s)
 }
 
 /// Where object `id` is at frame `j`, relative to the wearer, in the

@@ -333,6 +333,11 @@ impl StepPeriod {
         }
     }
 
+    /// Whether it has a full window: then no period means no steps.
+    pub fn is_full(&self) -> bool {
+        self.bins.len() >= STEP_WINDOW_BINS
+    }
+
     /// The step period, s, or `None` without a full window or a clear peak.
     pub fn period_s(&mut self) -> Option<f64> {
         let n = self.bins.len();

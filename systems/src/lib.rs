@@ -21,6 +21,7 @@ pub mod predict;
 pub mod timing;
 pub mod track;
 pub mod track_store;
+pub mod walking_speed;
 pub mod warn;
 
 use bevy_app::{App, Plugin, Update};

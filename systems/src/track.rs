@@ -64,12 +64,15 @@ pub struct UnseenHold {
 
 impl UnseenHold {
     /// The Kalman tracker's default, chosen on the built-in scenes' training
-    /// split (experiment 3 Risk + Hysteresis; docs/perception.md).
-    pub const KALMAN: Self = Self { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9, min_hits: 0 };
+    /// split (experiment 3 Risk + Hysteresis; docs/perception.md), and
+    /// `min_hits` on a generated corpus's validation split (which the
+    /// built-in training split could not tell).
+    pub const KALMAN: Self = Self { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9, min_hits: 6 };
 
     /// The particle filter's, chosen the same way (experiment 5 Hyst+JPDAF
-    /// Risk, with the Kalman tracker's hold on).
-    pub const PARTICLE: Self = Self { unseen_s: 3.0, ..Self::KALMAN };
+    /// Risk, with the Kalman tracker's hold on; `min_hits` 6 and 0 were the
+    /// same on the validation split).
+    pub const PARTICLE: Self = Self { unseen_s: 3.0, min_hits: 0, ..Self::KALMAN };
 
     /// Off: misses count everywhere (a source that sees every direction).
     pub const OFF: Self = Self { unseen_s: 0.0, half_angle_deg: 180.0, near_m: 0.0, min_hits: 0 };
@@ -552,9 +555,10 @@ mod tests {
         }
         assert!(tr.tracks.is_empty());
         // Nearer than near_m counts as out of view, in any direction.
-        assert!(hold.holds(true, 3, DVec2::new(0.5, 0.0)) && !hold.holds(true, 3, DVec2::new(1.0, 0.0)));
-        assert!(!hold.holds(false, 3, DVec2::new(-1.0, 0.0)), "tentative tracks are not held");
-        assert!(!UnseenHold::OFF.holds(true, 3, DVec2::new(-1.0, 0.0)));
+        assert!(hold.holds(true, 6, DVec2::new(0.5, 0.0)) && !hold.holds(true, 6, DVec2::new(1.0, 0.0)));
+        assert!(!hold.holds(false, 6, DVec2::new(-1.0, 0.0)), "tentative tracks are not held");
+        assert!(!hold.holds(true, 5, DVec2::new(-1.0, 0.0)), "the default holds from the sixth hit");
+        assert!(!UnseenHold::OFF.holds(true, 6, DVec2::new(-1.0, 0.0)));
         let seasoned = UnseenHold { min_hits: 8, ..hold };
         assert!(!seasoned.holds(true, 7, DVec2::new(-1.0, 0.0)) && seasoned.holds(true, 8, DVec2::new(-1.0, 0.0)));
     }

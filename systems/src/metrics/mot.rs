@@ -53,6 +53,50 @@ pub struct MotScores {
     /// Static structure, scored on its own (neither counts above).
     #[serde(default)]
     pub structure: StructureScores,
+    /// The matched tracks' motion classes against the truth's.
+    #[serde(default)]
+    pub motion: MotionScores,
+}
+
+/// Matched track-frames by the truth object's motion (rows: it stood still
+/// or moved, where the source knows) and the track's class ([`TrackMotion`]).
+///
+/// [`TrackMotion`]: pedrisk_components::TrackMotion
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MotionScores {
+    /// A still object's track classed static, moving, not classed.
+    pub still: [u64; 3],
+    /// A moving object's track classed static, moving, not classed.
+    pub moving: [u64; 3],
+}
+
+impl MotionScores {
+    /// Adds another run's counts.
+    pub fn merge(&mut self, o: &MotionScores) {
+        for k in 0..3 {
+            self.still[k] += o.still[k];
+            self.moving[k] += o.moving[k];
+        }
+    }
+
+    /// Adds one matched pair.
+    pub fn add(&mut self, truth_moving: bool, class: pedrisk_components::TrackMotion) {
+        use pedrisk_components::TrackMotion;
+        let k = match class {
+            TrackMotion::Static => 0,
+            TrackMotion::Moving => 1,
+            TrackMotion::Unknown => 2,
+        };
+        if truth_moving { self.moving[k] += 1 } else { self.still[k] += 1 }
+    }
+
+    /// Of the classed track-frames of still objects, the share classed
+    /// static; and of moving objects', the share classed moving (NaN
+    /// without any).
+    pub fn recalls(&self) -> (f64, f64) {
+        let share = |hit: u64, other: u64| if hit + other > 0 { hit as f64 / (hit + other) as f64 } else { f64::NAN };
+        (share(self.still[0], self.still[1]), share(self.moving[1], self.moving[0]))
+    }
 }
 
 /// JSON has no NaN: serde_json writes a score of no objects as null, and
@@ -74,6 +118,7 @@ impl MotScores {
         self.id_switches += o.id_switches;
         self.idtp += o.idtp;
         self.structure.merge(&o.structure);
+        self.motion.merge(&o.motion);
         self.set_ratios();
     }
 
@@ -119,6 +164,16 @@ impl MotAccumulator {
     /// An empty accumulator matching within `gate_m`.
     pub fn new(gate_m: f64) -> Self {
         Self { gate_m, ..Self::default() }
+    }
+
+    /// The last frame's matched (truth id, track id) pairs, by truth id.
+    pub fn matched(&self) -> &[(u32, u32)] {
+        &self.prev
+    }
+
+    /// Adds one matched pair's motion classes (see [`MotionScores`]).
+    pub fn add_motion(&mut self, truth_moving: bool, class: pedrisk_components::TrackMotion) {
+        self.s.motion.add(truth_moving, class);
     }
 
     /// Adds one frame: truth objects and tracks as (id, ground position).

@@ -98,7 +98,7 @@ mod tests {
     use super::*;
 
     fn truth(id: u32, x: f64, ideal: bool) -> TruthObject {
-        TruthObject { id, p: DVec2::new(x, 0.0), ideal, structure: None }
+        TruthObject { id, p: DVec2::new(x, 0.0), ideal, structure: None, moving: None }
     }
 
     fn track(x: f64, warn: bool) -> TrackSample {
@@ -156,6 +156,7 @@ mod tests {
                 p: DVec2::new(rng.random_range(-100.0..100.0), rng.random_range(-100.0..100.0)),
                 ideal: false,
                 structure: None,
+                moving: None,
             })
             .collect();
         let tracks: Vec<TrackSample> =

@@ -21,7 +21,7 @@ use pedrisk_components::perception::{
     Degraded, DepthFrames, DetectedCluster, Detections, ImuSamples, SceneCloud, Segmentation,
 };
 use pedrisk_components::{
-    EgoHeading, FrameClock, ObjectState, PosVelCovariance, StateCovariance, integer_param, real_param,
+    EgoHeading, FrameClock, ObjectState, PosVelCovariance, StateCovariance, TrackMotion, integer_param, real_param,
 };
 use serde::{Deserialize, Serialize};
 
@@ -34,6 +34,7 @@ use crate::imu::{AttitudeFilter, AttitudeParams, StepPeriod, WalkingHeading};
 use crate::pf::{ParticleFilterBank, ParticleParams, ParticleTrack};
 use crate::track::{KalmanFilterBank, KalmanTrack, TrackerParams};
 use crate::track_store::{EndedTracks, EntityTracks, TrackEntities, TrackFilter, TrackStore};
+use crate::walking_speed::{MotionClassParams, WalkingSpeed};
 
 /// Mask labels from this value up are object or obstacle instances (0 is
 /// nothing, 1 ground, 2 reserved), as the simulator writes them.
@@ -89,6 +90,8 @@ pub struct PerceptionParams {
     pub stabilise: bool,
     /// The particle filter + JPDA, as tracker or stabiliser.
     pub particle: ParticleParams,
+    /// Tracks classed static or moving from the wearer's walking speed.
+    pub motion: MotionClassParams,
 }
 
 /// Which tracker the Track stage runs.
@@ -127,6 +130,7 @@ impl Default for PerceptionParams {
             tracking: TrackerKind::Kalman,
             stabilise: false,
             particle: ParticleParams::default(),
+            motion: MotionClassParams::default(),
         }
     }
 }
@@ -203,7 +207,15 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.tracker.hold.unseen_s", "a confirmed track predicted outside the cameras' view coasts this long without counting misses, s (0: off)", tracker.hold.unseen_s).min(0.0).max(60.0).unit("s"),
         real_param!("perception.tracker.hold.half_angle_deg", "the cameras' view for that: within this angle of straight ahead, degrees", tracker.hold.half_angle_deg).min(0.0).max(180.0).unit("degrees"),
         real_param!("perception.tracker.hold.near_m", "...and at least this far from the wearer, m", tracker.hold.near_m).min(0.0).max(10.0).unit("m"),
-        integer_param!("perception.tracker.hold.min_hits", "only tracks with at least this many hits are held", tracker.hold.min_hits).min(0.0).max(1000.0),
+        integer_param!("perception.tracker.hold.min_hits", "only tracks with at least this many hits are held (behind the Stabilise stage every confirmed track is)", tracker.hold.min_hits).min(0.0).max(1000.0),
+        real_param!("perception.motion.max_sigma_mps", "a track's velocity σ at most this to be classed static or moving, m/s", motion.max_sigma_mps).above(0.0).max(100.0).unit("m/s"),
+        real_param!("perception.motion.lateral_mps", "a track that may stand still moves across the walking direction at most this fast, m/s", motion.lateral_mps).min(0.0).max(100.0).unit("m/s"),
+        real_param!("perception.motion.max_speed_mps", "...and back along it at most this fast (a brisk walk), m/s", motion.max_speed_mps).min(0.0).max(100.0).unit("m/s"),
+        real_param!("perception.motion.min_walking_mps", "while the accelerometer shows steps, the slowest walking speed, m/s", motion.min_walking_mps).min(0.0).max(100.0).unit("m/s"),
+        real_param!("perception.motion.agree_mps", "such tracks within this of each other's speed agree on the wearer's walking speed, m/s", motion.agree_mps).above(0.0).max(100.0).unit("m/s"),
+        real_param!("perception.motion.static_mps", "a track within this of the static velocity (−u, 0) is static, m/s", motion.static_mps).above(0.0).max(100.0).unit("m/s"),
+        real_param!("perception.motion.tau_s", "time constant of the smoothed walking speed, s (0: this frame's)", motion.tau_s).min(0.0).max(60.0).unit("s"),
+        real_param!("perception.motion.keep_s", "the walking speed is forgotten after this long without static-looking tracks, s", motion.keep_s).min(0.0).max(3600.0).unit("s"),
         real_param!("perception.attitude.kp", "IMU attitude: gravity correction gain, 1/s", attitude.kp).min(0.0),
         real_param!("perception.attitude.ki", "IMU attitude: gyro bias gain, 1/s²", attitude.ki).min(0.0),
         real_param!("perception.attitude.init_s", "IMU attitude: levelling window, s", attitude.init_s).min(0.0).unit("s"),
@@ -226,6 +238,9 @@ pub struct VestMotion {
     pub heading: WalkingHeading,
     /// The wearer's step period, from the accelerometer.
     pub steps: StepPeriod,
+    /// Whether the accelerometer shows steps at the last frame (`None`
+    /// until its window is full).
+    pub stepping: Option<bool>,
     /// The torso's yaw from the walking direction at the last frame, rad:
     /// the cloud is turned back by it.
     pub swing: f64,
@@ -315,6 +330,7 @@ pub fn start_filters(
     motion.attitude = AttitudeFilter::new(params.attitude);
     motion.heading = WalkingHeading::new(params.attitude.stride_s);
     motion.steps = StepPeriod::new();
+    motion.stepping = None;
     motion.swing = 0.0;
     *tracking = TrackStage::new(&params);
     *stabiliser = Stabiliser::new(&params);
@@ -350,9 +366,11 @@ pub fn fuse(
         motion.steps.push(*t, *a);
     }
     // A stride is two steps; without a clear step rhythm the last stride stays.
-    if let Some(step) = motion.steps.period_s() {
+    let step = motion.steps.period_s();
+    if let Some(step) = step {
         motion.heading.set_stride(2.0 * step);
     }
+    motion.stepping = if step.is_some() { Some(true) } else { motion.steps.is_full().then_some(false) };
     // Level the vest frame: rotate the estimated up onto z, keeping the yaw.
     let level = frames
         .imu_camera
@@ -708,7 +726,7 @@ impl VecTracks {
 pub struct TrackEntityOrder {
     slots: [TrackEntities; 4],
     ended: EndedTracks,
-    new: Vec<(u32, Entity, ObjectState, PosVelCovariance)>,
+    new: Vec<(u32, Entity, ObjectState, PosVelCovariance, TrackMotion)>,
 }
 
 impl TrackEntityOrder {
@@ -793,6 +811,9 @@ pub struct TrackStage {
     last_t: Option<f64>,
     /// Seconds since the last frame.
     pub dt: f64,
+    /// The wearer's walking speed as the static tracks show it, which
+    /// classes each reported track static or moving.
+    pub walking: WalkingSpeed,
 }
 
 /// The Track stage: this frame's detections (the Cluster stage's entities)
@@ -831,10 +852,22 @@ pub fn track(
 impl TrackStage {
     /// The filters started with `params`, before any frame.
     pub fn new(params: &PerceptionParams) -> Self {
+        // `hold.min_hits` keeps a held track whose velocity is barely known
+        // from being reported and warned on. Behind the Stabilise stage the
+        // Kalman tracks are not reported, and held ones are not fed on, so
+        // that reason does not arise there, and holding every confirmed
+        // track keeps it for when its object is seen again (generated
+        // validation split, experiment 5 Hyst+JPDAF Risk: 63.65 with every
+        // track held, 63.49 with min_hits 6; docs/perception.md).
+        let mut tracker = params.tracker;
+        if params.stabilise {
+            tracker.hold.min_hits = 0;
+        }
         Self {
-            kalman: KalmanFilterBank::new(params.tracker),
+            kalman: KalmanFilterBank::new(tracker),
             particles: ParticleFilterBank::new(params.particle),
             structure: KalmanFilterBank::with_first_id(params.tracker, pedrisk_components::STRUCTURE_ID_BASE),
+            walking: WalkingSpeed::new(params.motion),
             ..Self::default()
         }
     }
@@ -1002,12 +1035,14 @@ impl Stabiliser {
 /// themselves; despawns the tracks that ended. Ended tracks go first and
 /// newly confirmed ones get their state after, each in id order, so that
 /// the entities the later stages gather are always in the same order.
+#[allow(clippy::type_complexity, reason = "a system's query is what it reads and writes")]
 pub fn publish_tracks(
     mut commands: Commands,
     params: Res<PerceptionParams>,
     motion: Res<VestMotion>,
+    mut tracking: ResMut<TrackStage>,
     mut order: ResMut<TrackEntityOrder>,
-    mut tracks: Query<(&TrackFilter, Option<&mut ObjectState>, Option<&mut StateCovariance>)>,
+    mut tracks: Query<(&TrackFilter, Option<&mut ObjectState>, Option<&mut StateCovariance>, Option<&mut TrackMotion>)>,
 ) {
     let order = &mut *order;
     order.ended.0.sort_unstable_by_key(|e| e.0);
@@ -1015,24 +1050,45 @@ pub fn publish_tracks(
         commands.entity(e).despawn();
     }
     let turn_rate = TrackStage::turn_rate(&params, &motion);
+    // The walking speed from this frame's object tracks first, then every
+    // track classed by it. Velocities without the turn's apparent motion:
+    // standing still reads as (−u, 0) only in a frame that does not turn.
+    let unturned = |s: &ObjectState| s.v + turn_rate * DVec2::new(-s.p.y, s.p.x);
+    let dt = tracking.dt;
+    let walking = &mut tracking.walking;
+    walking.begin();
+    for slot in TrackerSlot::reported(&params).into_iter().filter(|s| *s != TrackerSlot::Structure) {
+        let w = slot.turn_rate(turn_rate);
+        for &e in &order.slots[slot as usize].order {
+            if let Ok((filter, ..)) = tracks.get(e)
+                && let Some((_, s, c)) = filter.report(w)
+            {
+                walking.offer(unturned(&s), c.vv);
+            }
+        }
+    }
+    walking.end(dt, motion.stepping);
     order.new.clear();
     for slot in TrackerSlot::reported(&params) {
         let w = slot.turn_rate(turn_rate);
         for &e in &order.slots[slot as usize].order {
-            let Ok((filter, state, cov)) = tracks.get_mut(e) else { continue };
+            let Ok((filter, state, cov, class)) = tracks.get_mut(e) else { continue };
             let Some((id, s, c)) = filter.report(w) else { continue };
-            match (state, cov) {
-                (Some(mut state), Some(mut cov)) => {
+            let m =
+                if slot == TrackerSlot::Structure { TrackMotion::Static } else { walking.classify(unturned(&s), c.vv) };
+            match (state, cov, class) {
+                (Some(mut state), Some(mut cov), Some(mut class)) => {
                     *state = s;
                     *cov = StateCovariance(Some(c));
+                    *class = m;
                 }
-                _ => order.new.push((id, e, s, c)),
+                _ => order.new.push((id, e, s, c, m)),
             }
         }
     }
     order.new.sort_unstable_by_key(|n| n.0);
-    for &(_, e, s, c) in &order.new {
-        commands.entity(e).insert((s, StateCovariance(Some(c))));
+    for &(_, e, s, c, m) in &order.new {
+        commands.entity(e).insert((s, StateCovariance(Some(c)), m));
     }
 }
 
