@@ -331,10 +331,8 @@ impl ParticleFilterBank {
         births.extend(
             (0..m).filter(|&j| (0..t).map(|i| self.beta[i * (m + 1) + 1 + j]).sum::<f64>() < 0.2).map(|j| valid[j]),
         );
-        let (max_misses, hold) = (self.params.max_misses, self.params.hold.unseen_s);
-        Self::delete_tracks(&mut self.spare, tracks, |_, t| {
-            if t.confirmed { t.misses <= max_misses && t.unseen_s <= hold } else { t.misses == 0 }
-        });
+        let (max_misses, hold) = (self.params.max_misses, self.params.hold);
+        Self::delete_tracks(&mut self.spare, tracks, |_, t| hold.keeps(t.confirmed, t.misses, t.unseen_s, max_misses));
         self.merge(tracks);
         for &z in &births {
             self.spawn(tracks, z);

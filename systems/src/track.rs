@@ -84,6 +84,13 @@ impl UnseenHold {
         confirmed && hits >= self.min_hits && self.unseen_s > 0.0 && out
     }
 
+    /// Whether a track lives on after this frame's misses: a tentative one
+    /// only while it has none, a confirmed one up to `max_misses` of them
+    /// and this hold's coast.
+    pub fn keeps(&self, confirmed: bool, misses: u32, unseen_s: f64, max_misses: u32) -> bool {
+        if confirmed { misses <= max_misses && unseen_s <= self.unseen_s } else { misses == 0 }
+    }
+
     /// A config section's keys over `base` (the tracker's own default), so
     /// that the keys it leaves out keep that default rather than another's.
     pub fn over<'de, D: serde::Deserializer<'de>>(d: D, base: Self) -> Result<Self, D::Error> {
@@ -320,11 +327,8 @@ impl KalmanFilterBank {
                 _ => t.misses += 1,
             }
         }
-        let (max_misses, hold) = (self.params.max_misses, self.params.hold.unseen_s);
-        tracks.retain(
-            |_, t| if t.confirmed { t.misses <= max_misses && t.unseen_s <= hold } else { t.misses == 0 },
-            |_| {},
-        );
+        let (max_misses, hold) = (self.params.max_misses, self.params.hold);
+        tracks.retain(|_, t| hold.keeps(t.confirmed, t.misses, t.unseen_s, max_misses), |_| {});
         for (di, z) in detections.iter().enumerate() {
             if self.det_used[di] || !z.is_finite() {
                 continue;
