@@ -75,6 +75,8 @@ pub struct WalkingSpeed {
     since_s: f64,
     candidates: [f64; MAX_CANDIDATES],
     n: usize,
+    /// This frame's word from the accelerometer (see [`Self::begin`]).
+    stepping: Option<bool>,
 }
 
 impl Default for WalkingSpeed {
@@ -94,17 +96,16 @@ fn sigma_of(vv: DMat2) -> f64 {
 impl WalkingSpeed {
     /// No speed known yet.
     pub fn new(params: MotionClassParams) -> Self {
-        Self { params, speed_mps: None, since_s: 0.0, candidates: [0.0; MAX_CANDIDATES], n: 0 }
+        Self { params, speed_mps: None, since_s: 0.0, candidates: [0.0; MAX_CANDIDATES], n: 0, stepping: None }
     }
 
-    /// Forgets the speed (a new run).
-    pub fn reset(&mut self) {
-        *self = Self::new(self.params);
-    }
-
-    /// Starts a frame's candidates.
-    pub fn begin(&mut self) {
+    /// Starts a frame's candidates. `stepping` is the accelerometer's word
+    /// (`VestMotion::stepping`): without steps the wearer stands (speed 0,
+    /// whatever moves straight at them); with steps only walking speeds
+    /// (from `min_walking_mps`) are candidates.
+    pub fn begin(&mut self, stepping: Option<bool>) {
         self.n = 0;
+        self.stepping = stepping;
     }
 
     /// Offers one track: velocity `v` in the ego frame without the turn's
@@ -112,11 +113,17 @@ impl WalkingSpeed {
     pub fn offer(&mut self, v: DVec2, vv: DMat2) {
         let p = &self.params;
         let u = -v.x;
+        let slowest = match self.stepping {
+            Some(false) => return,
+            Some(true) => p.min_walking_mps,
+            None => -p.agree_mps,
+        };
         if self.n < MAX_CANDIDATES
             && v.is_finite()
             && sigma_of(vv) <= p.max_sigma_mps
             && v.y.abs() <= p.lateral_mps
             && (-p.agree_mps..=p.max_speed_mps).contains(&u)
+            && u >= slowest
         {
             self.candidates[self.n] = u;
             self.n += 1;
@@ -125,31 +132,13 @@ impl WalkingSpeed {
 
     /// Ends the frame, `dt` s after the last: the largest group of agreeing
     /// candidates (ties: the one nearest the last speed, then the slowest)
-    /// moves the smoothed speed. `stepping` is the accelerometer's word
-    /// (`VestMotion::stepping`): without steps the wearer stands (speed 0,
-    /// whatever moves straight at them); with steps only walking speeds
-    /// (from `min_walking_mps`) are candidates.
-    pub fn end(&mut self, dt: f64, stepping: Option<bool>) {
+    /// moves the smoothed speed; standing, the speed moves towards 0.
+    pub fn end(&mut self, dt: f64) {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
-        let (agree, slowest) = (self.params.agree_mps, self.params.min_walking_mps);
-        let c = &mut self.candidates[..self.n];
-        let n = match stepping {
-            Some(false) => 0,
-            Some(true) => {
-                let mut k = 0;
-                for i in 0..c.len() {
-                    if c[i] >= slowest {
-                        c[k] = c[i];
-                        k += 1;
-                    }
-                }
-                k
-            }
-            None => c.len(),
-        };
-        let c = &self.candidates[..n];
+        let agree = self.params.agree_mps;
+        let c = &self.candidates[..self.n];
         let last = self.speed_mps;
-        let standing = (stepping == Some(false)).then_some((1, 0.0, 0.0));
+        let standing = (self.stepping == Some(false)).then_some((1, 0.0, 0.0));
         let best = standing.or_else(|| {
             c.iter()
                 .map(|&u| {
@@ -204,9 +193,9 @@ mod tests {
     const KNOWN: DMat2 = DMat2::from_cols(DVec2::new(0.01, 0.0), DVec2::new(0.0, 0.01));
 
     fn frame(w: &mut WalkingSpeed, vs: &[DVec2]) {
-        w.begin();
+        w.begin(None);
         vs.iter().for_each(|v| w.offer(*v, KNOWN));
-        w.end(DT, None);
+        w.end(DT);
     }
 
     #[test]
@@ -234,9 +223,9 @@ mod tests {
         let head_on = DVec2::new(-1.3, 0.0);
         let mut w = WalkingSpeed::default();
         for _ in 0..30 {
-            w.begin();
+            w.begin(Some(false));
             w.offer(head_on, KNOWN);
-            w.end(DT, Some(false));
+            w.end(DT);
         }
         assert_eq!(w.speed_mps, Some(0.0));
         assert_eq!(w.classify(head_on, KNOWN), TrackMotion::Moving);
@@ -245,10 +234,10 @@ mod tests {
         // reference; a pole passed is.
         let mut w = WalkingSpeed::default();
         for _ in 0..30 {
-            w.begin();
+            w.begin(Some(true));
             w.offer(DVec2::new(0.05, 0.0), KNOWN);
             w.offer(DVec2::new(-1.1, 0.0), KNOWN);
-            w.end(DT, Some(true));
+            w.end(DT);
         }
         assert!((w.speed_mps.unwrap() - 1.1).abs() < 0.01, "{:?}", w.speed_mps);
     }

@@ -726,7 +726,7 @@ impl VecTracks {
 pub struct TrackEntityOrder {
     slots: [TrackEntities; 4],
     ended: EndedTracks,
-    new: Vec<(u32, Entity, ObjectState, PosVelCovariance, TrackMotion)>,
+    new: Vec<(u32, Entity, ObjectState, PosVelCovariance, TrackerSlot)>,
 }
 
 impl TrackEntityOrder {
@@ -1056,39 +1056,44 @@ pub fn publish_tracks(
     let unturned = |s: &ObjectState| s.v + turn_rate * DVec2::new(-s.p.y, s.p.x);
     let dt = tracking.dt;
     let walking = &mut tracking.walking;
-    walking.begin();
-    for slot in TrackerSlot::reported(&params).into_iter().filter(|s| *s != TrackerSlot::Structure) {
-        let w = slot.turn_rate(turn_rate);
-        for &e in &order.slots[slot as usize].order {
-            if let Ok((filter, ..)) = tracks.get(e)
-                && let Some((_, s, c)) = filter.report(w)
-            {
-                walking.offer(unturned(&s), c.vv);
-            }
-        }
-    }
-    walking.end(dt, motion.stepping);
+    // Each track's report once (a particle track's is a mean over its
+    // particles): written, and offered towards the walking speed; then every
+    // track classed from what was written, once the speed is known.
+    walking.begin(motion.stepping);
     order.new.clear();
     for slot in TrackerSlot::reported(&params) {
         let w = slot.turn_rate(turn_rate);
         for &e in &order.slots[slot as usize].order {
-            let Ok((filter, state, cov, class)) = tracks.get_mut(e) else { continue };
+            let Ok((filter, state, cov, _)) = tracks.get_mut(e) else { continue };
             let Some((id, s, c)) = filter.report(w) else { continue };
-            let m =
-                if slot == TrackerSlot::Structure { TrackMotion::Static } else { walking.classify(unturned(&s), c.vv) };
-            match (state, cov, class) {
-                (Some(mut state), Some(mut cov), Some(mut class)) => {
+            if slot != TrackerSlot::Structure {
+                walking.offer(unturned(&s), c.vv);
+            }
+            match (state, cov) {
+                (Some(mut state), Some(mut cov)) => {
                     *state = s;
                     *cov = StateCovariance(Some(c));
-                    *class = m;
                 }
-                _ => order.new.push((id, e, s, c, m)),
+                _ => order.new.push((id, e, s, c, slot)),
+            }
+        }
+    }
+    walking.end(dt);
+    let class_of = |slot: TrackerSlot, s: &ObjectState, c: &PosVelCovariance| {
+        if slot == TrackerSlot::Structure { TrackMotion::Static } else { walking.classify(unturned(s), c.vv) }
+    };
+    for slot in TrackerSlot::reported(&params) {
+        for &e in &order.slots[slot as usize].order {
+            if let Ok((_, Some(state), Some(cov), Some(mut class))) = tracks.get_mut(e)
+                && let StateCovariance(Some(c)) = *cov
+            {
+                *class = class_of(slot, &state, &c);
             }
         }
     }
     order.new.sort_unstable_by_key(|n| n.0);
-    for &(_, e, s, c, m) in &order.new {
-        commands.entity(e).insert((s, StateCovariance(Some(c)), m));
+    for &(_, e, s, c, slot) in &order.new {
+        commands.entity(e).insert((s, StateCovariance(Some(c)), class_of(slot, &s, &c)));
     }
 }
 
