@@ -20,7 +20,7 @@ use pedrisk_components::perception::{
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{ClusterParams, ClusterScratch, cluster_points};
 use pedrisk_systems::perception::fusion::{FuseScratch, VoxelGrid, deproject_into, fuse_image, voxel_downsample};
-use pedrisk_systems::perception::ground::{PointClass, classify, fit_ground};
+use pedrisk_systems::perception::ground::{GroundScratch, PointClass, classify, fit_ground};
 use pedrisk_systems::perception::stage::{
     ClusterSet, FuseBuffers, GroundEstimate, PerceptionParams, TrackEntityOrder, TrackStage, VestMotion, detect, fuse,
     segment, start_filters, track,
@@ -43,7 +43,8 @@ fn stages(c: &mut Criterion) {
     }
     let raw = pts.len();
     voxel_downsample(&mut pts, p.voxel_m, &mut grid);
-    let plane = fit_ground(&pts, glam::Vec3::Z, None, &p.ground, 1).unwrap();
+    let mut gs = GroundScratch::default();
+    let plane = fit_ground(&pts, glam::Vec3::Z, None, &p.ground, 1, &mut gs).unwrap();
     let objects: Vec<_> =
         pts.iter().copied().filter(|q| classify(*q, &plane, &p.ground) == PointClass::Object).collect();
     let (mut cs, mut clusters) = (ClusterScratch::default(), Vec::new());
@@ -82,7 +83,7 @@ fn stages(c: &mut Criterion) {
     let mut obj = Vec::new();
     c.bench_function("perception/ground_ransac_and_classify", |b| {
         b.iter(|| {
-            let plane = fit_ground(&pts, glam::Vec3::Z, Some(plane), &p.ground, 1).unwrap();
+            let plane = fit_ground(&pts, glam::Vec3::Z, Some(plane), &p.ground, 1, &mut gs).unwrap();
             obj.clear();
             obj.extend(pts.iter().copied().filter(|q| classify(*q, &plane, &p.ground) == PointClass::Object));
         })

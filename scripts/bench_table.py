@@ -7,10 +7,14 @@
   Kalman tracking alone and with the particle filter + JPDA;
 * `pedrisk bench` on the crowd scene for the per-stage breakdown (median,
   p99), both tracker setups and both executors;
+* the perception stages against Open3D: `pedrisk perceive crowd --noise
+  realsense` and `scripts/check_open3d.py --pedrisk` (9 interleaved rounds:
+  Open3D's voxel grid + RANSAC + DBSCAN on the same cloud, then pedrisk's
+  fusion + ground + clustering of the same frame); --no-open3d leaves it out;
 * with --memory, the 10-minute run (benches/data/ten_minutes.toml) and its
   resident memory (about 5 minutes more).
 
-Usage: python3 scripts/bench_table.py [--readme docs/benchmarks.md] [--memory]
+Usage: python3 scripts/bench_table.py [--readme docs/benchmarks.md] [--memory] [--no-open3d]
 """
 import argparse
 import datetime
@@ -20,6 +24,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -50,6 +55,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--readme", default=os.path.join(root, "docs", "benchmarks.md"))
     ap.add_argument("--memory", action="store_true", help="also the 10-minute memory run")
+    ap.add_argument("--no-open3d", action="store_true", help="leave out the comparison with Open3D")
     a = ap.parse_args()
 
     run(["cargo", "build", "--release"])
@@ -69,6 +75,18 @@ def main():
         "multi2_kalman": pedrisk_bench(["--executor", "multi", "--threads", "2"], "multi2_kalman"),
         "multi2_stabilise": pedrisk_bench(["--executor", "multi", "--threads", "2", "--stabilise"], "multi2_stabilise"),
     }
+    open3d = None
+    if not a.no_open3d:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = os.path.join(tmp, "perceive")
+            binary = os.path.join(root, "target/release/pedrisk")
+            run([binary, "perceive", "crowd", "--noise", "realsense", "--out", out])
+            run([sys.executable, os.path.join(root, "scripts/check_open3d.py"), out, "--pedrisk", binary,
+                 "--repeats", "9"])
+            with open(os.path.join(out, "open3d.json")) as f:
+                open3d = json.load(f)
+            with open(os.path.join(out, "perception.json")) as f:
+                open3d["pedrisk_stages_ms"] = json.load(f)["timing_ms"]
     memory = None
     if a.memory:
         memory = pedrisk_bench(["benches/data/ten_minutes.toml", "--minutes", "10"], "ten_minutes")
@@ -114,6 +132,17 @@ def main():
         "| × real time (median) | " + " | ".join(f"{runs[k]['realtime_factor']:.1f}×" for k in keys) + " |"
     )
     lines.append("| peak RSS | " + " | ".join(f"{runs[k]['rss_peak_mb']:.0f} MB" for k in keys) + " |")
+    if open3d:
+        st = open3d["pedrisk_stages_ms"]
+        lines += [
+            "",
+            f"**Perception against Open3D** (`scripts/check_open3d.py --pedrisk`, crowd frame with `realsense` "
+            f"noise, {open3d['points_full']} valid pixels; 9 interleaved rounds, one thread each): Open3D "
+            f"{open3d['open3d_version']} voxel grid + RANSAC + DBSCAN median {open3d['open3d_one_thread_ms']:.0f} ms; "
+            f"pedrisk fusion + ground + clustering median {open3d['pedrisk_ms']:.2f} ms (first run: fuse "
+            f"{st['fuse']:.2f}, ground {st['ground']:.2f}, clusters {st['cluster']:.2f}); "
+            f"**{open3d['ratio_one_thread']:.0f}× faster** (median of the rounds' ratios).",
+        ]
     if memory:
         lines += [
             "",
@@ -138,7 +167,7 @@ def main():
     with open(os.path.join(root, "docs/results/bench.json"), "w") as f:
         json.dump(
             {"date": date, "criterion_us": {f"{k[0]}_{k[1]}_{k[2]}": v for k, v in crit.items()},
-             "warn_and_cue_us": warn_cue, "pedrisk_bench": runs, "memory": memory},
+             "warn_and_cue_us": warn_cue, "pedrisk_bench": runs, "memory": memory, "open3d": open3d},
             f, indent=1,
         )
     print(table)

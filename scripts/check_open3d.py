@@ -15,7 +15,15 @@ so Open3D is timed on one thread too (OpenMP limited to one thread, in a
 child process: the limit must be set before Open3D is loaded), and also with
 its default threads, for reference; the like-for-like ratio is the first.
 
-    python3 scripts/check_open3d.py DIR [--eps 0.2] [--repeats 5]
+With `--pedrisk BIN` the two are timed interleaved: in each of `--repeats`
+rounds Open3D runs once (one thread) and then `BIN perceive` re-runs the
+same frame (its own median of 31 repetitions, into a temporary directory
+whose voxel cloud must equal DIR's). The ratio is the median of the rounds'
+ratios, so that a slow spell of this shared machine falls on both sides of
+it rather than on one (measured apart, one run's ratio moved from 82× to
+105× with nothing changed).
+
+    python3 scripts/check_open3d.py DIR [--eps 0.2] [--repeats 5] [--pedrisk BIN]
 """
 import argparse
 import json
@@ -23,6 +31,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -54,18 +63,49 @@ def clusters_above(points, n, d, band, top, eps, min_points):
     return int((sizes >= min_points).sum()), obj
 
 
+def open3d_once(full, prm, args):
+    """Wall time (ms) of Open3D's voxel grid + RANSAC + DBSCAN on the full cloud."""
+    t0 = time.perf_counter()
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(full))
+    down = cloud.voxel_down_sample(prm["voxel_m"])
+    n2, d2, _ = plane_of(down, prm["inlier_m"], args.iterations)
+    clusters_above(np.asarray(down.points), n2, d2, prm["ground_band_m"], prm["max_height_m"], args.eps,
+                   prm["cluster_min_points"])
+    return (time.perf_counter() - t0) * 1e3
+
+
+def median(xs):
+    return sorted(xs)[len(xs) // 2]
+
+
 def time_open3d(full, prm, args):
-    """Median wall time (ms) of Open3D's voxel grid + RANSAC + DBSCAN on the full cloud."""
-    times = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(full))
-        down = cloud.voxel_down_sample(prm["voxel_m"])
-        n2, d2, _ = plane_of(down, prm["inlier_m"], args.iterations)
-        clusters_above(np.asarray(down.points), n2, d2, prm["ground_band_m"], prm["max_height_m"], args.eps,
-                       prm["cluster_min_points"])
-        times.append(time.perf_counter() - t0)
-    return sorted(times)[len(times) // 2] * 1e3
+    """Median wall time (ms) of Open3D's pipeline over the repeats."""
+    return median([open3d_once(full, prm, args) for _ in range(args.repeats)])
+
+
+PEDRISK_REPEATS = 31
+
+
+def pedrisk_once(args, ours, tmp):
+    """`perceive`'s median total (ms) for the frame of DIR, re-run into tmp."""
+    cmd = [args.pedrisk, "perceive", ours["scene"], "--frame", str(ours["frame"]), "--noise", ours["noise"],
+           "--repeats", str(PEDRISK_REPEATS), "--out", tmp, "--force"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    with open(os.path.join(tmp, "cloud_voxels.f32"), "rb") as a, \
+            open(os.path.join(args.dir, "cloud_voxels.f32"), "rb") as b:
+        if a.read() != b.read():
+            sys.exit(f"check_open3d: FAIL: {' '.join(cmd)} gave another voxel cloud than {args.dir}'s")
+    return json.load(open(os.path.join(tmp, "perception.json")))["timing_ms"]["total"]
+
+
+def time_interleaved(full, prm, args, ours):
+    """Rounds of Open3D once and pedrisk once: (Open3D ms, pedrisk ms) per round."""
+    rounds = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(args.repeats):
+            o = open3d_once(full, prm, args)
+            rounds.append((o, pedrisk_once(args, ours, os.path.join(tmp, "run"))))
+    return rounds
 
 
 def main():
@@ -75,12 +115,17 @@ def main():
     ap.add_argument("--iterations", type=int, default=1000, help="Open3D RANSAC iterations")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--time-only", action="store_true", help="only time Open3D; print {\"open3d_ms\": …}")
+    ap.add_argument("--pedrisk", help="the pedrisk binary: time it interleaved with Open3D (see above)")
     args = ap.parse_args()
     o3d.utility.random.seed(0)
     ours = json.load(open(os.path.join(args.dir, "perception.json")))
     prm = ours["params"]
     if args.time_only:
-        print(json.dumps({"open3d_ms": time_open3d(load(os.path.join(args.dir, "cloud_full.f32")), prm, args)}))
+        full = load(os.path.join(args.dir, "cloud_full.f32"))
+        if args.pedrisk:
+            print(json.dumps({"rounds": time_interleaved(full, prm, args, ours)}))
+        else:
+            print(json.dumps({"open3d_ms": time_open3d(full, prm, args)}))
         return
     if ours["plane"] is None:
         print("check_open3d: FAIL: pedrisk found no ground in this frame")
@@ -104,19 +149,34 @@ def main():
     # Open3D's whole pipeline on the full cloud, for the runtime comparison.
     full = load(os.path.join(args.dir, "cloud_full.f32"))
     o3d_ms = time_open3d(full, prm, args)
-    one = subprocess.run([sys.executable, __file__, args.dir, "--time-only", "--eps", str(args.eps),
-                          "--iterations", str(args.iterations), "--repeats", str(args.repeats)],
-                         env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True, check=True)
-    o3d_one_ms = json.loads(one.stdout)["open3d_ms"]
-    our_ms = ours["timing_ms"]["total"]
+    child = [sys.executable, __file__, args.dir, "--time-only", "--eps", str(args.eps),
+             "--iterations", str(args.iterations), "--repeats", str(args.repeats)]
+    if args.pedrisk:
+        child += ["--pedrisk", os.path.abspath(args.pedrisk)]
+    one = subprocess.run(child, env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True,
+                         check=True)
+    timed = json.loads(one.stdout)
+    if args.pedrisk:
+        rounds = timed["rounds"]
+        o3d_one_ms, our_ms = median([o for o, _ in rounds]), median([p for _, p in rounds])
+        ratio = median([o / p for o, p in rounds])
+        how = f"interleaved, {len(rounds)} rounds: median ratio of the rounds"
+        per_run = PEDRISK_REPEATS
+        print("  rounds (Open3D one thread ms / pedrisk ms): "
+              + ", ".join(f"{o:.0f}/{p:.2f}" for o, p in rounds))
+    else:
+        o3d_one_ms, our_ms = timed["open3d_ms"], ours["timing_ms"]["total"]
+        ratio = o3d_one_ms / our_ms
+        how = "timed apart: ratio of the medians"
+        per_run = ours["timing_ms"]["repeats"]
     print(f"  runtime: Open3D voxel + RANSAC + DBSCAN on {len(full)} points, median of {args.repeats}: one thread "
           f"{o3d_one_ms:.0f} ms, default threads ({os.cpu_count()} CPUs) {o3d_ms:.0f} ms; pedrisk {our_ms:.2f} ms "
-          f"(one thread, median of {ours['timing_ms']['repeats']})")
-    print(f"  runtime ratio: {o3d_one_ms / our_ms:.0f}× faster than Open3D on one thread "
+          f"(one thread, median of {per_run} repetitions per run)")
+    print(f"  runtime ratio: {ratio:.0f}× faster than Open3D on one thread, {how} "
           f"({o3d_ms / our_ms:.0f}× against its default threads)")
     json.dump({"open3d_version": o3d.__version__, "angle_deg": angle, "offset_diff_m": dd, "clusters_open3d": count,
                "clusters_pedrisk": len(ours["clusters"]), "open3d_ms": o3d_ms, "open3d_one_thread_ms": o3d_one_ms,
-               "pedrisk_ms": our_ms, "ratio_one_thread": o3d_one_ms / our_ms,
+               "pedrisk_ms": our_ms, "ratio_one_thread": ratio, "interleaved": bool(args.pedrisk),
                "points_full": len(full), "agree": bool(ok)},
               open(os.path.join(args.dir, "open3d.json"), "w"), indent=2)
     if not ok:

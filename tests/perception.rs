@@ -15,12 +15,12 @@ use pedrisk_scenes::sim::render::DepthNoise;
 use pedrisk_scenes::sim::{SimConfig, SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{Cluster, ClusterParams, ClusterScratch, cluster_points};
 use pedrisk_systems::perception::fusion::{VoxelGrid, deproject_into, voxel_downsample};
-use pedrisk_systems::perception::ground::{GroundParams, PointClass, classify, fit_ground};
+use pedrisk_systems::perception::ground::{GroundParams, GroundScratch, PointClass, classify, fit_ground};
 
 /// Clusters of the object points of a vest-frame cloud, in the walking
 /// (ego) frame of the ground truth via the true vest pose.
 fn clusters(sim: &Simulator, f: usize, pts: &[Vec3]) -> Option<Vec<Cluster>> {
-    let plane = fit_ground(pts, Vec3::Z, None, &GroundParams::default(), 1)?;
+    let plane = fit_ground(pts, Vec3::Z, None, &GroundParams::default(), 1, &mut GroundScratch::default())?;
     let ego_from_vest = sim.body().ego_from_vest(f as f64 / 15.0);
     let to_ego = pedrisk_scenes::sim::pose_affine(&ego_from_vest);
     let objects: Vec<Vec3> = pts
@@ -77,7 +77,8 @@ fn ground_plane_within_1_degree_and_3_cm_under_realsense_noise() {
         let n_true = (vest.rot.inverse() * up_world).as_vec3();
         let ground_z = slope.dot(vest.trans.truncate());
         let h_true = ((vest.trans.z - ground_z) * up_world.z) as f32;
-        let plane = fit_ground(&pts, Vec3::Z, None, &GroundParams::default(), 1).expect("ground in view");
+        let plane = fit_ground(&pts, Vec3::Z, None, &GroundParams::default(), 1, &mut GroundScratch::default())
+            .expect("ground in view");
         let angle = plane.normal.angle_between(n_true).to_degrees();
         let h = plane.d;
         assert!(angle < 1.0, "{scene}: normal off by {angle:.2}°");
@@ -89,7 +90,7 @@ fn ground_plane_within_1_degree_and_3_cm_under_realsense_noise() {
 fn step_down_of_15_cm_at_2_m_is_a_hole() {
     // drop_off: the step starts at x = 4.5 m; at 2.5 s the wearer is at 2.5 m.
     let (_, pts) = cloud("drop_off", 37);
-    let plane = fit_ground(&pts, Vec3::Z, None, &GroundParams::default(), 1).unwrap();
+    let plane = fit_ground(&pts, Vec3::Z, None, &GroundParams::default(), 1, &mut GroundScratch::default()).unwrap();
     let params = GroundParams::default();
     let holes: Vec<Vec3> = pts.iter().copied().filter(|p| classify(*p, &plane, &params) == PointClass::Hole).collect();
     let beyond_step = holes.iter().filter(|p| p.x > 1.9 && p.x < 4.0 && p.y.abs() < 2.0).count();

@@ -72,7 +72,7 @@ fn bad_depth_files_are_errors() {
 #[test]
 fn real_frames_deproject_and_give_a_plausible_ground_or_none() {
     use pedrisk_systems::perception::fusion::{VoxelGrid, deproject_into, voxel_downsample};
-    use pedrisk_systems::perception::ground::{GroundParams, fit_ground};
+    use pedrisk_systems::perception::ground::{GroundParams, GroundScratch, fit_ground};
     let Some(data) = common::shared_data() else { return };
     let dir = data.join("realsense");
     let cam = load_camera_info(&dir.join("camera_info.json")).unwrap();
@@ -91,7 +91,7 @@ fn real_frames_deproject_and_give_a_plausible_ground_or_none() {
         // Depth 0.34–3.18 m: every point is within that range of the camera.
         assert!(pts.iter().all(|p| p.length() > 0.3 && p.length() < 4.0));
         voxel_downsample(&mut pts, 0.05, &mut VoxelGrid::default());
-        match fit_ground(&pts, glam::Vec3::Z, None, &GroundParams::default(), 1) {
+        match fit_ground(&pts, glam::Vec3::Z, None, &GroundParams::default(), 1, &mut GroundScratch::default()) {
             // A floor (or a table top) below the camera, normal near up.
             Some(plane) => {
                 eprintln!("{name}: plane normal {} at {:.2} m below", plane.normal, plane.d);

@@ -11,7 +11,7 @@ use glam::Vec3;
 use pedrisk_scenes::sim::{SimFrame, Simulator};
 use pedrisk_systems::perception::cluster::{ClusterScratch, cluster_points};
 use pedrisk_systems::perception::fusion::{FuseScratch, VoxelGrid, deproject_into, fuse_image};
-use pedrisk_systems::perception::ground::{PointClass, classify, fit_ground};
+use pedrisk_systems::perception::ground::{GroundScratch, PointClass, classify, fit_ground};
 use serde_json::json;
 
 use crate::commands::simulate::{SimOptions, busiest_frame};
@@ -75,6 +75,7 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
     // (no IMU levelling: a single frame in the vest frame).
     let (mut grid, mut voxels, mut objects) = (VoxelGrid::default(), Vec::new(), Vec::new());
     let mut fs = FuseScratch::default();
+    let mut gs = GroundScratch::default();
     let (mut cs, mut clusters) = (ClusterScratch::default(), Vec::new());
     let (mut t_fuse, mut t_ground, mut t_cluster) = (Vec::new(), Vec::new(), Vec::new());
     let mut plane = None;
@@ -92,7 +93,7 @@ pub fn perceive(args: &PerceiveArgs) -> Result<String, EngineError> {
         }
         grid.finish_into(&mut voxels);
         let t1 = Instant::now();
-        plane = fit_ground(&voxels, Vec3::Z, None, &p.ground, f as u64);
+        plane = fit_ground(&voxels, Vec3::Z, None, &p.ground, f as u64, &mut gs);
         objects.clear();
         if let Some(pl) = plane {
             objects.extend(voxels.iter().copied().filter(|q| classify(*q, &pl, &p.ground) == PointClass::Object));

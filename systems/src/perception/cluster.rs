@@ -204,6 +204,152 @@ pub struct ClusterScratch {
     voxel_of: Vec<u32>,
     parent: Vec<u32>,
     acc: Vec<ClusterAcc>,
+    columns: Columns,
+}
+
+/// The occupied voxels as vertical columns: per (x, y), a bit per height
+/// and the column's voxel indices in height order.
+///
+/// Why: joining voxels by looking up each of 13 neighbour keys in the hash
+/// table was most of the clustering's time (a probe per neighbour, its
+/// branch unpredictable: perf annotate). A column's neighbours at
+/// dz = −1, 0, +1 in the next column are three bits of that column's mask,
+/// so one table look-up per pair of columns (four forward ones) replaces
+/// nine per voxel, and the neighbours inside a column are its runs of set
+/// bits. Unions still go towards the smaller voxel index, so every
+/// component's root is its smallest index whatever the order of unions:
+/// the clusters are the same as the per-voxel search's (a test compares).
+#[derive(Clone, Debug, Default)]
+struct Columns {
+    /// Open addressing over `keys` (indices; u32::MAX: empty).
+    table: Vec<u32>,
+    /// The (x, y) part of the voxel keys, per column.
+    keys: Vec<u64>,
+    /// Occupied heights, bit z − z_min.
+    masks: Vec<u64>,
+    /// Where each column's voxel indices start in `voxels`.
+    starts: Vec<u32>,
+    /// Voxel indices, column after column, each in height order.
+    voxels: Vec<u32>,
+    /// Per voxel: its column and height bit.
+    at: Vec<(u32, u32)>,
+}
+
+const FIELD: u64 = (1 << 21) - 1;
+
+impl Columns {
+    fn slot(&self, key: u64) -> Result<u32, usize> {
+        let mask = self.table.len() - 1;
+        let mut s = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+        loop {
+            match self.table[s] {
+                u32::MAX => return Err(s),
+                c if self.keys[c as usize] == key => return Ok(c),
+                _ => s = (s + 1) & mask,
+            }
+        }
+    }
+
+    /// Builds the columns of `grid`'s voxels; false (nothing built) when
+    /// their heights span more than the 63 bits a mask holds.
+    fn build(&mut self, grid: &VoxelGrid) -> bool {
+        let n = grid.len() as u32;
+        let (mut z_min, mut z_max) = (u64::MAX, 0);
+        for i in 0..n {
+            let z = grid.key(i) & FIELD;
+            z_min = z_min.min(z);
+            z_max = z_max.max(z);
+        }
+        if n == 0 || z_max - z_min >= 63 {
+            return false;
+        }
+        self.table.clear();
+        self.table.resize((2 * n as usize + 2).next_power_of_two(), u32::MAX);
+        self.keys.clear();
+        self.masks.clear();
+        self.at.clear();
+        for i in 0..n {
+            let key = grid.key(i);
+            let (xy, z) = (key >> 21, ((key & FIELD) - z_min) as u32);
+            let c = match self.slot(xy) {
+                Ok(c) => c,
+                Err(s) => {
+                    let c = self.keys.len() as u32;
+                    self.table[s] = c;
+                    self.keys.push(xy);
+                    self.masks.push(0);
+                    c
+                }
+            };
+            self.masks[c as usize] |= 1 << z;
+            self.at.push((c, z));
+        }
+        self.starts.clear();
+        let mut start = 0;
+        for m in &self.masks {
+            self.starts.push(start);
+            start += m.count_ones();
+        }
+        self.voxels.clear();
+        self.voxels.resize(n as usize, 0);
+        for (i, &(c, z)) in self.at.iter().enumerate() {
+            let below = self.masks[c as usize] & ((1 << z) - 1);
+            self.voxels[(self.starts[c as usize] + below.count_ones()) as usize] = i as u32;
+        }
+        true
+    }
+
+    /// The voxel index at height bit `z` (set) of column `c`.
+    #[inline]
+    fn voxel(&self, c: usize, z: u32) -> u32 {
+        let below = self.masks[c] & ((1 << z) - 1);
+        self.voxels[(self.starts[c] + below.count_ones()) as usize]
+    }
+
+    /// Unites every pair of 26-neighbour voxels.
+    fn unite(&self, parent: &mut [u32]) {
+        // The forward neighbour columns, (dx, dy) lexicographically positive.
+        const FORWARD: [(i64, i64); 4] = [(1, -1), (1, 0), (1, 1), (0, 1)];
+        for c in 0..self.keys.len() {
+            let mask = self.masks[c];
+            // Within the column: each voxel with the one above it.
+            let mut pairs = mask & (mask >> 1);
+            while pairs != 0 {
+                let z = pairs.trailing_zeros();
+                union(parent, self.voxel(c, z), self.voxel(c, z + 1));
+                pairs &= pairs - 1;
+            }
+            for (dx, dy) in FORWARD {
+                // The keys' arithmetic, as `VoxelGrid::neighbour`'s.
+                let key = self.keys[c].wrapping_add(((dx << 21) + dy) as u64);
+                let Ok(o) = self.slot(key) else { continue };
+                let other = self.masks[o as usize];
+                let mut bits = mask;
+                while bits != 0 {
+                    let z = bits.trailing_zeros();
+                    // Heights z − 1, z, z + 1 of the other column (z ≤ 62).
+                    let mut near = other & ((0b111u64 << z) >> 1);
+                    while near != 0 {
+                        let w = near.trailing_zeros();
+                        union(parent, self.voxel(c, z), self.voxel(o as usize, w));
+                        near &= near - 1;
+                    }
+                    bits &= bits - 1;
+                }
+            }
+        }
+    }
+}
+
+/// Joins the sets of voxels `a` and `b`, towards the smaller root.
+#[inline]
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (a, b) = (find(parent, a), find(parent, b));
+    if a != b {
+        // Union towards the smaller index: deterministic roots.
+        let (lo, hi) = (a.min(b), a.max(b));
+        parent[hi as usize] = lo;
+    }
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -220,25 +366,14 @@ pub fn cluster_points(points: &[Vec3], params: &ClusterParams, s: &mut ClusterSc
     out.clear();
     s.grid.begin(params.voxel_m, points.len());
     s.voxel_of.clear();
-    for p in points {
-        let v = s.grid.add_indexed(*p).unwrap_or(u32::MAX);
-        s.voxel_of.push(v);
-    }
+    s.grid.add_each_indexed(points, &mut s.voxel_of);
     let n = s.grid.len();
     s.parent.clear();
     s.parent.extend(0..n as u32);
-    for vi in 0..n as u32 {
-        // Half of the 26 neighbours suffice: each pair is seen once.
-        for off in NEIGHBOURS {
-            if let Some(vj) = s.grid.neighbour(vi, off) {
-                let (a, b) = (find(&mut s.parent, vi), find(&mut s.parent, vj));
-                if a != b {
-                    // Union towards the smaller index: deterministic roots.
-                    let (lo, hi) = (a.min(b), a.max(b));
-                    s.parent[hi as usize] = lo;
-                }
-            }
-        }
+    if !s.columns.build(&s.grid) {
+        unite_by_neighbour_keys(&s.grid, &mut s.parent);
+    } else {
+        s.columns.unite(&mut s.parent);
     }
     s.acc.clear();
     s.acc.resize(n, ClusterAcc::default());
@@ -251,6 +386,19 @@ pub fn cluster_points(points: &[Vec3], params: &ClusterParams, s: &mut ClusterSc
     let min = params.min_points.max(1);
     out.extend(s.acc.iter().filter(|a| a.points() >= min).map(ClusterAcc::finish));
     out.sort_by(|a, b| a.nearest_xy.length().total_cmp(&b.nearest_xy.length()));
+}
+
+/// Unites every pair of 26-neighbour voxels by looking up each voxel's 13
+/// forward neighbours' keys (heights spanning more than [`Columns`] hold).
+fn unite_by_neighbour_keys(grid: &VoxelGrid, parent: &mut [u32]) {
+    for vi in 0..grid.len() as u32 {
+        // Half of the 26 neighbours suffice: each pair is seen once.
+        for off in NEIGHBOURS {
+            if let Some(vj) = grid.neighbour(vi, off) {
+                union(parent, vi, vj);
+            }
+        }
+    }
 }
 
 /// The 13 neighbour offsets with (dx, dy, dz) lexicographically positive.
@@ -302,6 +450,54 @@ mod tests {
         cylinder(Vec2::new(3.0, 0.2), 0.225, &mut pts);
         cluster_points(&pts, &ClusterParams::default(), &mut ClusterScratch::default(), &mut out);
         assert_eq!(out.len(), 1);
+    }
+
+    /// The roots of every voxel after uniting them by columns and by
+    /// neighbour keys.
+    fn roots_both_ways(points: &[Vec3], voxel_m: f32) -> Option<(Vec<u32>, Vec<u32>)> {
+        let mut grid = VoxelGrid::default();
+        grid.begin(voxel_m, points.len());
+        for p in points {
+            grid.add(*p);
+        }
+        let n = grid.len() as u32;
+        let mut columns = Columns::default();
+        if !columns.build(&grid) {
+            return None;
+        }
+        let (mut by_columns, mut by_keys): (Vec<u32>, Vec<u32>) = ((0..n).collect(), (0..n).collect());
+        columns.unite(&mut by_columns);
+        unite_by_neighbour_keys(&grid, &mut by_keys);
+        let roots = |parent: &mut Vec<u32>| (0..n).map(|i| find(parent, i)).collect();
+        Some((roots(&mut by_columns), roots(&mut by_keys)))
+    }
+
+    #[test]
+    fn columns_unite_the_voxels_the_neighbour_keys_do() {
+        // Random clumps, sparse enough that many voxels touch only at a
+        // corner or an edge, across the origin (negative coordinates too).
+        let mut state = 7u64;
+        let mut uniform = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut pts = Vec::new();
+        for _ in 0..60 {
+            let c = Vec3::new(uniform() * 12.0 - 6.0, uniform() * 12.0 - 6.0, uniform() * 1.5);
+            for _ in 0..40 {
+                pts.push(c + Vec3::new(uniform(), uniform(), uniform()) * 0.6 - 0.3);
+            }
+        }
+        let (by_columns, by_keys) = roots_both_ways(&pts, 0.1).expect("heights within a column mask");
+        assert_eq!(by_columns, by_keys);
+        let components = by_keys.iter().enumerate().filter(|&(i, &r)| i as u32 == r).count();
+        assert!(components > 30 && components < by_keys.len() / 2, "{components} of {}", by_keys.len());
+        // Heights beyond a mask's 63 bits: the per-voxel search.
+        pts.push(Vec3::new(0.0, 0.0, 7.0));
+        assert!(roots_both_ways(&pts, 0.1).is_none());
+        let mut out = Vec::new();
+        cluster_points(&pts, &ClusterParams::default(), &mut ClusterScratch::default(), &mut out);
+        assert!(!out.is_empty());
     }
 
     #[test]

@@ -425,6 +425,18 @@ impl VoxelGrid {
         self.run_keys = keys;
     }
 
+    /// Adds `points` one by one as [`Self::add_indexed`] would, and appends
+    /// each one's voxel index to `indices` (`u32::MAX` for a point it drops).
+    /// The keys come from the vector form, [`voxel_key_or_none_a`] (the
+    /// scalar key's saturating conversions were a third of the clustering's
+    /// voxel pass).
+    pub fn add_each_indexed(&mut self, points: &[Vec3], indices: &mut Vec<u32>) {
+        for &p in points {
+            let k = voxel_key_or_none_a(p.into(), self.inv);
+            indices.push(if k == NO_KEY { u32::MAX } else { self.add_key(p, k) });
+        }
+    }
+
     /// Adds one point and returns the index of its voxel (None for a
     /// non-finite point).
     #[inline]
@@ -526,6 +538,13 @@ impl VoxelGrid {
             }
             self.table[s] = i as u32;
         }
+    }
+
+    /// The key of voxel `i`: its integer coordinates, offset by 2²⁰ so
+    /// that they are positive, as 21-bit fields x, y, z from the top.
+    #[inline]
+    pub fn key(&self, i: u32) -> u64 {
+        self.voxels[i as usize].0
     }
 
     /// Number of occupied voxels so far.

@@ -175,6 +175,52 @@ impl SplitMix {
     }
 }
 
+/// The points RANSAC scores its hypotheses on (every `score_stride`-th),
+/// one coordinate per array, reused between frames.
+///
+/// Why: scoring was most of the ground's time on a cold start (a frame
+/// without the last plane, as `perceive` times it), and over `Vec3`s in a
+/// row (12 bytes each) the compiler kept it scalar; over three arrays the
+/// same arithmetic, in the same order, compiles to SIMD lanes, so every
+/// count and plane is bit for bit what the scalar form gave.
+#[derive(Clone, Debug, Default)]
+pub struct GroundScratch {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+    /// The best plane's inliers, gathered once for the least-squares
+    /// refinement's two passes (filtering the cloud twice cost more than
+    /// the refinement itself).
+    inliers: Vec<Vec3>,
+}
+
+impl GroundScratch {
+    fn fill(&mut self, points: &[Vec3], stride: usize) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+        for p in points.iter().step_by(stride) {
+            self.x.push(p.x);
+            self.y.push(p.y);
+            self.z.push(p.z);
+        }
+    }
+
+    /// How many points lie within `inlier_m` of the plane: `pl.height(p)`
+    /// (`n.x·x + n.y·y + n.z·z + d`, summed left to right as `Vec3::dot`
+    /// does) compared as [`fit_ground`] always did.
+    fn inliers(&self, pl: &GroundPlane, inlier_m: f32) -> usize {
+        let n = pl.normal;
+        let (xs, ys, zs) = (&self.x[..], &self.y[..self.x.len()], &self.z[..self.x.len()]);
+        let mut count = 0u32;
+        for ((&x, &y), &z) in xs.iter().zip(ys).zip(zs) {
+            let h = n.x * x + n.y * y + n.z * z + pl.d;
+            count += (h.abs() < inlier_m) as u32;
+        }
+        count as usize
+    }
+}
+
 /// Fits the ground. `up` is the gravity prior (unit, pointing up) in the
 /// cloud's frame; `warm` the last frame's plane. Returns None when no plane
 /// within the prior has enough support (no ground in view).
@@ -184,14 +230,15 @@ pub fn fit_ground(
     warm: Option<GroundPlane>,
     params: &GroundParams,
     seed: u64,
+    scratch: &mut GroundScratch,
 ) -> Option<GroundPlane> {
     if points.len() < 3 {
         return None;
     }
     let cos_prior = params.prior_deg.to_radians().cos();
     let stride = params.score_stride.max(1);
-    let score =
-        |pl: &GroundPlane| points.iter().step_by(stride).filter(|p| pl.height(**p).abs() < params.inlier_m).count();
+    scratch.fill(points, stride);
+    let score = |pl: &GroundPlane| scratch.inliers(pl, params.inlier_m);
     let mut best: Option<(usize, GroundPlane)> = warm.filter(|w| w.normal.dot(up) >= cos_prior).map(|w| (score(&w), w));
     let mut rng = SplitMix(seed);
     let scored = points.len().div_ceil(stride) as f64;
@@ -229,8 +276,9 @@ pub fn fit_ground(
     if support < 50 || support * stride * 20 < points.len() {
         return None;
     }
-    let inliers = points.iter().copied().filter(|p| plane.height(*p).abs() < params.inlier_m);
-    let refined = fit_plane(inliers, up).unwrap_or(plane);
+    scratch.inliers.clear();
+    scratch.inliers.extend(points.iter().copied().filter(|p| plane.height(*p).abs() < params.inlier_m));
+    let refined = fit_plane(scratch.inliers.iter().copied(), up).unwrap_or(plane);
     Some(if refined.normal.dot(up) >= cos_prior { refined } else { plane })
 }
 
@@ -280,14 +328,17 @@ mod tests {
         let mut pts = tilted_ground(4000, 5f32.to_radians(), 1.3);
         // A wall of clutter: 1500 points on a vertical plane.
         pts.extend((0..1500).map(|i| Vec3::new(3.0, (i % 50) as f32 * 0.05, (i / 50) as f32 * 0.05)));
-        let pl = fit_ground(&pts, Vec3::Z, None, &GroundParams::default(), 1).unwrap();
+        let pl = fit_ground(&pts, Vec3::Z, None, &GroundParams::default(), 1, &mut GroundScratch::default()).unwrap();
         let expect = Vec3::new(-(5f32.to_radians().sin()), 0.0, 5f32.to_radians().cos());
         assert!(pl.normal.angle_between(expect).to_degrees() < 0.5, "{}", pl.normal);
         assert!((pl.height(Vec3::ZERO) - 1.3).abs() < 0.01, "{}", pl.height(Vec3::ZERO));
         assert_eq!(classify(Vec3::new(0.0, 0.0, 0.5), &pl, &GroundParams::default()), PointClass::Object);
         assert_eq!(classify(Vec3::new(0.0, 0.0, -1.5), &pl, &GroundParams::default()), PointClass::Hole);
         // Same seed, same plane.
-        assert_eq!(pl, fit_ground(&pts, Vec3::Z, None, &GroundParams::default(), 1).unwrap());
+        assert_eq!(
+            pl,
+            fit_ground(&pts, Vec3::Z, None, &GroundParams::default(), 1, &mut GroundScratch::default()).unwrap()
+        );
     }
 
     #[test]
@@ -295,7 +346,7 @@ mod tests {
         // Only a vertical wall: outside the 15° prior.
         let wall: Vec<Vec3> =
             (0..2000).map(|i| Vec3::new(2.0, (i % 40) as f32 * 0.05, (i / 40) as f32 * 0.05)).collect();
-        assert!(fit_ground(&wall, Vec3::Z, None, &GroundParams::default(), 0).is_none());
-        assert!(fit_ground(&[], Vec3::Z, None, &GroundParams::default(), 0).is_none());
+        assert!(fit_ground(&wall, Vec3::Z, None, &GroundParams::default(), 0, &mut GroundScratch::default()).is_none());
+        assert!(fit_ground(&[], Vec3::Z, None, &GroundParams::default(), 0, &mut GroundScratch::default()).is_none());
     }
 }

@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use super::cluster::{Cluster, ClusterAcc, ClusterParams, ClusterScratch, cluster_points};
 use super::fusion::{FuseSampling, FuseScratch, VoxelGrid, deproject_each, fuse_image};
-use super::ground::{GroundParams, GroundPlane, PointClass, classify, fit_ground};
+use super::ground::{GroundParams, GroundPlane, GroundScratch, PointClass, classify, fit_ground};
 use super::structure::{StructureParams, StructureScratch, StructureSegment, find_segments, merge_hole_regions};
 use crate::PedriskSet;
 use crate::imu::{AttitudeFilter, AttitudeParams, StepPeriod, WalkingHeading};
@@ -436,6 +436,7 @@ pub fn fuse(
 }
 
 /// The Segment stage: the ground plane, and each point as ground, object or hole.
+#[allow(clippy::too_many_arguments, reason = "a system's parameters are what it reads and writes")]
 pub fn segment(
     params: Res<PerceptionParams>,
     mode: Res<Segmentation>,
@@ -444,9 +445,10 @@ pub fn segment(
     mut ground: ResMut<GroundEstimate>,
     mut cloud: ResMut<SceneCloud>,
     mut degraded: ResMut<Degraded>,
+    mut scratch: Local<GroundScratch>,
 ) {
     let cloud = &mut *cloud;
-    let plane = fit_ground(&cloud.points, Vec3::Z, ground.0, &params.ground, clock.index ^ 0x5eed);
+    let plane = fit_ground(&cloud.points, Vec3::Z, ground.0, &params.ground, clock.index ^ 0x5eed, &mut scratch);
     degraded.no_ground = plane.is_none();
     if plane.is_some() {
         ground.0 = plane;
