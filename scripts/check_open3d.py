@@ -86,14 +86,14 @@ def time_open3d(full, prm, args):
 PEDRISK_REPEATS = 31
 
 
-def pedrisk_once(args, ours, tmp):
-    """`perceive`'s median total (ms) for the frame of DIR, re-run into tmp."""
+def pedrisk_once(args, ours, tmp, voxels):
+    """`perceive`'s median total (ms) for the frame of DIR, re-run into tmp
+    (its voxel cloud must be `voxels`, DIR's bytes)."""
     cmd = [args.pedrisk, "perceive", ours["scene"], "--frame", str(ours["frame"]), "--noise", ours["noise"],
            "--repeats", str(PEDRISK_REPEATS), "--out", tmp, "--force"]
     subprocess.run(cmd, check=True, capture_output=True)
-    with open(os.path.join(tmp, "cloud_voxels.f32"), "rb") as a, \
-            open(os.path.join(args.dir, "cloud_voxels.f32"), "rb") as b:
-        if a.read() != b.read():
+    with open(os.path.join(tmp, "cloud_voxels.f32"), "rb") as f:
+        if f.read() != voxels:
             sys.exit(f"check_open3d: FAIL: {' '.join(cmd)} gave another voxel cloud than {args.dir}'s")
     return json.load(open(os.path.join(tmp, "perception.json")))["timing_ms"]["total"]
 
@@ -101,10 +101,12 @@ def pedrisk_once(args, ours, tmp):
 def time_interleaved(full, prm, args, ours):
     """Rounds of Open3D once and pedrisk once: (Open3D ms, pedrisk ms) per round."""
     rounds = []
+    with open(os.path.join(args.dir, "cloud_voxels.f32"), "rb") as f:
+        voxels = f.read()
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeats):
             o = open3d_once(full, prm, args)
-            rounds.append((o, pedrisk_once(args, ours, os.path.join(tmp, "run"))))
+            rounds.append((o, pedrisk_once(args, ours, os.path.join(tmp, "run"), voxels)))
     return rounds
 
 

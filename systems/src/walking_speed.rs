@@ -122,8 +122,7 @@ impl WalkingSpeed {
             && v.is_finite()
             && sigma_of(vv) <= p.max_sigma_mps
             && v.y.abs() <= p.lateral_mps
-            && (-p.agree_mps..=p.max_speed_mps).contains(&u)
-            && u >= slowest
+            && (slowest.max(-p.agree_mps)..=p.max_speed_mps).contains(&u)
         {
             self.candidates[self.n] = u;
             self.n += 1;

@@ -13,7 +13,7 @@
 
 use glam::{Vec2, Vec3};
 
-use super::fusion::VoxelGrid;
+use super::fusion::{VoxelGrid, home_slot};
 
 /// The clustering voxel and the fewest points of a cluster.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -240,7 +240,7 @@ const FIELD: u64 = (1 << 21) - 1;
 impl Columns {
     fn slot(&self, key: u64) -> Result<u32, usize> {
         let mask = self.table.len() - 1;
-        let mut s = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask;
+        let mut s = home_slot(key, mask);
         loop {
             match self.table[s] {
                 u32::MAX => return Err(s),
@@ -293,17 +293,23 @@ impl Columns {
         self.voxels.clear();
         self.voxels.resize(n as usize, 0);
         for (i, &(c, z)) in self.at.iter().enumerate() {
-            let below = self.masks[c as usize] & ((1 << z) - 1);
-            self.voxels[(self.starts[c as usize] + below.count_ones()) as usize] = i as u32;
+            let at = self.position(c as usize, z);
+            self.voxels[at] = i as u32;
         }
         true
+    }
+
+    /// Where the voxel at height bit `z` of column `c` sits in `voxels`.
+    #[inline]
+    fn position(&self, c: usize, z: u32) -> usize {
+        let below = self.masks[c] & ((1 << z) - 1);
+        (self.starts[c] + below.count_ones()) as usize
     }
 
     /// The voxel index at height bit `z` (set) of column `c`.
     #[inline]
     fn voxel(&self, c: usize, z: u32) -> u32 {
-        let below = self.masks[c] & ((1 << z) - 1);
-        self.voxels[(self.starts[c] + below.count_ones()) as usize]
+        self.voxels[self.position(c, z)]
     }
 
     /// Unites every pair of 26-neighbour voxels.
@@ -329,9 +335,10 @@ impl Columns {
                     let z = bits.trailing_zeros();
                     // Heights z − 1, z, z + 1 of the other column (z ≤ 62).
                     let mut near = other & ((0b111u64 << z) >> 1);
+                    let here = self.voxel(c, z);
                     while near != 0 {
                         let w = near.trailing_zeros();
-                        union(parent, self.voxel(c, z), self.voxel(o as usize, w));
+                        union(parent, here, self.voxel(o as usize, w));
                         near &= near - 1;
                     }
                     bits &= bits - 1;
@@ -370,10 +377,10 @@ pub fn cluster_points(points: &[Vec3], params: &ClusterParams, s: &mut ClusterSc
     let n = s.grid.len();
     s.parent.clear();
     s.parent.extend(0..n as u32);
-    if !s.columns.build(&s.grid) {
-        unite_by_neighbour_keys(&s.grid, &mut s.parent);
-    } else {
+    if s.columns.build(&s.grid) {
         s.columns.unite(&mut s.parent);
+    } else {
+        unite_by_neighbour_keys(&s.grid, &mut s.parent);
     }
     s.acc.clear();
     s.acc.resize(n, ClusterAcc::default());

@@ -315,7 +315,7 @@ const NO_KEY: u64 = u64::MAX;
 
 /// The table slot a key's probe starts at (Fibonacci hashing).
 #[inline]
-fn home_slot(key: u64, mask: usize) -> usize {
+pub(super) fn home_slot(key: u64, mask: usize) -> usize {
     (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize & mask
 }
 

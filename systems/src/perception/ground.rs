@@ -211,9 +211,8 @@ impl GroundScratch {
     /// does) compared as [`fit_ground`] always did.
     fn inliers(&self, pl: &GroundPlane, inlier_m: f32) -> usize {
         let n = pl.normal;
-        let (xs, ys, zs) = (&self.x[..], &self.y[..self.x.len()], &self.z[..self.x.len()]);
         let mut count = 0u32;
-        for ((&x, &y), &z) in xs.iter().zip(ys).zip(zs) {
+        for ((&x, &y), &z) in self.x.iter().zip(&self.y).zip(&self.z) {
             let h = n.x * x + n.y * y + n.z * z + pl.d;
             count += (h.abs() < inlier_m) as u32;
         }
