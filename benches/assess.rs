@@ -55,6 +55,16 @@ fn risk_model(c: &mut Criterion) {
             })
         })
         .collect();
+    // `collision = "disk"` on the fixed growth: three error functions per
+    // step instead of one `exp`.
+    let disk = RiskParams { collision: pedrisk_components::CollisionTerm::Disk, ..params };
+    assess_all(&disk, &mut scratch);
+    c.bench_function("assess/risk_model_50x30_disk", |b| {
+        b.iter(|| {
+            assess_all(black_box(&disk), &mut scratch);
+            black_box(&scratch.risks);
+        })
+    });
     assess_all(&track, &mut scratch);
     c.bench_function("assess/risk_model_50x30_track_covariance", |b| {
         b.iter(|| {

@@ -14,12 +14,15 @@ held out as a whole: its configuration is the one chosen on all four
 ETH/UCY locations. `students003_sgan` holds the same pedestrians as
 `students003` and is not used.
 
-    python3 scripts/select_real.py target/release/pedrisk OUT_DIR [--quick]
+    python3 scripts/select_real.py target/release/pedrisk OUT_DIR [--quick] [--grid release]
 
 writes OUT_DIR/<condition>_<config>.json (the runs), OUT_DIR/selection.json
 and prints the tables. --quick runs two configurations, through the tracker
 only, with one CITR clip (for CI's check that the script works);
-docs/evaluation.md's numbers come from the full grid.
+docs/evaluation.md's numbers come from the full grid. `--grid release` runs
+the grid of the release distance instead (`[hysteresis] release_m` 0, 1.5,
+2 m × uncertainty fixed / track × five (risk threshold, TTC time threshold)
+pairs, the counts at their defaults).
 """
 
 import itertools
@@ -38,8 +41,24 @@ METHODS = ["risk", "ttc", "distance"]
 VARIANTS = ["plain", "hysteresis"]
 
 
+def release_grid():
+    """`--grid release`: (name, pedrisk.toml text) with the release distance."""
+    out = []
+    pairs = [(0.02, 3.5), (0.035, 3.0), (0.05, 3.0), (0.075, 3.0), (0.1, 3.0)]
+    for unc, (thr, ttc_t), rel in itertools.product(["fixed", "track"], pairs, [0.0, 1.5, 2.0]):
+        name = f"{unc}_thr{thr}_ttc{ttc_t}_rel{rel}"
+        text = (
+            f'[risk]\nthreshold = {thr}\nuncertainty = "{unc}"\n'
+            f"[ttc]\ntime_threshold_s = {ttc_t}\n[hysteresis]\nrelease_m = {rel}\n"
+        )
+        out.append((name, text))
+    return out
+
+
 def grid(quick):
     """The configurations: (name, pedrisk.toml text)."""
+    if "--grid" in sys.argv and sys.argv[sys.argv.index("--grid") + 1 :][:1] == ["release"]:
+        return release_grid()[:2] if quick else release_grid()
     out = []
     combos = itertools.product(["fixed", "track"], [1, 2], [4, 8], [(0.02, 3.5), (0.035, 3.0)])
     for unc, on, off, (thr, ttc_t) in combos:
@@ -122,7 +141,8 @@ def main():
             for n, _ in configs
         }
         names = [n for n, _ in configs]
-        default = names.index("fixed_on2_off8_thr0.02") if "fixed_on2_off8_thr0.02" in names else 0
+        defaults = [n for n in ("fixed_on2_off8_thr0.02", "fixed_thr0.02_ttc3.5_rel0.0") if n in names]
+        default = names.index(defaults[0]) if defaults else 0
         table = {}
         for mv in itertools.product(METHODS, VARIANTS):
             held = (0, 0, 0)

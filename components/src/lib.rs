@@ -27,8 +27,8 @@ pub use assess::{Assessment, DistanceAssessment, Method, MethodAssessment, RiskA
 pub use cue::{CueCommand, CueKind, CueMode, CueProfile};
 pub use frame::{FrameClock, StreamEnd};
 pub use params::{
-    DistanceParams, HysteresisCounts, HysteresisParams, ParamError, PathPredictor, RiskParams, StepSampling, TtcParams,
-    Uncertainty,
+    CollisionTerm, DistanceParams, HysteresisCounts, HysteresisParams, ParamError, PathPredictor, RiskParams,
+    StepSampling, TtcParams, Uncertainty,
 };
 pub use track::{
     EgoHeading, HISTORY_LEN, MotionHistory, ObjectState, PosVelCovariance, STRUCTURE_ID_BASE, StateCovariance, TrackId,

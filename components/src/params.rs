@@ -109,6 +109,24 @@ pub struct RiskParams {
     /// γ of the turn predictor: the turn per 0.4 s step decays as γᵏ
     /// (0: one step of turn, 1: the pure coordinated turn).
     pub turn_damping: f64,
+    /// The collision term P_i(s): `density` (the overlap of the two
+    /// Gaussians, BRIEF §4.3, a density in m⁻²) or `disk` (the probability
+    /// that the object lies within `collision_radius_m` of the wearer,
+    /// BRIEF §4.3's dimensionless alternative).
+    pub collision: CollisionTerm,
+    /// r_c of `collision = "disk"`, m: the safety bubble's radius.
+    pub collision_radius_m: f64,
+}
+
+/// What the risk model's collision term measures.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CollisionTerm {
+    /// N(μ_i − μ_u; 0, Σ_u + Σ_i): the Gaussians' overlap, m⁻².
+    #[default]
+    Density,
+    /// P(|x| ≤ r_c) for x ~ N(μ_i − μ_u, Σ_u + Σ_i): a probability.
+    Disk,
 }
 
 /// How the risk model predicts an object's path.
@@ -166,6 +184,8 @@ impl Default for RiskParams {
             process_accel: 0.3,
             predictor: PathPredictor::Linear,
             turn_damping: 0.0,
+            collision: CollisionTerm::Density,
+            collision_radius_m: 1.0,
         }
     }
 }
@@ -191,6 +211,8 @@ impl ParamTable for RiskParams {
         real_param!("risk.process_accel", "q of Q(s) with uncertainty = \"track\": random-acceleration density, m²/s³", process_accel).min(0.0).max(100.0).unit("m²/s³"),
         Param::<Self>::other("risk.predictor", ParamKind::Choice(&["linear", "turn", "learned"]), "path of each object: \"linear\" (p + v·s), \"turn\" (its recent turn continued) or \"learned\" ([predictor] model)"),
         real_param!("risk.turn_damping", "γ of the turn predictor: the turn per 0.4 s step decays as γᵏ (0: one step of turn, 1: pure coordinated turn)", turn_damping).min(0.0).max(1.0),
+        Param::<Self>::other("risk.collision", ParamKind::Choice(&["density", "disk"]), "collision term: \"density\" (the Gaussians' overlap, m⁻²) or \"disk\" (the probability of lying within collision_radius_m)"),
+        real_param!("risk.collision_radius_m", "r_c of collision = \"disk\": radius of the collision disk around the wearer, m", collision_radius_m).above(0.0).max(100.0).unit("m"),
     ];
 
     /// Besides the rows: at most 10 000 prediction steps; the
@@ -238,10 +260,17 @@ impl Default for HysteresisCounts {
     }
 }
 
-/// Hysteresis counts per method (each method is tuned on its own).
-#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Hysteresis counts per method (each method is tuned on its own), and the
+/// release distance they share.
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HysteresisParams {
+    /// A warning that is on stays on while its object is at most this far
+    /// from the wearer, m (0: off, BRIEF §5's counts alone). The ideal
+    /// warning's own rule (keep warning until the object leaves 2 m), as a
+    /// policy of the device: on real motion most of every method's missed
+    /// frames are that tail (docs/evaluation.md).
+    pub release_m: f64,
     /// N_on / N_off of the risk model's warnings.
     pub risk: HysteresisCounts,
     /// N_on / N_off of the TTC warnings.
@@ -272,7 +301,7 @@ fn distance_counts<'de, D: serde::Deserializer<'de>>(d: D) -> Result<HysteresisC
 impl Default for HysteresisParams {
     fn default() -> Self {
         let counts = |on_frames, off_frames| HysteresisCounts { on_frames, off_frames };
-        Self { risk: counts(2, 8), ttc: counts(2, 8), distance: counts(2, 16) }
+        Self { release_m: 0.0, risk: counts(2, 8), ttc: counts(2, 8), distance: counts(2, 16) }
     }
 }
 
@@ -287,9 +316,10 @@ macro_rules! count_row {
 }
 
 impl ParamTable for HysteresisParams {
-    /// `[hysteresis.risk]`, `[hysteresis.ttc]`, `[hysteresis.distance]`.
+    /// `[hysteresis]`, `[hysteresis.risk]`, `[hysteresis.ttc]`, `[hysteresis.distance]`.
     #[rustfmt::skip]
     const PARAMS: &'static [Param<Self>] = &[
+        real_param!("hysteresis.release_m", "a warning that is on stays on while its object is at most this far, m (0: off)", release_m).min(0.0).max(100.0).unit("m"),
         count_row!("hysteresis.risk.on_frames", "N_on: consecutive detections before the warning switches on", risk.on_frames, 10.0),
         count_row!("hysteresis.risk.off_frames", "N_off: consecutive clear frames before it switches off", risk.off_frames, 30.0),
         count_row!("hysteresis.ttc.on_frames", "N_on for TTC", ttc.on_frames, 10.0),

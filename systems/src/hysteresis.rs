@@ -1,9 +1,11 @@
 //! Warning hysteresis (BRIEF §5) as its own stage over every method's raw
 //! decision: N_on consecutive detections switch a warning on, N_off
-//! consecutive clear frames switch it off.
+//! consecutive clear frames switch it off. With a release distance
+//! (`hysteresis.release_m`), a warning that is on also stays on while its
+//! object is within that distance.
 
 use bevy_ecs::prelude::*;
-use pedrisk_components::{HysteresisCounter, HysteresisCounts, HysteresisParams, Method, Warning};
+use pedrisk_components::{HysteresisCounter, HysteresisCounts, HysteresisParams, Method, ObjectState, Warning};
 
 use crate::assess::TrackAssessments;
 
@@ -23,13 +25,30 @@ pub fn step(counter: &mut HysteresisCounter, raw: bool, counts: HysteresisCounts
     counter.on
 }
 
-/// The Warn stage's hysteresis: each method's raw warning through its N_on / N_off counter.
-pub fn apply_hysteresis(params: Res<HysteresisParams>, mut tracks: Query<(TrackAssessments, &mut Warning)>) {
-    for (a, mut w) in &mut tracks {
+/// The Warn stage's hysteresis: each method's raw warning through its
+/// N_on / N_off counter. A warning that would switch off while its object
+/// is within `release_m` stays on, one clear frame from off: once the
+/// object is beyond, the next clear frame ends it (holding it by resetting
+/// the count would add N_off frames beyond the release distance, where the
+/// ideal warning has ended).
+pub fn apply_hysteresis(
+    params: Res<HysteresisParams>,
+    mut tracks: Query<(TrackAssessments, Option<&ObjectState>, &mut Warning)>,
+) {
+    for (a, state, mut w) in &mut tracks {
+        // NaN positions are not within any distance.
+        let within = params.release_m > 0.0 && state.is_some_and(|s| s.p.length() <= params.release_m);
         for m in Method::ALL {
             let raw = a.get(m).warn;
             w.raw[m.index()] = raw;
-            step(&mut w.hysteresis[m.index()], raw, params.for_method(m));
+            let counter = &mut w.hysteresis[m.index()];
+            let counts = params.for_method(m);
+            let was_on = counter.on;
+            step(counter, raw, counts);
+            if within && was_on && !counter.on {
+                counter.on = true;
+                counter.run = counts.off_frames.max(1) - 1;
+            }
         }
     }
 }
@@ -53,5 +72,57 @@ mod tests {
         assert_eq!(run(b"0101101", 1, 1), "0101101");
         // A zero count behaves as one.
         assert_eq!(run(b"0101101", 0, 0), "0101101");
+    }
+
+    #[test]
+    fn a_warning_is_held_while_its_object_is_within_the_release_distance() {
+        use pedrisk_components::{Assessment, DistanceAssessment, RiskAssessment, TtcAssessment};
+        // The raw risk warning is on while the object comes to 0.8 m, then
+        // off while it leaves.
+        let frames = [
+            (true, 3.0),
+            (true, 0.8),
+            (false, 1.2),
+            (false, 1.4),
+            (false, 1.6),
+            (false, 1.8),
+            (false, 2.2),
+            (false, 2.6),
+            (false, 3.0),
+        ];
+        let filtered = |release_m: f64, frames: &[(bool, f64)]| -> String {
+            let mut world = World::new();
+            let counts = HysteresisCounts { on_frames: 1, off_frames: 3 };
+            world.insert_resource(HysteresisParams { release_m, risk: counts, ..Default::default() });
+            let e = world
+                .spawn((
+                    RiskAssessment::default(),
+                    TtcAssessment::default(),
+                    DistanceAssessment::default(),
+                    ObjectState::new(3.0, 0.0, -1.0, 0.0),
+                    Warning::default(),
+                ))
+                .id();
+            let mut out = String::new();
+            for &(raw, d) in frames {
+                world.entity_mut(e).insert((
+                    RiskAssessment(Assessment { warn: raw, value: 0.0 }),
+                    ObjectState::new(d, 0.0, -1.0, 0.0),
+                ));
+                world.run_system_cached(apply_hysteresis).unwrap();
+                let w = world.get::<Warning>(e).unwrap();
+                assert_eq!(w.raw(Method::Risk), raw);
+                out.push(if w.filtered(Method::Risk) { '1' } else { '0' });
+            }
+            out
+        };
+        // N_off = 3 alone: off at the third clear frame.
+        assert_eq!(filtered(0.0, &frames), "111100000");
+        // Held within 2 m, and off at the first clear frame beyond it.
+        assert_eq!(filtered(2.0, &frames), "111111000");
+        assert_eq!(filtered(10.0, &frames), "111111111");
+        // The release distance holds a warning; it does not start one.
+        let never: Vec<(bool, f64)> = frames.iter().map(|&(_, d)| (false, d)).collect();
+        assert_eq!(filtered(10.0, &never), "000000000");
     }
 }

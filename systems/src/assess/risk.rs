@@ -23,17 +23,52 @@
 //! fixed growth, P propagated through the constant-velocity model,
 //! F(s)·P·F(s)ᵀ + Q(s); the covariance is then a general 2×2 matrix and
 //! the overlap is evaluated in full.
+//!
+//! Collision term: with `collision = "disk"`, P_i(s) is instead the
+//! probability that the object lies within r_c of the wearer,
+//! P(|x| ≤ r_c) for x ~ N(μ_i − μ_u, Σ_u + Σ_i) (BRIEF §4.3's
+//! dimensionless alternative; [`disk_probability`]). The density rewards
+//! being near the wearer's centre; the disk asks what the ideal warning
+//! asks, whether the object will be inside the bubble.
 
 use std::f64::consts::TAU;
 
 use bevy_ecs::resource::Resource;
 use glam::DVec2;
-use pedrisk_components::{ObjectState, PosVelCovariance, RiskParams, Uncertainty};
+use pedrisk_components::{CollisionTerm, ObjectState, PosVelCovariance, RiskParams, Uncertainty};
 
 /// Below this exponent (−½ dᵀΣ⁻¹d) the overlap is taken as zero: e^{−60}
 /// is 9e−27 of the peak, far below any threshold, and skipping the `exp`
 /// keeps the per-frame cost down when most objects are far away.
 const NEGLIGIBLE_EXPONENT: f64 = -60.0;
+
+/// Beyond this value of erfc's argument, (|d| − r)/(σ√2), the disk term is
+/// taken as zero: erfc(7.5) is 3e−26, the same cut as the density's
+/// (11 σ outside the disk), skipping its `exp` for far objects.
+const NEGLIGIBLE_Z: f64 = 7.5;
+
+/// The collision term's choice, its radius and 1/Δt, read once per frame.
+#[derive(Clone, Copy)]
+struct Collision {
+    disk: bool,
+    radius: f64,
+    inv_dt: f64,
+}
+
+impl Collision {
+    fn of(params: &RiskParams) -> Self {
+        Self {
+            disk: params.collision == CollisionTerm::Disk,
+            radius: params.collision_radius_m,
+            inv_dt: 1.0 / params.event_duration_s,
+        }
+    }
+
+    /// The disk term's P/Δt at offset d ± Σ.
+    fn disk_rate(self, d: DVec2, sigma: [[f64; 2]; 2]) -> f64 {
+        disk_probability(d, sigma, self.radius) * self.inv_dt
+    }
+}
 
 /// Per-frame buffers of the risk model, reused between frames so that the
 /// steady state does not allocate.
@@ -100,6 +135,41 @@ pub fn gaussian_overlap(d: DVec2, sigma: [[f64; 2]; 2]) -> f64 {
     (-0.5 * q).exp() / (TAU * det.sqrt())
 }
 
+/// P(|x| ≤ r) for x ~ N(d, Σ), Σ = [[a, b], [b, c]]: the probability that
+/// an object whose offset from the wearer is d ± Σ lies within r.
+///
+/// There is no closed form (for an isotropic Σ it is a Marcum Q function),
+/// and this runs for every object and prediction step, so it is
+/// approximated with up to three error functions (`libm`'s). In the frame of d (û along it,
+/// ⊥ across), the disk is replaced by the box of the same area whose side
+/// along û is the disk's diameter: the near edge, where the object enters
+/// the bubble and the warning is decided, is exact, and the side across is
+/// πr/4 either way so that a wide Gaussian sees the disk's area πr². The
+/// correlation of the two axes is ignored. Against a Monte Carlo of
+/// random offsets within 3 m and σ from 0.1 to 2 m it is within 0.10
+/// (median 0.006) of the probability; a unit test pins it.
+pub fn disk_probability(d: DVec2, sigma: [[f64; 2]; 2], r: f64) -> f64 {
+    let [[a, b], [_, c]] = sigma;
+    let dist = d.length();
+    let u = if dist > 1e-12 { d / dist } else { DVec2::X };
+    let var_along = a * u.x * u.x + 2.0 * b * u.x * u.y + c * u.y * u.y;
+    let var_across = a * u.y * u.y - 2.0 * b * u.x * u.y + c * u.x * u.x;
+    if !(var_along > 0.0 && var_across > 0.0 && (var_along + var_across).is_finite()) {
+        return 0.0;
+    }
+    let inv_along = 1.0 / (var_along * 2.0).sqrt();
+    let near = (dist - r) * inv_along;
+    if near > NEGLIGIBLE_Z {
+        return 0.0;
+    }
+    let far = (dist + r) * inv_along;
+    let along = 0.5 * (libm::erfc(near) - if far > NEGLIGIBLE_Z { 0.0 } else { libm::erfc(far) });
+    let across_z = std::f64::consts::FRAC_PI_4 * r / (var_across * 2.0).sqrt();
+    // erf(6) is 1 − 2e−17: a narrow Gaussian across needs no error function.
+    let across = if across_z > 6.0 { 1.0 } else { libm::erf(across_z) };
+    along * across
+}
+
 /// Computes R_i for every state into `scratch.risks`, using
 /// `scratch.states` as input. The wearer's covariance is isotropic, so
 /// Σ = Σ_u + Σ_i is diagonal in the object's motion frame and no matrix is
@@ -133,6 +203,7 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
     let norm = inv_dt / TAU;
 
     let use_track = params.uncertainty == Uncertainty::Track;
+    let collision = Collision::of(params);
     for (i, st) in scratch.states.iter().enumerate() {
         let speed = st.v.length();
         let e_lon = if speed > 0.0 { st.v / speed } else { DVec2::X };
@@ -141,7 +212,12 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
             let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
             let cov = track_cov.filter(PosVelCovariance::is_finite);
             let steps = PathSteps { s: &scratch.step_s, user2: &scratch.step_user2, segment: &scratch.step_segment };
-            path_rates(params, st, &path, cov.as_ref(), steps, norm, row);
+            let term = (collision, norm);
+            if collision.disk {
+                path_rates::<true>(params, st, &path, cov.as_ref(), steps, term, row);
+            } else {
+                path_rates::<false>(params, st, &path, cov.as_ref(), steps, term, row);
+            }
             for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
                 *tot += r;
             }
@@ -149,7 +225,13 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         }
         if let Some(cov) = track_cov.filter(PosVelCovariance::is_finite) {
             let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
-            track_covariance_rates(params, st, e_lon, &cov, &scratch.step_s, &scratch.step_user2, norm, row);
+            let steps = (&scratch.step_s[..], &scratch.step_user2[..]);
+            let term = (collision, norm);
+            if collision.disk {
+                track_covariance_rates::<true>(params, st, e_lon, &cov, steps, term, row);
+            } else {
+                track_covariance_rates::<false>(params, st, e_lon, &cov, steps, term, row);
+            }
             for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
                 *tot += r;
             }
@@ -157,23 +239,20 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         }
         // In the object's motion frame the offset across the motion is
         // constant and the one along it grows linearly: d(s) = p + v·s.
-        let p_lon = st.p.dot(e_lon);
-        let p_lat = st.p.dot(e_lon.perp());
-        let (g_lon, g_lat) = (params.growth_lon * speed, params.growth_lat * speed);
+        let object = MotionFrame {
+            p_lon: st.p.dot(e_lon),
+            p_lat: st.p.dot(e_lon.perp()),
+            speed,
+            g_lon: params.growth_lon * speed,
+            g_lat: params.growth_lat * speed,
+            cap,
+        };
         let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
-        let steps = scratch.step_s.iter().zip(&scratch.step_base).zip(&scratch.step_user2);
-        for (out, ((&s, &base), &u2)) in row.iter_mut().zip(steps) {
-            let lon = (base + g_lon * s).min(cap);
-            let lat = (base + g_lat * s).min(cap);
-            let a = lon * lon + u2;
-            let b = lat * lat + u2;
-            let dl = p_lon + speed * s;
-            let inv_ab = 1.0 / (a * b);
-            let exponent = -0.5 * (dl * dl * b + p_lat * p_lat * a) * inv_ab;
-            // Far objects are most of a busy frame: skipping their `exp` is
-            // worth more than a branch-free loop (measured: 17.5 µs against
-            // 20.9 µs for 50 × 30, and 29 µs with a polynomial exp).
-            *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_ab.sqrt() * norm } else { 0.0 };
+        let steps = (&scratch.step_s[..], &scratch.step_base[..], &scratch.step_user2[..]);
+        if collision.disk {
+            fixed_growth_rates::<true>(&object, steps, (collision, norm), row);
+        } else {
+            fixed_growth_rates::<false>(&object, steps, (collision, norm), row);
         }
         for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
             *tot += r;
@@ -197,18 +276,60 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
     }
 }
 
+/// An object in its own motion frame, for [`fixed_growth_rates`].
+struct MotionFrame {
+    p_lon: f64,
+    p_lat: f64,
+    speed: f64,
+    g_lon: f64,
+    g_lat: f64,
+    cap: f64,
+}
+
+/// P_{i,k}/Δt of one object with the fixed growth: Σ is diagonal in its
+/// motion frame, so no matrix is inverted. `steps` are s_k, the speed-free
+/// part of σ and the wearer's σ² per step. `DISK` picks the collision term
+/// at compile time: a branch on it inside the loop cost the density form
+/// 1.3× (criterion, 50 × 30).
+fn fixed_growth_rates<const DISK: bool>(
+    o: &MotionFrame,
+    (step_s, step_base, step_user2): (&[f64], &[f64], &[f64]),
+    (collision, norm): (Collision, f64),
+    row: &mut [f64],
+) {
+    let steps = step_s.iter().zip(step_base).zip(step_user2);
+    for (out, ((&s, &base), &u2)) in row.iter_mut().zip(steps) {
+        let lon = (base + o.g_lon * s).min(o.cap);
+        let lat = (base + o.g_lat * s).min(o.cap);
+        let a = lon * lon + u2;
+        let b = lat * lat + u2;
+        let dl = o.p_lon + o.speed * s;
+        if DISK {
+            *out = collision.disk_rate(DVec2::new(dl, o.p_lat), [[a, 0.0], [0.0, b]]);
+            continue;
+        }
+        let inv_ab = 1.0 / (a * b);
+        let exponent = -0.5 * (dl * dl * b + o.p_lat * o.p_lat * a) * inv_ab;
+        // Far objects are most of a busy frame: skipping their `exp` is
+        // worth more than a branch-free loop (measured: 17.5 µs against
+        // 20.9 µs for 50 × 30, and 29 µs with a polynomial exp).
+        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_ab.sqrt() * norm } else { 0.0 };
+    }
+}
+
 /// P_{i,k}/Δt of one object whose covariance is the fixed growth plus its
 /// track covariance propagated: Σ(s) = Σ_fixed(s) + P_pp + s·(P_pv + P_pvᵀ)
 /// + s²·P_vv + q·s³/3·I, with the wearer's σ² on the diagonal.
-#[allow(clippy::too_many_arguments, reason = "the loop's inputs, gathered once per frame by the caller")]
-fn track_covariance_rates(
+///
+/// `steps` are s_k and the wearer's σ² per step; the second pair the
+/// collision term and the density's normalisation 1/(2π·Δt).
+fn track_covariance_rates<const DISK: bool>(
     params: &RiskParams,
     st: &ObjectState,
     e_lon: DVec2,
     cov: &PosVelCovariance,
-    step_s: &[f64],
-    step_user2: &[f64],
-    norm: f64,
+    (step_s, step_user2): (&[f64], &[f64]),
+    (collision, norm): (Collision, f64),
     row: &mut [f64],
 ) {
     let speed = st.v.length();
@@ -231,9 +352,13 @@ fn track_covariance_rates(
             *out = 0.0;
             continue;
         }
+        let d = st.p + st.v * s;
+        if DISK {
+            *out = collision.disk_rate(d, [[a, b], [b, cc]]);
+            continue;
+        }
         // One division per step, as in the fixed-growth loop.
         let inv_det = 1.0 / det;
-        let d = st.p + st.v * s;
         let exponent = -0.5 * (cc * d.x * d.x - 2.0 * b * d.x * d.y + a * d.y * d.y) * inv_det;
         *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_det.sqrt() * norm } else { 0.0 };
     }
@@ -263,13 +388,13 @@ struct PathSteps<'a> {
 /// propagated as in [`track_covariance_rates`]; the full 2×2 overlap. The
 /// segments' starts and directions are worked out once per object (12
 /// square roots rather than one per step).
-fn path_rates(
+fn path_rates<const DISK: bool>(
     params: &RiskParams,
     st: &ObjectState,
     path: &PredictedPath,
     cov: Option<&PosVelCovariance>,
     steps: PathSteps<'_>,
-    norm: f64,
+    (collision, norm): (Collision, f64),
     row: &mut [f64],
 ) {
     use crate::predict::PREDICTED;
@@ -314,6 +439,10 @@ fn path_rates(
             *out = 0.0;
             continue;
         }
+        if DISK {
+            *out = collision.disk_rate(mu, [[a, b], [b, c]]);
+            continue;
+        }
         let inv_det = 1.0 / det;
         let exponent = -0.5 * (c * mu.x * mu.x - 2.0 * b * mu.x * mu.y + a * mu.y * mu.y) * inv_det;
         *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_det.sqrt() * norm } else { 0.0 };
@@ -347,6 +476,91 @@ mod tests {
             }
         }
         sum * h * h
+    }
+
+    /// P(|x| ≤ r) for x ~ N(d, Σ) by the midpoint rule on a polar grid of
+    /// the disk (200 radii × 400 angles).
+    fn disk_numeric(d: DVec2, sigma: [[f64; 2]; 2], r: f64) -> f64 {
+        let (nr, na) = (200, 400);
+        let (dr, da) = (r / nr as f64, TAU / na as f64);
+        let mut sum = 0.0;
+        for i in 0..nr {
+            let rho = (i as f64 + 0.5) * dr;
+            for j in 0..na {
+                let x = DVec2::from_angle((j as f64 + 0.5) * da) * rho;
+                sum += gaussian_overlap(x - d, sigma) * rho;
+            }
+        }
+        sum * dr * da
+    }
+
+    #[test]
+    fn disk_probability_is_close_to_the_integral_over_the_disk() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut worst, mut total) = (0.0_f64, 0.0);
+        let cases = 60_u32;
+        for _ in 0..cases {
+            let d = DVec2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0));
+            let (s1, s2): (f64, f64) = (rng.random_range(0.1..2.0), rng.random_range(0.1..2.0));
+            let e = DVec2::from_angle(rng.random_range(0.0..std::f64::consts::PI));
+            let (a, c) = (s1 * s1 * e.x * e.x + s2 * s2 * e.y * e.y, s1 * s1 * e.y * e.y + s2 * s2 * e.x * e.x);
+            let b = (s1 * s1 - s2 * s2) * e.x * e.y;
+            let sigma = [[a, b], [b, c]];
+            let err = (disk_probability(d, sigma, 1.0) - disk_numeric(d, sigma, 1.0)).abs();
+            worst = worst.max(err);
+            total += err;
+        }
+        // The box approximation's documented accuracy (Monte Carlo of 400
+        // cases: at most 0.10, median 0.006).
+        assert!(worst < 0.11, "worst {worst}");
+        let mean = total / f64::from(cases);
+        assert!(mean < 0.02, "mean {mean}");
+        // Its limits: a sharp Gaussian is a step at the disk's edge (the
+        // near edge is exact), and a wide one sees the disk's area.
+        let sharp = [[0.0025, 0.0], [0.0, 0.0025]];
+        assert!((disk_probability(DVec2::new(0.5, 0.3), sharp, 1.0) - 1.0).abs() < 1e-9);
+        assert!(disk_probability(DVec2::new(1.5, 0.0), sharp, 1.0) < 1e-9);
+        let edge = disk_probability(DVec2::new(0.0, 1.0), sharp, 1.0);
+        assert!((edge - 0.5).abs() < 0.02, "{edge}");
+        let wide = [[4.0, 0.0], [0.0, 4.0]];
+        let exact = 1.0 - (-1.0_f64 / 8.0).exp();
+        assert!((disk_probability(DVec2::ZERO, wide, 1.0) - exact).abs() < 0.01 * exact);
+        // Hostile covariances give no collision, not NaN.
+        assert_eq!(disk_probability(DVec2::ONE, [[f64::NAN, 0.0], [0.0, 1.0]], 1.0), 0.0);
+        assert_eq!(disk_probability(DVec2::ONE, [[f64::INFINITY, 0.0], [0.0, 1.0]], 1.0), 0.0);
+    }
+
+    #[test]
+    fn disk_risk_asks_whether_the_object_enters_the_disk() {
+        let params = RiskParams { collision: pedrisk_components::CollisionTerm::Disk, ..RiskParams::default() };
+        // Passing 0.6 m and 1.6 m to the side of a 1 m disk.
+        let inside = risks(&params, &[ObjectState::new(3.0, 0.6, -1.2, 0.0)])[0];
+        let outside = risks(&params, &[ObjectState::new(3.0, 1.6, -1.2, 0.0)])[0];
+        assert!((0.0..=1.0).contains(&inside) && outside < inside / 3.0, "{inside} vs {outside}");
+        let wider = RiskParams { collision_radius_m: 2.0, ..params };
+        assert!(risks(&wider, &[ObjectState::new(3.0, 1.6, -1.2, 0.0)])[0] > inside / 2.0);
+        // The three forms (fixed growth, zero track covariance, a straight
+        // path) give the same disk risk.
+        let states = [ObjectState::new(4.0, 0.3, -1.3, 0.0), ObjectState::new(2.0, -2.0, 0.2, 0.9)];
+        let fixed = risks(&params, &states);
+        let track = RiskParams { uncertainty: Uncertainty::Track, process_accel: 0.0, ..params };
+        let mut t = RiskScratch {
+            states: states.to_vec(),
+            covariances: vec![Some(PosVelCovariance::default()); 2],
+            ..Default::default()
+        };
+        assess_all(&track, &mut t);
+        let mut p = RiskScratch {
+            states: states.to_vec(),
+            paths: states.iter().map(|st| Some(straight_path(st))).collect(),
+            ..Default::default()
+        };
+        assess_all(&params, &mut p);
+        for ((a, b), c) in fixed.iter().zip(&t.risks).zip(&p.risks) {
+            assert!(*a > 1e-6, "{a}");
+            assert!((a - b).abs() <= 1e-9 * a && (a - c).abs() <= 1e-9 * a, "{a} {b} {c}");
+        }
     }
 
     #[test]
