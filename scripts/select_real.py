@@ -22,7 +22,8 @@ only, with one CITR clip (for CI's check that the script works);
 docs/evaluation.md's numbers come from the full grid. `--grid release` runs
 the grid of the release distance instead (`[hysteresis] release_m` 0, 1.5,
 2 m × uncertainty fixed / track × five (risk threshold, TTC time threshold)
-pairs, the counts at their defaults).
+pairs, the counts at their defaults; and the same with the risk horizon at
+2 s instead of 3, R at 0 or 2 m).
 """
 
 import itertools
@@ -45,13 +46,17 @@ def release_grid():
     """`--grid release`: (name, pedrisk.toml text) with the release distance."""
     out = []
     pairs = [(0.02, 3.5), (0.035, 3.0), (0.05, 3.0), (0.075, 3.0), (0.1, 3.0)]
-    for unc, (thr, ttc_t), rel in itertools.product(["fixed", "track"], pairs, [0.0, 1.5, 2.0]):
-        name = f"{unc}_thr{thr}_ttc{ttc_t}_rel{rel}"
-        text = (
-            f'[risk]\nthreshold = {thr}\nuncertainty = "{unc}"\n'
-            f"[ttc]\ntime_threshold_s = {ttc_t}\n[hysteresis]\nrelease_m = {rel}\n"
-        )
-        out.append((name, text))
+    # The risk model's horizon too (2 s is what the clean oracle grid chose),
+    # with R at 0 or 2 m only.
+    horizons = [(3.0, [0.0, 1.5, 2.0]), (2.0, [0.0, 2.0])]
+    for horizon, rels in horizons:
+        for unc, (thr, ttc_t), rel in itertools.product(["fixed", "track"], pairs, rels):
+            name = f"{unc}_thr{thr}_ttc{ttc_t}_rel{rel}" + ("" if horizon == 3.0 else f"_h{horizon}")
+            text = (
+                f'[risk]\nthreshold = {thr}\nuncertainty = "{unc}"\nhorizon_s = {horizon}\n'
+                f"[ttc]\ntime_threshold_s = {ttc_t}\n[hysteresis]\nrelease_m = {rel}\n"
+            )
+            out.append((name, text))
     return out
 
 
