@@ -62,7 +62,7 @@ def release_grid():
 
 def grid(quick):
     """The configurations: (name, pedrisk.toml text)."""
-    if "--grid" in sys.argv and sys.argv[sys.argv.index("--grid") + 1 :][:1] == ["release"]:
+    if ("--grid", "release") in zip(sys.argv, sys.argv[1:]):
         return release_grid()[:2] if quick else release_grid()
     out = []
     combos = itertools.product(["fixed", "track"], [1, 2], [4, 8], [(0.02, 3.5), (0.035, 3.0)])

@@ -47,20 +47,24 @@ const NEGLIGIBLE_EXPONENT: f64 = -60.0;
 /// (11 σ outside the disk), skipping its `exp` for far objects.
 const NEGLIGIBLE_Z: f64 = 7.5;
 
-/// The collision term's choice, its radius and 1/Δt, read once per frame.
+/// The collision term's choice and constants, read once per frame: the
+/// disk's radius, 1/Δt, and the density's normalisation 1/(2π·Δt).
 #[derive(Clone, Copy)]
 struct Collision {
     disk: bool,
     radius: f64,
     inv_dt: f64,
+    norm: f64,
 }
 
 impl Collision {
     fn of(params: &RiskParams) -> Self {
+        let inv_dt = 1.0 / params.event_duration_s;
         Self {
             disk: params.collision == CollisionTerm::Disk,
             radius: params.collision_radius_m,
-            inv_dt: 1.0 / params.event_duration_s,
+            inv_dt,
+            norm: inv_dt / TAU,
         }
     }
 
@@ -178,7 +182,6 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
     let n = scratch.states.len();
     let k_steps = params.steps();
     let ds = params.interval_s;
-    let inv_dt = 1.0 / params.event_duration_s;
     scratch.rate.clear();
     scratch.rate.resize(n * k_steps, 0.0);
     scratch.total_rate.clear();
@@ -200,7 +203,6 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         scratch.step_segment.push(path_segment(s));
     }
     let cap = params.sigma_max_m;
-    let norm = inv_dt / TAU;
 
     let use_track = params.uncertainty == Uncertainty::Track;
     let collision = Collision::of(params);
@@ -212,11 +214,10 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
             let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
             let cov = track_cov.filter(PosVelCovariance::is_finite);
             let steps = PathSteps { s: &scratch.step_s, user2: &scratch.step_user2, segment: &scratch.step_segment };
-            let term = (collision, norm);
             if collision.disk {
-                path_rates::<true>(params, st, &path, cov.as_ref(), steps, term, row);
+                path_rates::<true>(params, st, &path, cov.as_ref(), steps, collision, row);
             } else {
-                path_rates::<false>(params, st, &path, cov.as_ref(), steps, term, row);
+                path_rates::<false>(params, st, &path, cov.as_ref(), steps, collision, row);
             }
             for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
                 *tot += r;
@@ -226,11 +227,10 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         if let Some(cov) = track_cov.filter(PosVelCovariance::is_finite) {
             let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
             let steps = (&scratch.step_s[..], &scratch.step_user2[..]);
-            let term = (collision, norm);
             if collision.disk {
-                track_covariance_rates::<true>(params, st, e_lon, &cov, steps, term, row);
+                track_covariance_rates::<true>(params, st, e_lon, &cov, steps, collision, row);
             } else {
-                track_covariance_rates::<false>(params, st, e_lon, &cov, steps, term, row);
+                track_covariance_rates::<false>(params, st, e_lon, &cov, steps, collision, row);
             }
             for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
                 *tot += r;
@@ -250,9 +250,9 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
         let steps = (&scratch.step_s[..], &scratch.step_base[..], &scratch.step_user2[..]);
         if collision.disk {
-            fixed_growth_rates::<true>(&object, steps, (collision, norm), row);
+            fixed_growth_rates::<true>(&object, steps, collision, row);
         } else {
-            fixed_growth_rates::<false>(&object, steps, (collision, norm), row);
+            fixed_growth_rates::<false>(&object, steps, collision, row);
         }
         for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
             *tot += r;
@@ -294,7 +294,7 @@ struct MotionFrame {
 fn fixed_growth_rates<const DISK: bool>(
     o: &MotionFrame,
     (step_s, step_base, step_user2): (&[f64], &[f64], &[f64]),
-    (collision, norm): (Collision, f64),
+    collision: Collision,
     row: &mut [f64],
 ) {
     let steps = step_s.iter().zip(step_base).zip(step_user2);
@@ -313,7 +313,7 @@ fn fixed_growth_rates<const DISK: bool>(
         // Far objects are most of a busy frame: skipping their `exp` is
         // worth more than a branch-free loop (measured: 17.5 µs against
         // 20.9 µs for 50 × 30, and 29 µs with a polynomial exp).
-        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_ab.sqrt() * norm } else { 0.0 };
+        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_ab.sqrt() * collision.norm } else { 0.0 };
     }
 }
 
@@ -321,15 +321,14 @@ fn fixed_growth_rates<const DISK: bool>(
 /// track covariance propagated: Σ(s) = Σ_fixed(s) + P_pp + s·(P_pv + P_pvᵀ)
 /// + s²·P_vv + q·s³/3·I, with the wearer's σ² on the diagonal.
 ///
-/// `steps` are s_k and the wearer's σ² per step; the second pair the
-/// collision term and the density's normalisation 1/(2π·Δt).
+/// `steps` are s_k and the wearer's σ² per step.
 fn track_covariance_rates<const DISK: bool>(
     params: &RiskParams,
     st: &ObjectState,
     e_lon: DVec2,
     cov: &PosVelCovariance,
     (step_s, step_user2): (&[f64], &[f64]),
-    (collision, norm): (Collision, f64),
+    collision: Collision,
     row: &mut [f64],
 ) {
     let speed = st.v.length();
@@ -360,7 +359,7 @@ fn track_covariance_rates<const DISK: bool>(
         // One division per step, as in the fixed-growth loop.
         let inv_det = 1.0 / det;
         let exponent = -0.5 * (cc * d.x * d.x - 2.0 * b * d.x * d.y + a * d.y * d.y) * inv_det;
-        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_det.sqrt() * norm } else { 0.0 };
+        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_det.sqrt() * collision.norm } else { 0.0 };
     }
 }
 
@@ -394,7 +393,7 @@ fn path_rates<const DISK: bool>(
     path: &PredictedPath,
     cov: Option<&PosVelCovariance>,
     steps: PathSteps<'_>,
-    (collision, norm): (Collision, f64),
+    collision: Collision,
     row: &mut [f64],
 ) {
     use crate::predict::PREDICTED;
@@ -445,7 +444,7 @@ fn path_rates<const DISK: bool>(
         }
         let inv_det = 1.0 / det;
         let exponent = -0.5 * (c * mu.x * mu.x - 2.0 * b * mu.x * mu.y + a * mu.y * mu.y) * inv_det;
-        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_det.sqrt() * norm } else { 0.0 };
+        *out = if exponent > NEGLIGIBLE_EXPONENT { exponent.exp() * inv_det.sqrt() * collision.norm } else { 0.0 };
     }
 }
 
