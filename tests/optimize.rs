@@ -53,10 +53,12 @@ fn captured_states_score_exactly_like_the_direct_run() {
 #[test]
 fn the_ga_is_deterministic_beats_the_defaults_and_writes_a_usable_config() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |name: &str, threads: &str| {
+    let run = |name: &str, threads: &str, search: &str| {
         let out = dir.path().join(name);
         let o = pedrisk(&[
             "optimize",
+            "--search",
+            search,
             "--method",
             "ttc",
             "--variant",
@@ -75,9 +77,12 @@ fn the_ga_is_deterministic_beats_the_defaults_and_writes_a_usable_config() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         std::fs::read_to_string(out).unwrap()
     };
-    let a = run("a.toml", "1");
-    let b = run("b.toml", "2");
+    let a = run("a.toml", "1", "ga");
+    let b = run("b.toml", "2", "ga");
     assert_eq!(a, b, "same seed, same result, with 1 or 2 threads");
+    let (c, d) = (run("c.toml", "1", "cmaes"), run("d.toml", "2", "cmaes"));
+    assert_eq!(c, d, "CMA-ES: same seed, same result, with 1 or 2 threads");
+    assert!(c.contains("--search cmaes"), "{c}");
     // "# IoU, default → tuned: training split X → Y %, test split (...) Z → W %"
     let line = a.lines().find(|l| l.starts_with("# IoU")).unwrap();
     let nums: Vec<f64> = line
@@ -191,6 +196,50 @@ fn generated_corpus_splits_evaluate_and_tune_with_a_validation_choice() {
     assert!(fragment.contains("test split (10 built-in and generated scenes)"), "{fragment}");
     let o = pedrisk(&["config", "--check", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The tuned table by the same protocol, searched by CMA-ES: every cell
+    // chosen on validation, the tally of the test split consistent with the cells.
+    let table = dir.path().join("table");
+    let o = pedrisk(&[
+        "table",
+        "--experiments",
+        "1",
+        "--population",
+        "4",
+        "--generations",
+        "1",
+        "--search",
+        "cmaes",
+        "--corpus",
+        corpus.to_str().unwrap(),
+        "--out",
+        table.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(table.join("table.json")).unwrap()).unwrap();
+    assert_eq!((j["test_scene_count"].as_u64(), j["validation_scene_count"].as_u64()), (Some(10), Some(5)), "{j}");
+    assert_eq!(j["ga"]["search"], "cmaes");
+    let cells = j["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 6);
+    let (mut better, mut worse) = (0, 0);
+    for c in cells {
+        let (chosen, default) =
+            (c["validation_iou_chosen"].as_f64().unwrap(), c["validation_iou_default"].as_f64().unwrap());
+        assert!(chosen >= default, "the choice never scores below the defaults on validation: {c}");
+        let (trained, train_default) =
+            (c["train_iou_tuned"].as_f64().unwrap(), c["train_iou_default"].as_f64().unwrap());
+        assert!(trained >= train_default, "the search starts from the defaults: {c}");
+        let choice = c["validation_choice"].as_str().unwrap();
+        let (tuned, at_default) = (c["test_iou_tuned"].as_f64().unwrap(), c["test_iou_default"].as_f64().unwrap());
+        if choice == "the defaults" {
+            assert_eq!(tuned, at_default, "{c}");
+        }
+        better += (tuned > at_default) as u64;
+        worse += (tuned < at_default) as u64;
+    }
+    assert_eq!((j["cells_better"].as_u64(), j["cells_worse"].as_u64()), (Some(better), Some(worse)), "{j}");
+    let md = std::fs::read_to_string(table.join("table.md")).unwrap();
+    assert!(md.contains(&format!("better in {better} of 6 cells, worse in {worse}")), "{md}");
     // --generate without --out is refused by the parser; zero scenes by the command.
     assert!(!pedrisk(&["scenes", "--generate", "3"]).status.success());
     let o = pedrisk(&["scenes", "--generate", "0", "--out", dir.path().join("z").to_str().unwrap()]);

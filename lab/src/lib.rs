@@ -24,6 +24,7 @@
 pub mod analysis;
 pub mod app;
 pub mod batch;
+pub mod cmaes;
 pub mod config;
 pub mod error;
 pub mod experiment;

@@ -57,6 +57,25 @@ impl From<MethodArg> for Method {
     }
 }
 
+/// The search algorithm of a tuning run.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SearchArg {
+    /// The genetic algorithm (the default).
+    #[default]
+    Ga,
+    /// CMA-ES (`cmaes.rs`), from the same start with about as many evaluations.
+    Cmaes,
+}
+
+impl SearchArg {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SearchArg::Ga => "ga",
+            SearchArg::Cmaes => "cmaes",
+        }
+    }
+}
+
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum VariantArg {
     Plain,
@@ -93,6 +112,9 @@ pub struct OptimizeArgs {
     /// Generations of the search.
     #[arg(long, default_value_t = 15)]
     pub generations: usize,
+    /// The search: the genetic algorithm, or CMA-ES with λ = --population for --generations generations.
+    #[arg(long, value_enum, default_value_t = SearchArg::Ga)]
+    pub search: SearchArg,
     /// The tuned parameters, as a pedrisk.toml fragment for `evaluate --config`.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
@@ -149,7 +171,7 @@ impl Gene {
     }
 
     /// Position in [0, 1] of a value.
-    fn unit(&self, v: f64) -> f64 {
+    pub(crate) fn unit(&self, v: f64) -> f64 {
         let u = if self.log {
             (v.ln() - self.lo.ln()) / (self.hi.ln() - self.lo.ln())
         } else {
@@ -307,6 +329,67 @@ pub fn split_scenes() -> Result<(Vec<Scene>, Vec<Scene>), EngineError> {
     Ok(all.into_iter().partition(|s| !TEST_SCENES.contains(&s.name.as_str())))
 }
 
+/// The scenes of a tuning run: the built-in split, plus a generated
+/// corpus's `train`, `validation` and `test` directories when there is one
+/// (without a corpus the validation split is empty).
+pub struct Splits {
+    pub train: Vec<Scene>,
+    pub validation: Vec<Scene>,
+    pub test: Vec<Scene>,
+}
+
+impl Splits {
+    pub fn load(corpus: Option<&Path>) -> Result<Self, EngineError> {
+        let (mut train, mut test) = split_scenes()?;
+        let mut validation = Vec::new();
+        if let Some(dir) = corpus {
+            train.extend(load_dir(&dir.join("train"))?);
+            validation = load_dir(&dir.join("validation"))?;
+            test.extend(load_dir(&dir.join("test"))?);
+        }
+        Ok(Self { train, validation, test })
+    }
+}
+
+/// The choice among the defaults and each generation's best on the
+/// validation split (early stopping): the GA's last best may have fitted
+/// the training scenes' quirks.
+pub struct Choice {
+    pub config: Config,
+    /// 0: the defaults; k: the best of generation k − 1.
+    pub pick: usize,
+    pub validation_default: f64,
+    pub validation_chosen: f64,
+}
+
+impl Choice {
+    pub fn label(&self) -> String {
+        if self.pick == 0 { "the defaults".to_string() } else { format!("the best of generation {}", self.pick - 1) }
+    }
+}
+
+/// Scores the defaults and `tuned`'s history on `validation` and keeps the
+/// best (ties go to the earlier, so to the defaults first).
+pub fn choose_on_validation(
+    base: &Config,
+    tuned: &Tuned,
+    validation: &[Captured],
+    method: Method,
+    variant: Variant,
+) -> Result<Choice, EngineError> {
+    let mut candidates = vec![base.clone()];
+    candidates.extend(tuned.history.iter().cloned());
+    let scores: Vec<f64> =
+        candidates.iter().map(|c| score(c, validation, method, variant)).collect::<Result<_, _>>()?;
+    let pick = (0..scores.len()).max_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(b.cmp(&a))).unwrap_or(0);
+    Ok(Choice {
+        config: candidates.swap_remove(pick),
+        pick,
+        validation_default: scores[0],
+        validation_chosen: scores[pick],
+    })
+}
+
 /// What a GA run found.
 #[derive(Clone, Debug)]
 pub struct Tuned {
@@ -326,6 +409,25 @@ pub struct GaSettings {
     pub population: usize,
     pub generations: usize,
     pub seed: u64,
+    pub search: SearchArg,
+}
+
+/// The fitness of each point (unit scale) of `points`, in parallel and in
+/// order (so the same for any thread count); a point whose config is not
+/// valid scores −∞.
+pub fn score_all(
+    base: &Config,
+    genes: &[Gene],
+    points: &[Vec<f64>],
+    fitness: &(impl Fn(&Config) -> f64 + Sync),
+) -> Vec<f64> {
+    points
+        .par_iter()
+        .map(|u| {
+            let c = apply(base, genes, u);
+            if c.validate().is_err() { f64::NEG_INFINITY } else { fitness(&c) }
+        })
+        .collect()
 }
 
 /// The GA over `genes`, maximising `fitness`; stops early when `stop` is set.
@@ -342,14 +444,7 @@ pub fn genetic_search(
     let population = ga.population.max(4);
     let generations = ga.generations;
     let mut rng = ChaCha8Rng::seed_from_u64(ga.seed);
-    let eval = |pop: &[Vec<f64>]| -> Vec<f64> {
-        pop.par_iter()
-            .map(|u| {
-                let c = apply(base, genes, u);
-                if c.validate().is_err() { f64::NEG_INFINITY } else { fitness(&c) }
-            })
-            .collect()
-    };
+    let eval = |pop: &[Vec<f64>]| -> Vec<f64> { score_all(base, genes, pop, &fitness) };
     let mut pop: Vec<Vec<f64>> = vec![genes.iter().map(|g| g.unit(g.value_of(base))).collect()];
     while pop.len() < population {
         pop.push((0..n).map(|_| rng.random::<f64>()).collect());
@@ -460,9 +555,11 @@ pub fn tune(
     let genes = genes(method, variant);
     let stop = interrupt_flag();
     let train_default = score(base, train, method, variant)?;
-    let outcome = genetic_search(base, &genes, ga, stop, progress, |c| {
-        score(c, train, method, variant).unwrap_or(f64::NEG_INFINITY)
-    });
+    let fitness = |c: &Config| score(c, train, method, variant).unwrap_or(f64::NEG_INFINITY);
+    let outcome = match ga.search {
+        SearchArg::Ga => genetic_search(base, &genes, ga, stop, progress, fitness),
+        SearchArg::Cmaes => crate::cmaes::cma_search(base, &genes, ga, stop, progress, fitness),
+    };
     let (train_tuned, done) = (outcome.fitness, outcome.generations_run);
     let config = apply(base, &genes, &outcome.best);
     Ok(Tuned {
@@ -505,13 +602,8 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
     let workers = crate::batch::worker_pool(args.run.threads)?;
     let jpdaf = variant == Variant::Jpdaf;
     workers.install(|| {
-        let (mut train_scenes, mut test_scenes) = split_scenes()?;
-        let mut validation_scenes = Vec::new();
-        if let Some(dir) = &args.corpus {
-            train_scenes.extend(load_dir(&dir.join("train"))?);
-            validation_scenes = load_dir(&dir.join("validation"))?;
-            test_scenes.extend(load_dir(&dir.join("test"))?);
-        }
+        let Splits { train: train_scenes, validation: validation_scenes, test: test_scenes } =
+            Splits::load(args.corpus.as_deref())?;
         eprintln!(
             "optimize: running {} training, {} validation and {} test scenes once (experiment {})",
             train_scenes.len(),
@@ -522,37 +614,36 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
         let train = capture(&base, args.experiment, &train_scenes, jpdaf)?;
         let validation = capture(&base, args.experiment, &validation_scenes, jpdaf)?;
         let test = capture(&base, args.experiment, &test_scenes, jpdaf)?;
-        let ga = GaSettings { population: args.population, generations: args.generations, seed: args.random.seed };
+        let ga = GaSettings {
+            population: args.population,
+            generations: args.generations,
+            seed: args.random.seed,
+            search: args.search,
+        };
         let bar =
             crate::batch::progress_bar(args.generations as u64 + 1, "generation {pos}/{len} [{bar:30}] {eta} left");
         let mut t = tune(&base, method, variant, &train, ga, &bar)?;
         bar.finish_and_clear();
-        // With a validation split, the choice among the defaults and each
-        // generation's best is made there (early stopping): the GA's last
-        // best may have fitted the training scenes' quirks.
         let mut selection = String::new();
         if !validation.is_empty() {
-            let mut candidates = vec![base.clone()];
-            candidates.extend(t.history.iter().cloned());
-            let scores: Vec<f64> =
-                candidates.iter().map(|c| score(c, &validation, method, variant)).collect::<Result<_, _>>()?;
-            let pick = (0..scores.len()).max_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(b.cmp(&a))).unwrap_or(0);
-            t.config = candidates[pick].clone();
-            t.values = gene_values(&genes(method, variant), &t.config);
+            let choice = choose_on_validation(&base, &t, &validation, method, variant)?;
             selection = format!(
                 "# validation split ({} scenes): defaults {:.2} %, chosen {:.2} % ({})\n",
                 validation.len(),
-                scores[0] * 100.0,
-                scores[pick] * 100.0,
-                if pick == 0 { "the defaults".to_string() } else { format!("the best of generation {}", pick - 1) }
+                choice.validation_default * 100.0,
+                choice.validation_chosen * 100.0,
+                choice.label()
             );
+            t.config = choice.config;
+            t.values = gene_values(&genes(method, variant), &t.config);
         }
         let test_default = score(&base, &test, method, variant)?;
         let test_tuned = score(&t.config, &test, method, variant)?;
         let genes = genes(method, variant);
         let integer = |k: &str| genes.iter().any(|g| g.key == k && g.integer);
         let header = format!(
-            "# pedrisk optimize --method {} --variant {} --experiment {} --seed {} --population {} --generations {}\n\
+            "# pedrisk optimize --method {} --variant {} --experiment {} --seed {} --population {} --generations {} \
+             --search {}\n\
              # {} generations run{}\n\
              # IoU, default → tuned: training split {:.2} → {:.2} %, test split ({}) {:.2} → {:.2} %\n{}",
             method.as_str(),
@@ -561,6 +652,7 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
             args.random.seed,
             args.population,
             args.generations,
+            args.search.as_str(),
             t.generations_run,
             if t.interrupted { " (interrupted: the best so far)" } else { "" },
             t.train_default * 100.0,

@@ -19,8 +19,8 @@ use crate::batch::RunSetup;
 use crate::config::Config;
 use crate::error::EngineError;
 use crate::optimize::{
-    GaSettings, TEST_SCENES, VariantArg, capture, genes, interrupt_flag, score, split_scenes, toml_fragment, tune,
-    write_atomic,
+    GaSettings, SearchArg, Splits, TEST_SCENES, VariantArg, capture, choose_on_validation, genes, interrupt_flag,
+    score, toml_fragment, tune, write_atomic,
 };
 use crate::report::{EXPERIMENT_NAMES, PAPER_TABLE};
 
@@ -38,20 +38,30 @@ pub struct TableArgs {
     /// GA generations per table cell.
     #[arg(long, default_value_t = 15)]
     pub generations: usize,
+    /// The search: the genetic algorithm, or CMA-ES (λ = --population, --generations generations).
+    #[arg(long, value_enum, default_value_t = SearchArg::Ga)]
+    pub search: SearchArg,
+    /// A generated corpus (`pedrisk scenes --generate N --out DIR`): every cell tunes on the built-in training scenes and DIR/train, chooses among the defaults and each generation's best on DIR/validation, and reports the built-in test scenes and DIR/test.
+    #[arg(long, value_name = "DIR")]
+    pub corpus: Option<PathBuf>,
     #[command(flatten)]
     pub random: crate::batch::Seed,
     #[command(flatten)]
     pub run: crate::batch::RunSetup,
 }
 
-/// One cell: test-split IoU with defaults and tuned, training IoU tuned, the tuned values.
+/// One cell: test-split IoU with defaults and tuned, training IoU tuned,
+/// the validation choice (with a corpus), the tuned values.
 struct Cell {
     experiment: u32,
     method: Method,
     variant: Variant,
     test_default: f64,
     test_tuned: f64,
+    train_default: f64,
     train_tuned: f64,
+    /// (defaults, chosen, what was chosen) on the validation split.
+    validation: Option<(f64, f64, String)>,
     values: Vec<(&'static str, f64)>,
 }
 
@@ -78,37 +88,52 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
         return Err(EngineError::Usage("--population must be 4–10000 and --generations at most 10000".into()));
     }
     let base = Config::load_or_default(args.run.config.as_deref())?;
-    let ga = GaSettings { population: args.population, generations: args.generations, seed: args.random.seed };
+    let ga = GaSettings {
+        population: args.population,
+        generations: args.generations,
+        seed: args.random.seed,
+        search: args.search,
+    };
     let workers = crate::batch::worker_pool(args.run.threads)?;
     let stop = interrupt_flag();
     let cells_per = |e: u32| if e == 1 { 6 } else { 9 };
     let total: u64 = args.experiments.iter().map(|&e| cells_per(e) * (args.generations as u64 + 1)).sum();
     let bar = crate::batch::progress_bar(total, "{msg:>28} [{bar:30}] {percent}% {eta} left");
     let mut cells = Vec::new();
+    let splits = Splits::load(args.corpus.as_deref())?;
     workers.install(|| -> Result<(), EngineError> {
-        let (train_scenes, test_scenes) = split_scenes()?;
         for &e in &args.experiments {
             if stop.load(Ordering::Relaxed) {
                 break;
             }
             bar.set_message(format!("experiment {e}: perception"));
             let jpdaf = e > 1;
-            let train = capture(&base, e, &train_scenes, jpdaf)?;
-            let test = capture(&base, e, &test_scenes, jpdaf)?;
+            let train = capture(&base, e, &splits.train, jpdaf)?;
+            let validation = capture(&base, e, &splits.validation, jpdaf)?;
+            let test = capture(&base, e, &splits.test, jpdaf)?;
             for m in Method::ALL {
                 for v in Variant::ALL {
                     if (v == Variant::Jpdaf && e == 1) || stop.load(Ordering::Relaxed) {
                         continue;
                     }
                     bar.set_message(format!("experiment {e}: {} {}", m.as_str(), v.as_str()));
-                    let t = tune(&base, m, v, &train, ga, &bar)?;
+                    let mut t = tune(&base, m, v, &train, ga, &bar)?;
+                    let mut chosen = None;
+                    if !validation.is_empty() {
+                        let choice = choose_on_validation(&base, &t, &validation, m, v)?;
+                        chosen = Some((choice.validation_default, choice.validation_chosen, choice.label()));
+                        t.values = crate::optimize::gene_values(&genes(m, v), &choice.config);
+                        t.config = choice.config;
+                    }
                     cells.push(Cell {
                         experiment: e,
                         method: m,
                         variant: v,
                         test_default: score(&base, &test, m, v)?,
                         test_tuned: score(&t.config, &test, m, v)?,
+                        train_default: t.train_default,
                         train_tuned: t.train_tuned,
+                        validation: chosen,
                         values: t.values,
                     });
                 }
@@ -142,25 +167,45 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
                 "variant": c.variant.as_str(),
                 "test_iou_tuned": c.test_tuned,
                 "test_iou_default": c.test_default,
+                "train_iou_default": c.train_default,
                 "train_iou_tuned": c.train_tuned,
+                "validation_iou_default": c.validation.as_ref().map(|v| v.0),
+                "validation_iou_chosen": c.validation.as_ref().map(|v| v.1),
+                "validation_choice": c.validation.as_ref().map(|v| v.2.clone()),
                 "paper_iou": paper(c.experiment, c.method, c.variant) / 100.0,
                 "tuned": c.values.iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
             })
         })
         .collect();
+    let (better, worse, worst) = tally(&cells);
     let j = json!({
         "test_scenes": TEST_SCENES,
-        "ga": {"population": args.population, "generations": args.generations, "seed": args.random.seed},
+        "corpus": args.corpus.as_ref().map(|d| d.display().to_string()),
+        "test_scene_count": splits.test.len(),
+        "validation_scene_count": splits.validation.len(),
+        "cells_better": better,
+        "cells_worse": worse,
+        "worst_change_points": worst,
+        "ga": {"population": args.population, "generations": args.generations, "seed": args.random.seed, "search": args.search.as_str()},
         "interrupted": stop.load(Ordering::Relaxed),
         "cells": json_cells,
     });
     write_atomic(&args.out.join("table.json"), serde_json::to_string_pretty(&j).expect("json").as_bytes())?;
-    let md = table_markdown(&cells, args);
+    let md = table_markdown(&cells, args, &splits);
     write_atomic(&args.out.join("table.md"), md.as_bytes())?;
     Ok(md)
 }
 
-fn table_markdown(cells: &[Cell], args: &TableArgs) -> String {
+/// Cells where the tuned parameters beat the defaults on the test split,
+/// cells where they lose, and the largest loss (points; 0 when none loses).
+fn tally(cells: &[Cell]) -> (usize, usize, f64) {
+    let better = cells.iter().filter(|c| c.test_tuned > c.test_default).count();
+    let worse = cells.iter().filter(|c| c.test_tuned < c.test_default).count();
+    let worst = cells.iter().map(|c| (c.test_tuned - c.test_default) * 100.0).fold(0.0, f64::min);
+    (better, worse, worst)
+}
+
+fn table_markdown(cells: &[Cell], args: &TableArgs, splits: &Splits) -> String {
     let mut md = String::from("| experiment | variant | Risk | TTC | Distance |\n|---|---|---|---|---|\n");
     let mut experiments: Vec<u32> = cells.iter().map(|c| c.experiment).collect();
     experiments.dedup();
@@ -194,15 +239,40 @@ fn table_markdown(cells: &[Cell], args: &TableArgs) -> String {
             );
         }
     }
+    let (better, worse, worst) = tally(cells);
+    let algo = match args.search {
+        SearchArg::Ga => "the GA",
+        SearchArg::Cmaes => "CMA-ES",
+    };
+    let protocol = match &args.corpus {
+        None => format!(
+            "on the test split ({}), with parameters tuned by {algo} on the other ten scenes",
+            TEST_SCENES.join(", ")
+        ),
+        Some(dir) => format!(
+            "on the test split ({} scenes: the built-in {} and `{}/test`), with parameters tuned by {algo} \
+             on the other ten built-in scenes and `{}/train` ({} scenes), then chosen among the defaults and \
+             each generation's best on `{}/validation` ({} scenes)",
+            splits.test.len(),
+            TEST_SCENES.join(", "),
+            dir.display(),
+            dir.display(),
+            splits.train.len(),
+            dir.display(),
+            splits.validation.len()
+        ),
+    };
     let _ = write!(
         md,
-        "\nWarning IoU (%) on the test split ({}), with parameters tuned by the GA on the other ten \
-         scenes (population {}, {} generations, seed {}); in brackets the defaults' IoU on the same \
-         scenes and the paper's Table I. Bold: the best method of the row.\n",
-        TEST_SCENES.join(", "),
+        "\nWarning IoU (%) {protocol} (population {}, {} generations, seed {}); in brackets the defaults' IoU \
+         on the same scenes and the paper's Table I. Bold: the best method of the row. Tuned against the \
+         defaults on the test split: better in {better} of {} cells, worse in {worse}, largest loss {:.2} \
+         points.\n",
         args.population,
         args.generations,
-        args.random.seed
+        args.random.seed,
+        cells.len(),
+        worst.abs()
     );
     md
 }
@@ -228,6 +298,9 @@ pub struct ResultsArgs {
     /// Wearers of the real trajectories in the noise sweeps.
     #[arg(long, default_value_t = 40)]
     pub real_sample: usize,
+    /// Tune the table on a generated corpus with a validation choice (see `pedrisk table --corpus`).
+    #[arg(long, value_name = "DIR")]
+    pub corpus: Option<PathBuf>,
     /// Worker threads running episodes in parallel (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -246,6 +319,8 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
         experiments: if q { vec![1, 3] } else { vec![1, 2, 3, 4, 5] },
         population: if q { 4 } else { args.population },
         generations: if q { 1 } else { args.generations },
+        corpus: args.corpus.clone(),
+        search: SearchArg::Ga,
         random: Default::default(),
         run: RunSetup { config: None, threads: args.threads },
     };
