@@ -26,7 +26,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::config::Config;
-use crate::optimize::{GaOutcome, GaSettings, Gene, score_all};
+use crate::optimize::{GaOutcome, GaSettings, Gene, score_all, start_point};
 
 /// Initial step size on the unit box: a third of every gene's range, wide
 /// enough that the first generation explores as the GA's random start does.
@@ -211,7 +211,7 @@ pub fn cma_search(
     fitness: impl Fn(&Config) -> f64 + Sync,
 ) -> GaOutcome {
     let mut rng = ChaCha8Rng::seed_from_u64(ga.seed);
-    let start: Vec<f64> = genes.iter().map(|g| g.unit(g.value_of(base))).collect();
+    let start = start_point(base, genes);
     let first = score_all(base, genes, std::slice::from_ref(&start), &fitness);
     let mut best = (start.clone(), first[0]);
     progress.inc(1);

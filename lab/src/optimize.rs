@@ -171,7 +171,7 @@ impl Gene {
     }
 
     /// Position in [0, 1] of a value.
-    pub(crate) fn unit(&self, v: f64) -> f64 {
+    fn unit(&self, v: f64) -> f64 {
         let u = if self.log {
             (v.ln() - self.lo.ln()) / (self.hi.ln() - self.lo.ln())
         } else {
@@ -403,6 +403,15 @@ pub struct Tuned {
     pub history: Vec<Config>,
 }
 
+impl Tuned {
+    /// Takes `choice`'s config (the validation choice) as the result, with
+    /// its values of the genes of `method` and `variant`.
+    pub fn adopt(&mut self, choice: Choice, method: Method, variant: Variant) {
+        self.values = gene_values(&genes(method, variant), &choice.config);
+        self.config = choice.config;
+    }
+}
+
 /// Size, length and seed of a GA run.
 #[derive(Clone, Copy, Debug)]
 pub struct GaSettings {
@@ -410,6 +419,11 @@ pub struct GaSettings {
     pub generations: usize,
     pub seed: u64,
     pub search: SearchArg,
+}
+
+/// The defaults of `base` as a point of the search (each gene on its unit scale).
+pub fn start_point(base: &Config, genes: &[Gene]) -> Vec<f64> {
+    genes.iter().map(|g| g.unit(g.value_of(base))).collect()
 }
 
 /// The fitness of each point (unit scale) of `points`, in parallel and in
@@ -445,7 +459,7 @@ pub fn genetic_search(
     let generations = ga.generations;
     let mut rng = ChaCha8Rng::seed_from_u64(ga.seed);
     let eval = |pop: &[Vec<f64>]| -> Vec<f64> { score_all(base, genes, pop, &fitness) };
-    let mut pop: Vec<Vec<f64>> = vec![genes.iter().map(|g| g.unit(g.value_of(base))).collect()];
+    let mut pop: Vec<Vec<f64>> = vec![start_point(base, genes)];
     while pop.len() < population {
         pop.push((0..n).map(|_| rng.random::<f64>()).collect());
     }
@@ -634,8 +648,7 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
                 choice.validation_chosen * 100.0,
                 choice.label()
             );
-            t.config = choice.config;
-            t.values = gene_values(&genes(method, variant), &t.config);
+            t.adopt(choice, method, variant);
         }
         let test_default = score(&base, &test, method, variant)?;
         let test_tuned = score(&t.config, &test, method, variant)?;

@@ -122,8 +122,7 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
                     if !validation.is_empty() {
                         let choice = choose_on_validation(&base, &t, &validation, m, v)?;
                         chosen = Some((choice.validation_default, choice.validation_chosen, choice.label()));
-                        t.values = crate::optimize::gene_values(&genes(m, v), &choice.config);
-                        t.config = choice.config;
+                        t.adopt(choice, m, v);
                     }
                     cells.push(Cell {
                         experiment: e,
@@ -191,7 +190,7 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
         "cells": json_cells,
     });
     write_atomic(&args.out.join("table.json"), serde_json::to_string_pretty(&j).expect("json").as_bytes())?;
-    let md = table_markdown(&cells, args, &splits);
+    let md = table_markdown(&cells, args, &splits, (better, worse, worst));
     write_atomic(&args.out.join("table.md"), md.as_bytes())?;
     Ok(md)
 }
@@ -205,7 +204,12 @@ fn tally(cells: &[Cell]) -> (usize, usize, f64) {
     (better, worse, worst)
 }
 
-fn table_markdown(cells: &[Cell], args: &TableArgs, splits: &Splits) -> String {
+fn table_markdown(
+    cells: &[Cell],
+    args: &TableArgs,
+    splits: &Splits,
+    (better, worse, worst): (usize, usize, f64),
+) -> String {
     let mut md = String::from("| experiment | variant | Risk | TTC | Distance |\n|---|---|---|---|---|\n");
     let mut experiments: Vec<u32> = cells.iter().map(|c| c.experiment).collect();
     experiments.dedup();
@@ -239,7 +243,6 @@ fn table_markdown(cells: &[Cell], args: &TableArgs, splits: &Splits) -> String {
             );
         }
     }
-    let (better, worse, worst) = tally(cells);
     let algo = match args.search {
         SearchArg::Ga => "the GA",
         SearchArg::Cmaes => "CMA-ES",
