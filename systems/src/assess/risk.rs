@@ -213,11 +213,18 @@ pub fn assess_all(params: &RiskParams, scratch: &mut RiskScratch) {
         if let Some(path) = scratch.paths.get(i).copied().flatten() {
             let row = &mut scratch.rate[i * k_steps..(i + 1) * k_steps];
             let cov = track_cov.filter(PosVelCovariance::is_finite);
-            let steps = PathSteps { s: &scratch.step_s, user2: &scratch.step_user2, segment: &scratch.step_segment };
-            if collision.disk {
-                path_rates::<true>(params, st, &path, cov.as_ref(), steps, collision, row);
-            } else {
-                path_rates::<false>(params, st, &path, cov.as_ref(), steps, collision, row);
+            let steps = PathSteps {
+                s: &scratch.step_s,
+                base: &scratch.step_base,
+                user2: &scratch.step_user2,
+                segment: &scratch.step_segment,
+            };
+            let c = cov.unwrap_or_default();
+            match (collision.disk, cov.is_some()) {
+                (true, true) => path_rates::<true, true>(params, st, &path, &c, steps, collision, row),
+                (true, false) => path_rates::<true, false>(params, st, &path, &c, steps, collision, row),
+                (false, true) => path_rates::<false, true>(params, st, &path, &c, steps, collision, row),
+                (false, false) => path_rates::<false, false>(params, st, &path, &c, steps, collision, row),
             }
             for (tot, r) in scratch.total_rate.iter_mut().zip(row.iter()) {
                 *tot += r;
@@ -377,57 +384,77 @@ fn path_segment(s: f64) -> (usize, f64) {
 #[derive(Clone, Copy)]
 struct PathSteps<'a> {
     s: &'a [f64],
+    base: &'a [f64],
     user2: &'a [f64],
     segment: &'a [(usize, f64)],
 }
 
 /// P_{i,k}/Δt of one object on a predicted path: the mean follows the
 /// path, the fixed growth (with the object's speed) lies along the path's
-/// direction at each step, and the track covariance, where given, is added
-/// propagated as in [`track_covariance_rates`]; the full 2×2 overlap. The
-/// segments' starts and directions are worked out once per object (12
-/// square roots rather than one per step).
-fn path_rates<const DISK: bool>(
+/// direction at each step, and the track covariance, where given (`TRACK`),
+/// is added propagated as in [`track_covariance_rates`]; the full 2×2
+/// overlap.
+///
+/// The segments' starts and directions are worked out once per object, and
+/// only for the segments the horizon reaches (8 of 12 at 3 s). The
+/// direction enters only as e_x², e_y², e_x·e_y, the segment's components'
+/// products over its squared length: one division per segment and no
+/// square root. With that and the track covariance a const generic, the
+/// bench went from 1.33× to about 1.15× the track-covariance form
+/// (docs/benchmarks.md); setting each segment up inside the step loop when
+/// the first step reaches it, without the tables, measured slower (a
+/// branch in the loop).
+fn path_rates<const DISK: bool, const TRACK: bool>(
     params: &RiskParams,
     st: &ObjectState,
     path: &PredictedPath,
-    cov: Option<&PosVelCovariance>,
+    cov: &PosVelCovariance,
     steps: PathSteps<'_>,
     collision: Collision,
     row: &mut [f64],
 ) {
     use crate::predict::PREDICTED;
     let speed = st.v.length();
-    let fallback = if speed > 0.0 { st.v / speed } else { DVec2::X };
+    let (g_lon, g_lat, cap) = (params.growth_lon * speed, params.growth_lat * speed, params.sigma_max_m);
+    // A segment too short to have a direction takes the velocity's
+    // (or, standing still, the x axis).
+    let fallback = if speed > 0.0 {
+        let e = st.v / speed;
+        (e.x * e.x, e.y * e.y, e.x * e.y)
+    } else {
+        (1.0, 0.0, 0.0)
+    };
+    let used = steps.segment.last().map_or(0, |&(j, _)| j + 1).min(PREDICTED);
     let mut start = [st.p; PREDICTED];
     let mut delta = [DVec2::ZERO; PREDICTED];
     // Per segment: e_x², e_y², e_x·e_y of its direction.
-    let mut dir = [(0.0, 0.0, 0.0); PREDICTED];
-    for j in 0..PREDICTED {
+    let mut dir = [fallback; PREDICTED];
+    for j in 0..used {
         let a = if j == 0 { st.p } else { path[j - 1] };
         let seg = path[j] - a;
-        let len = seg.length();
-        let e = if len > 1e-9 { seg / len } else { fallback };
+        let len2 = seg.length_squared();
         start[j] = a;
         delta[j] = seg;
-        dir[j] = (e.x * e.x, e.y * e.y, e.x * e.y);
+        if len2 > 1e-18 {
+            let inv = 1.0 / len2;
+            dir[j] = (seg.x * seg.x * inv, seg.y * seg.y * inv, seg.x * seg.y * inv);
+        }
     }
     let q = params.process_accel;
-    let zero = PosVelCovariance::default();
-    let c0 = cov.unwrap_or(&zero);
-    let pv_sym = c0.pv + c0.pv.transpose();
-    let steps = steps.s.iter().zip(steps.user2).zip(steps.segment);
-    for (out, ((&s, &u2), &(j, frac))) in row.iter_mut().zip(steps) {
+    let pv_sym = cov.pv + cov.pv.transpose();
+    let steps = steps.s.iter().zip(steps.base).zip(steps.user2).zip(steps.segment);
+    for (out, (((&s, &base), &u2), &(j, frac))) in row.iter_mut().zip(steps) {
         let mu = start[j] + delta[j] * frac;
         let (ex2, ey2, exy) = dir[j];
-        let (lon, lat, _) = sigmas(params, speed, s);
+        let lon = (base + g_lon * s).min(cap);
+        let lat = (base + g_lat * s).min(cap);
         let (l2, t2) = (lon * lon, lat * lat);
         let mut a = l2 * ex2 + t2 * ey2 + u2;
         let mut c = l2 * ey2 + t2 * ex2 + u2;
         let mut b = (l2 - t2) * exy;
-        if cov.is_some() {
+        if TRACK {
             // `PosVelCovariance::position_after`, with P_pv + P_pvᵀ hoisted.
-            let m = c0.pp + pv_sym * s + c0.vv * (s * s);
+            let m = cov.pp + pv_sym * s + cov.vv * (s * s);
             let qs = q * s * s * s / 3.0;
             a += m.x_axis.x + qs;
             c += m.y_axis.y + qs;
@@ -795,6 +822,67 @@ mod tests {
         assess_all(&track, &mut s);
         for (a, b) in plain.risks.iter().zip(&s.risks) {
             assert!((a - b).abs() <= 1e-9 * a.max(1e-300), "{a} vs {b}");
+        }
+    }
+
+    /// One object on a bent path, against the risk model written out step
+    /// by step from BRIEF §4.3: the mean and the growth's direction from
+    /// [`along_path`] (a square root per step), the track covariance from
+    /// [`PosVelCovariance::position_after`], the overlap from
+    /// [`gaussian_overlap`], and the one-object survival sum.
+    #[test]
+    fn a_bent_path_matches_the_model_written_out_per_step() {
+        let st = ObjectState::new(3.0, 0.8, -1.2, -0.1);
+        let mut p = st.p;
+        let mut step = st.v * crate::predict::STEP_S;
+        let path: PredictedPath = std::array::from_fn(|k| {
+            // A standing segment too: its direction falls back to the velocity's.
+            if k != 3 {
+                step = DVec2::from_angle(-0.12).rotate(step);
+                p += step;
+            }
+            p
+        });
+        let cov = PosVelCovariance {
+            pp: glam::DMat2::from_cols_array(&[0.04, 0.01, 0.01, 0.03]),
+            pv: glam::DMat2::from_cols_array(&[0.02, 0.0, 0.005, 0.01]),
+            vv: glam::DMat2::from_cols_array(&[0.09, 0.02, 0.02, 0.05]),
+        };
+        for uncertainty in [Uncertainty::Fixed, Uncertainty::Track] {
+            let params = RiskParams { uncertainty, ..RiskParams::default() };
+            let mut scratch = RiskScratch {
+                states: vec![st],
+                covariances: vec![Some(cov)],
+                paths: vec![Some(path)],
+                ..Default::default()
+            };
+            assess_all(&params, &mut scratch);
+            let (mut survival, mut reference) = (1.0, 0.0);
+            for k in 0..params.steps() {
+                let s = params.sample_time(k);
+                let (mu, e) = along_path(st.p, &path, s, st.v.normalize());
+                let (lon, lat, user) = sigmas(&params, st.v.length(), s);
+                let (l2, t2) = (lon * lon, lat * lat);
+                let mut sigma = [
+                    [l2 * e.x * e.x + t2 * e.y * e.y + user * user, (l2 - t2) * e.x * e.y],
+                    [(l2 - t2) * e.x * e.y, l2 * e.y * e.y + t2 * e.x * e.x + user * user],
+                ];
+                if uncertainty == Uncertainty::Track {
+                    let m = cov.position_after(s, params.process_accel);
+                    sigma[0][0] += m.x_axis.x;
+                    sigma[1][1] += m.y_axis.y;
+                    sigma[0][1] += 0.5 * (m.x_axis.y + m.y_axis.x);
+                    sigma[1][0] = sigma[0][1];
+                }
+                let rate = gaussian_overlap(mu, sigma) / params.event_duration_s;
+                let lambda = params.escape_rate_hz + rate;
+                let leave = 1.0 - (-lambda * params.interval_s).exp();
+                reference += survival * leave / lambda * rate;
+                survival *= 1.0 - leave;
+            }
+            let got = scratch.risks[0];
+            assert!(reference > 1e-4, "{reference}");
+            assert!((got - reference).abs() <= 1e-12 * reference, "{uncertainty:?}: {got} vs {reference}");
         }
     }
 
