@@ -25,7 +25,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Args;
 use pedrisk_components::param_table::{Param, ParamKind, ParamTable};
-use pedrisk_components::{DistanceParams, HysteresisParams, Method, RiskParams, TtcParams, Variant};
+use pedrisk_components::{Confusion, DistanceParams, HysteresisParams, Method, RiskParams, TtcParams, Variant};
 use pedrisk_plugins::states_source::StatesFrame;
 use pedrisk_scenes::{Episode, Scene, catalogue};
 use rand::{Rng, SeedableRng};
@@ -34,7 +34,7 @@ use rayon::prelude::*;
 
 use crate::config::Config;
 use crate::error::EngineError;
-use crate::experiment::{EpisodeSource, RunOptions, pool, run_batch};
+use crate::experiment::{EpisodeSource, RunOptions, run_batch};
 
 /// The test split: every third built-in scene (catalogue order 3, 6, …),
 /// one of each kind of encounter. The other ten are the training split.
@@ -121,6 +121,9 @@ pub struct OptimizeArgs {
     /// A generated corpus (`pedrisk scenes --generate N --out DIR`): tune on the built-in training scenes and DIR/train, choose among the defaults and each generation's best on DIR/validation, report the built-in test scenes and DIR/test.
     #[arg(long, value_name = "DIR")]
     pub corpus: Option<PathBuf>,
+    /// Keep the tuned config only when a paired bootstrap over the validation scenes puts it ahead of the defaults in at least this share of resamples (0: whenever it scores higher)
+    #[arg(long, default_value_t = crate::optimize::DEFAULT_CONFIDENCE, value_parser = crate::optimize::parse_share)]
+    pub confidence: f64,
     #[command(flatten)]
     pub run: crate::batch::RunSetup,
 }
@@ -296,6 +299,16 @@ pub fn capture(config: &Config, experiment: u32, scenes: &[Scene], jpdaf: bool) 
 
 /// Pooled IoU of `method` / `variant` over the captured scenes with `config`.
 pub fn score(config: &Config, scenes: &[Captured], method: Method, variant: Variant) -> Result<f64, EngineError> {
+    Ok(pooled(&score_scenes(config, scenes, method, variant)?).iou())
+}
+
+/// The counts of `method` / `variant` on each captured scene with `config`, in scene order.
+pub fn score_scenes(
+    config: &Config,
+    scenes: &[Captured],
+    method: Method,
+    variant: Variant,
+) -> Result<Vec<Confusion>, EngineError> {
     let opts = RunOptions { single_pass: true, ..Default::default() };
     let results = run_batch(
         config,
@@ -315,7 +328,40 @@ pub fn score(config: &Config, scenes: &[Captured], method: Method, variant: Vari
         },
         &opts,
     )?;
-    Ok(pool(&results).get(method, variant).iou())
+    Ok(results.iter().map(|r| r.scores.get(method, variant)).collect())
+}
+
+fn pooled(scenes: &[Confusion]) -> Confusion {
+    scenes.iter().fold(Confusion::default(), |mut a, c| {
+        a.merge(c);
+        a
+    })
+}
+
+/// Bootstrap resamples of the validation scenes in [`share_ahead`].
+pub const RESAMPLES: usize = 2000;
+
+/// The share of `resamples` bootstrap resamples of the scenes (drawn with
+/// replacement, the same draws for both: a paired bootstrap) in which the
+/// pooled IoU of `a` is above that of `b`. `a` and `b` hold the counts of
+/// the same scenes in the same order. Seeded, so the same for any thread count.
+pub fn share_ahead(a: &[Confusion], b: &[Confusion], resamples: usize, seed: u64) -> f64 {
+    let n = a.len().min(b.len());
+    if n == 0 || resamples == 0 {
+        return 0.0;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut ahead = 0usize;
+    for _ in 0..resamples {
+        let (mut pa, mut pb) = (Confusion::default(), Confusion::default());
+        for _ in 0..n {
+            let i = rng.random_range(0..n);
+            pa.merge(&a[i]);
+            pb.merge(&b[i]);
+        }
+        ahead += (pa.iou() > pb.iou()) as usize;
+    }
+    ahead as f64 / resamples as f64
 }
 
 /// The scene files of a directory (its *.toml, in name order).
@@ -360,33 +406,85 @@ pub struct Choice {
     pub pick: usize,
     pub validation_default: f64,
     pub validation_chosen: f64,
+    /// The validation split's best candidate other than the defaults, and
+    /// the share of bootstrap resamples of the validation scenes in which
+    /// it is ahead of them (None when the defaults were best outright).
+    pub best: Option<(usize, f64, f64)>,
 }
 
 impl Choice {
     pub fn label(&self) -> String {
-        if self.pick == 0 { "the defaults".to_string() } else { format!("the best of generation {}", self.pick - 1) }
+        let generation = |pick: usize| format!("the best of generation {}", pick - 1);
+        match (self.pick, self.best) {
+            (0, Some((best, iou, share))) => format!(
+                "the defaults: {} scored {:.2} % but was ahead in only {:.0} % of the resamples",
+                generation(best),
+                iou * 100.0,
+                share * 100.0
+            ),
+            (0, None) => "the defaults".to_string(),
+            (pick, Some((_, _, share))) => {
+                format!("{}, ahead in {:.0} % of the resamples", generation(pick), share * 100.0)
+            }
+            (pick, None) => generation(pick),
+        }
     }
 }
 
-/// Scores the defaults and `tuned`'s history on `validation` and keeps the
-/// best (ties go to the earlier, so to the defaults first).
+/// `--confidence`'s default: a tuned config must be ahead of the defaults
+/// in nine of ten resamples of the validation scenes.
+pub const DEFAULT_CONFIDENCE: f64 = 0.9;
+
+/// A share in [0, 1] (`--confidence`).
+pub fn parse_share(s: &str) -> Result<f64, String> {
+    let x: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if (0.0..=1.0).contains(&x) { Ok(x) } else { Err(format!("{x} is not in [0, 1]")) }
+}
+
+/// How the validation split chooses between the defaults and a tuned config.
+#[derive(Clone, Copy, Debug)]
+pub struct Selection {
+    /// The tuned config is kept only when it is ahead of the defaults in at
+    /// least this share of bootstrap resamples of the validation scenes
+    /// (0: whenever it scores higher).
+    pub confidence: f64,
+    /// Seed of the resampling.
+    pub seed: u64,
+}
+
+/// Scores the defaults and `tuned`'s history on `validation` and takes the
+/// best (ties go to the earlier, so to the defaults first); a best other
+/// than the defaults is kept only when a paired bootstrap over the
+/// validation scenes puts it ahead of the defaults in at least
+/// `selection.confidence` of the resamples. Why: the best of a dozen
+/// candidates on twenty scenes is ahead of the defaults by chance as often
+/// as by merit, and the gain it shows on validation is biased upwards.
 pub fn choose_on_validation(
     base: &Config,
     tuned: &Tuned,
     validation: &[Captured],
     method: Method,
     variant: Variant,
+    selection: Selection,
 ) -> Result<Choice, EngineError> {
     let mut candidates = vec![base.clone()];
     candidates.extend(tuned.history.iter().cloned());
-    let scores: Vec<f64> =
-        candidates.iter().map(|c| score(c, validation, method, variant)).collect::<Result<_, _>>()?;
-    let pick = (0..scores.len()).max_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(b.cmp(&a))).unwrap_or(0);
+    let per_scene: Vec<Vec<Confusion>> =
+        candidates.iter().map(|c| score_scenes(c, validation, method, variant)).collect::<Result<_, _>>()?;
+    let scores: Vec<f64> = per_scene.iter().map(|s| pooled(s).iou()).collect();
+    let best = (0..scores.len()).max_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(b.cmp(&a))).unwrap_or(0);
+    let (pick, best) = if best == 0 {
+        (0, None)
+    } else {
+        let share = share_ahead(&per_scene[best], &per_scene[0], RESAMPLES, selection.seed);
+        (if share >= selection.confidence { best } else { 0 }, Some((best, scores[best], share)))
+    };
     Ok(Choice {
         config: candidates.swap_remove(pick),
         pick,
         validation_default: scores[0],
         validation_chosen: scores[pick],
+        best,
     })
 }
 
@@ -640,7 +738,14 @@ pub fn optimize(args: &OptimizeArgs) -> Result<String, EngineError> {
         bar.finish_and_clear();
         let mut selection = String::new();
         if !validation.is_empty() {
-            let choice = choose_on_validation(&base, &t, &validation, method, variant)?;
+            let choice = choose_on_validation(
+                &base,
+                &t,
+                &validation,
+                method,
+                variant,
+                Selection { confidence: args.confidence, seed: args.random.seed },
+            )?;
             selection = format!(
                 "# validation split ({} scenes): defaults {:.2} %, chosen {:.2} % ({})\n",
                 validation.len(),
@@ -723,6 +828,45 @@ mod tests {
                 "hysteresis.risk.off_frames",
             ]
         );
+    }
+
+    fn counts(tp: u64, fp: u64, fn_: u64) -> Confusion {
+        Confusion { tp, fp, fn_ }
+    }
+
+    /// The paired bootstrap: a config ahead on every scene is ahead in
+    /// every resample; an equal one in none; one ahead on a single scene
+    /// of twenty and behind on the rest in few; and a gain carried by half
+    /// the scenes lands near one half. The same seed, the same share.
+    #[test]
+    fn the_paired_bootstrap_counts_the_resamples_a_config_is_ahead_in() {
+        let base: Vec<Confusion> = (0..20).map(|i| counts(50 + i, 10, 10)).collect();
+        let better: Vec<Confusion> = base.iter().map(|c| counts(c.tp + 1, c.fp, c.fn_)).collect();
+        assert_eq!(share_ahead(&better, &base, RESAMPLES, 0), 1.0);
+        assert_eq!(share_ahead(&base, &better, RESAMPLES, 0), 0.0);
+        assert_eq!(share_ahead(&base, &base, RESAMPLES, 0), 0.0, "a tie is not ahead");
+        // One scene much better, nineteen a little worse: the pooled IoU is
+        // ahead (+20 tp against −19 · 1), but only because of that scene.
+        let mut lucky: Vec<Confusion> = base.iter().map(|c| counts(c.tp - 1, c.fp, c.fn_ + 1)).collect();
+        lucky[7] = counts(base[7].tp + 30, 0, 0);
+        let pooled_ahead = pooled(&lucky).iou() > pooled(&base).iou();
+        assert!(pooled_ahead, "the lucky config is ahead when pooled");
+        let share = share_ahead(&lucky, &base, RESAMPLES, 0);
+        assert!(share < 0.75, "one scene carries it: {share}");
+        // Ahead by as much on ten scenes as behind on the other ten.
+        let half: Vec<Confusion> = base
+            .iter()
+            .enumerate()
+            .map(
+                |(i, c)| if i % 2 == 0 { counts(c.tp + 2, c.fp, c.fn_ - 2) } else { counts(c.tp - 2, c.fp, c.fn_ + 2) },
+            )
+            .collect();
+        let share = share_ahead(&half, &base, RESAMPLES, 3);
+        assert!((0.2..0.8).contains(&share), "{share}");
+        assert_eq!(share_ahead(&half, &base, RESAMPLES, 3), share, "seeded");
+        assert_eq!(share_ahead(&[], &[], RESAMPLES, 0), 0.0);
+        assert_eq!(parse_share("0.9"), Ok(0.9));
+        assert!(parse_share("1.5").is_err() && parse_share("nan").is_err() && parse_share("x").is_err());
     }
 
     /// Each end of every search range is a valid value on its own, and a

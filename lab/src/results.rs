@@ -19,8 +19,8 @@ use crate::batch::RunSetup;
 use crate::config::Config;
 use crate::error::EngineError;
 use crate::optimize::{
-    GaSettings, SearchArg, Splits, TEST_SCENES, VariantArg, capture, choose_on_validation, genes, interrupt_flag,
-    score, toml_fragment, tune, write_atomic,
+    GaSettings, SearchArg, Selection, Splits, TEST_SCENES, VariantArg, capture, choose_on_validation, genes,
+    interrupt_flag, score, toml_fragment, tune, write_atomic,
 };
 use crate::report::{EXPERIMENT_NAMES, PAPER_TABLE};
 
@@ -44,6 +44,9 @@ pub struct TableArgs {
     /// A generated corpus (`pedrisk scenes --generate N --out DIR`): every cell tunes on the built-in training scenes and DIR/train, chooses among the defaults and each generation's best on DIR/validation, and reports the built-in test scenes and DIR/test.
     #[arg(long, value_name = "DIR")]
     pub corpus: Option<PathBuf>,
+    /// Keep a cell's tuned config only when a paired bootstrap over the validation scenes puts it ahead of the defaults in at least this share of resamples (0: whenever it scores higher)
+    #[arg(long, default_value_t = crate::optimize::DEFAULT_CONFIDENCE, value_parser = crate::optimize::parse_share)]
+    pub confidence: f64,
     #[command(flatten)]
     pub random: crate::batch::Seed,
     #[command(flatten)]
@@ -120,7 +123,8 @@ pub fn table(args: &TableArgs) -> Result<String, EngineError> {
                     let mut t = tune(&base, m, v, &train, ga, &bar)?;
                     let mut chosen = None;
                     if !validation.is_empty() {
-                        let choice = choose_on_validation(&base, &t, &validation, m, v)?;
+                        let selection = Selection { confidence: args.confidence, seed: args.random.seed };
+                        let choice = choose_on_validation(&base, &t, &validation, m, v, selection)?;
                         chosen = Some((choice.validation_default, choice.validation_chosen, choice.label()));
                         t.adopt(choice, m, v);
                     }
@@ -323,6 +327,7 @@ pub fn results(args: &ResultsArgs) -> Result<String, EngineError> {
         population: if q { 4 } else { args.population },
         generations: if q { 1 } else { args.generations },
         corpus: args.corpus.clone(),
+        confidence: crate::optimize::DEFAULT_CONFIDENCE,
         search: SearchArg::Ga,
         random: Default::default(),
         run: RunSetup { config: None, threads: args.threads },
