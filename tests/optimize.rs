@@ -116,6 +116,7 @@ fn bad_optimize_arguments_are_clear_errors() {
         (vec!["--method", "risk", "--variant", "jpdaf", "--experiment", "1"], "needs --experiment 2"),
         (vec!["--method", "risk", "--experiment", "9"], "--experiment must be 1–5"),
         (vec!["--method", "risk", "--population", "2"], "--population"),
+        (vec!["--method", "risk", "--confidence", "1.5"], "is not in [0, 1]"),
     ] {
         let o = pedrisk(&[&["optimize", "--out", out][..], &args[..]].concat());
         let err = String::from_utf8_lossy(&o.stderr);
@@ -231,8 +232,14 @@ fn generated_corpus_splits_evaluate_and_tune_with_a_validation_choice() {
         assert!(trained >= train_default, "the search starts from the defaults: {c}");
         let choice = c["validation_choice"].as_str().unwrap();
         let (tuned, at_default) = (c["test_iou_tuned"].as_f64().unwrap(), c["test_iou_default"].as_f64().unwrap());
-        if choice == "the defaults" {
+        // The defaults (best outright, or a best that did not hold up in the
+        // bootstrap: then the defaults' scores) or a best that did.
+        if choice.starts_with("the defaults") {
             assert_eq!(tuned, at_default, "{c}");
+            assert_eq!(chosen, default, "{c}");
+            assert!(choice == "the defaults" || choice.contains("% of the resamples"), "{c}");
+        } else {
+            assert!(choice.contains("ahead in") && choice.ends_with("% of the resamples"), "{c}");
         }
         better += (tuned > at_default) as u64;
         worse += (tuned < at_default) as u64;
