@@ -39,6 +39,9 @@ pub struct MotionClassParams {
     pub agree_mps: f64,
     /// A track within this of (−u, 0) is static, m/s.
     pub static_mps: f64,
+    /// Tracks classed static are reported at the static velocity (−u, 0)
+    /// (with the turn's apparent motion) instead of their own estimate.
+    pub snap_static: bool,
     /// Time constant of the smoothed walking speed, s.
     pub tau_s: f64,
     /// The walking speed is forgotten after this long without candidates, s.
@@ -54,6 +57,7 @@ impl Default for MotionClassParams {
             min_walking_mps: 0.4,
             agree_mps: 0.3,
             static_mps: 0.5,
+            snap_static: true,
             tau_s: 0.5,
             keep_s: 2.0,
         }

@@ -214,6 +214,7 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.motion.min_walking_mps", "while the accelerometer shows steps, the slowest walking speed, m/s", motion.min_walking_mps).min(0.0).max(100.0).unit("m/s"),
         real_param!("perception.motion.agree_mps", "such tracks within this of each other's speed agree on the wearer's walking speed, m/s", motion.agree_mps).above(0.0).max(100.0).unit("m/s"),
         real_param!("perception.motion.static_mps", "a track within this of the static velocity (−u, 0) is static, m/s", motion.static_mps).above(0.0).max(100.0).unit("m/s"),
+        Param::<Self>::other("perception.motion.snap_static", ParamKind::Flag, "tracks classed static are reported at the static velocity (−u, 0) and the turn's apparent motion instead of their own estimate"),
         real_param!("perception.motion.tau_s", "time constant of the smoothed walking speed, s (0: this frame's)", motion.tau_s).min(0.0).max(60.0).unit("s"),
         real_param!("perception.motion.keep_s", "the walking speed is forgotten after this long without static-looking tracks, s", motion.keep_s).min(0.0).max(3600.0).unit("s"),
         real_param!("perception.attitude.kp", "IMU attitude: gravity correction gain, 1/s", attitude.kp).min(0.0),
@@ -1084,18 +1085,38 @@ pub fn publish_tracks(
     let class_of = |slot: TrackerSlot, s: &ObjectState, c: &PosVelCovariance| {
         if slot == TrackerSlot::Structure { TrackMotion::Static } else { walking.classify(unturned(s), c.vv) }
     };
+    // `motion.snap_static`: a track classed static is reported at the
+    // velocity everything standing still has, (−u, 0) plus the turn's
+    // apparent motion. Why: u comes from all the static-looking tracks at
+    // once and is smoothed over `tau_s`, so it is steadier than any one
+    // track's velocity, whose noise sweeps a pole's predicted path across
+    // the wearer's bubble and back (measured in docs/perception.md). The
+    // filters keep their own estimates; only the report changes.
+    let snap = params.motion.snap_static;
+    let snapped = |slot: TrackerSlot, class: TrackMotion, s: &mut ObjectState| {
+        if snap
+            && slot != TrackerSlot::Structure
+            && class == TrackMotion::Static
+            && let Some(u) = walking.speed_mps
+        {
+            s.v = DVec2::new(-u, 0.0) - turn_rate * DVec2::new(-s.p.y, s.p.x);
+        }
+    };
     for slot in TrackerSlot::reported(&params) {
         for &e in &order.slots[slot as usize].order {
-            if let Ok((_, Some(state), Some(cov), Some(mut class))) = tracks.get_mut(e)
+            if let Ok((_, Some(mut state), Some(cov), Some(mut class))) = tracks.get_mut(e)
                 && let StateCovariance(Some(c)) = *cov
             {
                 *class = class_of(slot, &state, &c);
+                snapped(slot, *class, &mut state);
             }
         }
     }
     order.new.sort_unstable_by_key(|n| n.0);
-    for &(_, e, s, c, slot) in &order.new {
-        commands.entity(e).insert((s, StateCovariance(Some(c)), class_of(slot, &s, &c)));
+    for &(_, e, mut s, c, slot) in &order.new {
+        let class = class_of(slot, &s, &c);
+        snapped(slot, class, &mut s);
+        commands.entity(e).insert((s, StateCovariance(Some(c)), class));
     }
 }
 
@@ -1152,7 +1173,10 @@ mod tests {
         for (tracking, stabilise) in
             [(TrackerKind::Kalman, false), (TrackerKind::Kalman, true), (TrackerKind::Particle, false)]
         {
-            let params = PerceptionParams { tracking, stabilise, ..PerceptionParams::default() };
+            // The filters' own reports: a static track's snapped velocity
+            // is the next test's.
+            let mut params = PerceptionParams { tracking, stabilise, ..PerceptionParams::default() };
+            params.motion.snap_static = false;
             let mut world = World::new();
             insert_tracking_resources(&mut world, params);
             let mut schedule = Schedule::default();
@@ -1213,5 +1237,61 @@ mod tests {
             assert!(reported_ids >= 3, "{tracking:?}: the scene reports its walkers");
             assert!(lives.len() > reported_ids, "{tracking:?}: some tracks ended and others were born");
         }
+    }
+
+    /// With `motion.snap_static`, a track classed static is reported at the
+    /// velocity of standing still, (−u, 0) with the turn's apparent motion,
+    /// at its own position; every other report is the filter's own, as
+    /// without the option. The pole of [`detections`] is static.
+    #[test]
+    fn static_tracks_are_reported_at_the_walking_speed() {
+        let run = |snap_static: bool| {
+            let mut params = PerceptionParams { turn_tau_s: 0.5, ..PerceptionParams::default() };
+            params.motion.snap_static = snap_static;
+            let mut world = World::new();
+            insert_tracking_resources(&mut world, params);
+            let mut schedule = Schedule::default();
+            schedule.add_systems((track, publish_tracks).chain());
+            let mut frames = Vec::new();
+            for f in 0..60 {
+                let old = std::mem::take(&mut world.resource_mut::<ClusterSet>().entities);
+                for e in old {
+                    world.despawn(e);
+                }
+                let spawned: Vec<Entity> =
+                    detections(f).iter().map(|&z| world.spawn(DetectedCluster::at(z)).id()).collect();
+                world.resource_mut::<ClusterSet>().entities = spawned;
+                let t = f as f64 * DT;
+                *world.resource_mut::<FrameClock>() =
+                    FrameClock { index: f as u64, t_ns: (t * 1e9).round() as u64, dt_s: DT };
+                world.resource_mut::<VestMotion>().frame_yaw = frame_yaw(f);
+                schedule.run(&mut world);
+                let u = world.resource::<TrackStage>().walking.speed_mps;
+                let w = TrackStage::turn_rate(&params, world.resource::<VestMotion>());
+                let mut q = world.query::<(&TrackId, &ObjectState, &TrackMotion)>();
+                let mut reports: Vec<_> = q.iter(&world).map(|(id, s, m)| (id.0, *s, *m)).collect();
+                reports.sort_by_key(|r| r.0);
+                frames.push((u, w, reports));
+            }
+            frames
+        };
+        let (on, off) = (run(true), run(false));
+        let mut snapped = 0;
+        for (f, ((u, w, on), (_, _, off))) in on.iter().zip(&off).enumerate() {
+            assert_eq!(on.len(), off.len(), "frame {f}: the same tracks");
+            for (&(id, s, class), &(id_off, s_off, class_off)) in on.iter().zip(off) {
+                assert_eq!((id, class), (id_off, class_off), "frame {f}");
+                assert_eq!(s.p, s_off.p, "frame {f} track {id}: the position is the filter's");
+                if class == TrackMotion::Static {
+                    let u = u.expect("a static class needs a walking speed");
+                    assert_eq!(s.v, DVec2::new(-u, 0.0) - w * DVec2::new(-s.p.y, s.p.x), "frame {f} track {id}");
+                    assert_ne!(s.v, s_off.v, "frame {f} track {id}: the filter's own velocity differs");
+                    snapped += 1;
+                } else {
+                    assert_eq!(s.v, s_off.v, "frame {f} track {id}: not static, not snapped");
+                }
+            }
+        }
+        assert!(snapped >= 20, "the pole is static in most frames once tracked: {snapped}");
     }
 }
