@@ -364,6 +364,31 @@ impl DeviceTracking {
         });
         states.sort_unstable_by_key(|c| c.0);
         covariances.sort_unstable_by_key(|c| c.0);
+        if self.params.motion.snap_static {
+            self.snap_static(TrackStage::turn_rate(&self.params, &self.motion));
+        }
+    }
+
+    /// `perception.motion.snap_static` here as the schedule's
+    /// `publish_tracks` does it: the walking speed from this frame's
+    /// reports, then each report classed static moved to the velocity of
+    /// standing still. No IMU here, so no step rhythm: any walking speed
+    /// the static-looking tracks agree on is the wearer's.
+    fn snap_static(&mut self, turn_rate: f64) {
+        use pedrisk_systems::walking_speed::unturned;
+        let walking = &mut self.stage.walking;
+        walking.begin(None);
+        for ((_, s), (_, c)) in self.states.iter().zip(&self.covariances) {
+            walking.offer(unturned(s.v, s.p, turn_rate), c.vv);
+        }
+        walking.end(self.stage.dt);
+        for ((_, s), (_, c)) in self.states.iter_mut().zip(&self.covariances) {
+            if walking.classify(unturned(s.v, s.p, turn_rate), c.vv) == pedrisk_components::TrackMotion::Static
+                && let Some(v) = walking.static_velocity(s.p, turn_rate)
+            {
+                s.v = v;
+            }
+        }
     }
 }
 
@@ -488,6 +513,47 @@ mod tests {
                 out
             })
             .collect()
+    }
+
+    /// Through the tracker, `motion.snap_static` reports the tracks of the
+    /// poles a walking wearer passes at the velocity of standing still and
+    /// leaves the crossing walker's, and every position, to the filter.
+    #[test]
+    fn the_tracker_path_reports_static_tracks_at_the_walking_speed() {
+        let run = |snap_static: bool| {
+            let mut params = PerceptionParams::default();
+            params.motion.snap_static = snap_static;
+            let mut tracking = DeviceTracking::new(&params, 0.05);
+            let mut frames = Vec::new();
+            for f in 0..60 {
+                let t = f as f64 / 15.0;
+                tracking.detections.clear();
+                // Poles passed at 1.2 m/s, and a walker crossing ahead.
+                tracking.detections.extend([-1.0, 1.5, 3.0].map(|y| DVec2::new(8.0 - 1.2 * t, y)));
+                tracking.detections.push(DVec2::new(5.0, -3.0 + 1.0 * t));
+                tracking.step(t, 1.0 / 15.0, None);
+                let walking = tracking.stage.walking;
+                frames.push((walking, tracking.states.clone(), tracking.covariances.clone()));
+            }
+            frames
+        };
+        let (on, off) = (run(true), run(false));
+        let (mut snapped, mut kept) = (0, 0);
+        for (f, ((walking, on, _), (_, off, cov))) in on.iter().zip(&off).enumerate() {
+            assert_eq!(on.len(), off.len(), "frame {f}");
+            for (((id, s), (id_off, s_off)), (_, c)) in on.iter().zip(off).zip(cov) {
+                assert_eq!((id, s.p), (id_off, s_off.p), "frame {f}: the filter's tracks and positions");
+                if walking.classify(s_off.v, c.vv) == pedrisk_components::TrackMotion::Static {
+                    assert_eq!(Some(s.v), walking.static_velocity(s.p, 0.0), "frame {f} track {id}");
+                    // The first frames' speed is one pole's own velocity.
+                    snapped += usize::from(s.v != s_off.v);
+                } else {
+                    assert_eq!(s.v, s_off.v, "frame {f} track {id}");
+                    kept += 1;
+                }
+            }
+        }
+        assert!(snapped >= 60 && kept >= 20, "poles moved off their own velocity {snapped}, others kept {kept}");
     }
 
     #[test]

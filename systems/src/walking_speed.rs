@@ -89,6 +89,14 @@ impl Default for WalkingSpeed {
     }
 }
 
+/// A reported velocity `v` at `p` without the apparent motion of a frame
+/// turning at `turn_rate`: what [`WalkingSpeed::offer`] and
+/// [`WalkingSpeed::classify`] take (standing still reads as (−u, 0) only
+/// in a frame that does not turn).
+pub fn unturned(v: DVec2, p: DVec2, turn_rate: f64) -> DVec2 {
+    v + turn_rate * DVec2::new(-p.y, p.x)
+}
+
 /// The larger standard deviation of a velocity covariance, m/s.
 fn sigma_of(vv: DMat2) -> f64 {
     let (a, b, d) = (vv.x_axis.x, 0.5 * (vv.x_axis.y + vv.y_axis.x), vv.y_axis.y);
@@ -168,6 +176,15 @@ impl WalkingSpeed {
                 }
             }
         }
+    }
+
+    /// The velocity a track classed static is reported at with
+    /// `snap_static`: standing still, (−u, 0), plus the apparent motion
+    /// −ω × p of a frame turning at `turn_rate` (the inverse of
+    /// [`unturned`]). None when the option is off or u is not known.
+    pub fn static_velocity(&self, p: DVec2, turn_rate: f64) -> Option<DVec2> {
+        let u = self.speed_mps.filter(|_| self.params.snap_static)?;
+        Some(DVec2::new(-u, 0.0) - turn_rate * DVec2::new(-p.y, p.x))
     }
 
     /// The motion class of a track with velocity `v` (as offered) and

@@ -1056,7 +1056,7 @@ pub fn publish_tracks(
     // The walking speed from this frame's object tracks first, then every
     // track classed by it. Velocities without the turn's apparent motion:
     // standing still reads as (−u, 0) only in a frame that does not turn.
-    let unturned = |s: &ObjectState| s.v + turn_rate * DVec2::new(-s.p.y, s.p.x);
+    let unturned = |s: &ObjectState| crate::walking_speed::unturned(s.v, s.p, turn_rate);
     let dt = tracking.dt;
     let walking = &mut tracking.walking;
     // Each track's report once (a particle track's is a mean over its
@@ -1086,20 +1086,18 @@ pub fn publish_tracks(
         if slot == TrackerSlot::Structure { TrackMotion::Static } else { walking.classify(unturned(s), c.vv) }
     };
     // `motion.snap_static`: a track classed static is reported at the
-    // velocity everything standing still has, (−u, 0) plus the turn's
-    // apparent motion. Why: u comes from all the static-looking tracks at
-    // once and is smoothed over `tau_s`, so it is steadier than any one
-    // track's velocity, whose noise sweeps a pole's predicted path across
-    // the wearer's bubble and back (measured in docs/perception.md). The
+    // velocity everything standing still has (`WalkingSpeed::static_velocity`).
+    // Why: u comes from all the static-looking tracks at once and is
+    // smoothed over `tau_s`, so it is steadier than any one track's
+    // velocity, whose noise sweeps a pole's predicted path across the
+    // wearer's bubble and back (measured in docs/perception.md). The
     // filters keep their own estimates; only the report changes.
-    let snap = params.motion.snap_static;
     let snapped = |slot: TrackerSlot, class: TrackMotion, s: &mut ObjectState| {
-        if snap
-            && slot != TrackerSlot::Structure
+        if slot != TrackerSlot::Structure
             && class == TrackMotion::Static
-            && let Some(u) = walking.speed_mps
+            && let Some(v) = walking.static_velocity(s.p, turn_rate)
         {
-            s.v = DVec2::new(-u, 0.0) - turn_rate * DVec2::new(-s.p.y, s.p.x);
+            s.v = v;
         }
     };
     for slot in TrackerSlot::reported(&params) {
