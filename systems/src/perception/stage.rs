@@ -1146,6 +1146,24 @@ mod tests {
         0.02 * (f as f64 * 0.7).sin()
     }
 
+    /// Frame `f` through `schedule`: the Cluster stage's output `z` as
+    /// entities (last frame's despawned), the clock and the vest's yaw.
+    fn run_frame(world: &mut World, schedule: &mut Schedule, f: usize, z: &[DVec2]) -> FrameClock {
+        let old = std::mem::take(&mut world.resource_mut::<ClusterSet>().entities);
+        for e in old {
+            world.despawn(e);
+        }
+        let spawned: Vec<Entity> =
+            z.iter().map(|&detection| world.spawn(DetectedCluster::at(detection)).id()).collect();
+        world.resource_mut::<ClusterSet>().entities = spawned;
+        let t = f as f64 * DT;
+        let clock = FrameClock { index: f as u64, t_ns: (t * 1e9).round() as u64, dt_s: DT };
+        *world.resource_mut::<FrameClock>() = clock;
+        world.resource_mut::<VestMotion>().frame_yaw = frame_yaw(f);
+        schedule.run(world);
+        clock
+    }
+
     /// The reported (id, state, covariance) of the track entities, by id.
     fn reported_entities(world: &mut World) -> Vec<(u32, Entity, ObjectState, StateCovariance)> {
         let mut q = world.query::<(Entity, &TrackId, &ObjectState, &StateCovariance, &TrackFilter)>();
@@ -1192,20 +1210,7 @@ mod tests {
             let mut reported_ids = 0;
             for f in 0..60 {
                 let z = detections(f);
-                let t = f as f64 * DT;
-                // The Cluster stage's output, as entities.
-                let old = std::mem::take(&mut world.resource_mut::<ClusterSet>().entities);
-                for e in old {
-                    world.despawn(e);
-                }
-                let spawned: Vec<Entity> =
-                    z.iter().map(|&detection| world.spawn(DetectedCluster::at(detection)).id()).collect();
-                world.resource_mut::<ClusterSet>().entities = spawned;
-                let clock = FrameClock { index: f as u64, t_ns: (t * 1e9).round() as u64, dt_s: DT };
-                *world.resource_mut::<FrameClock>() = clock;
-                world.resource_mut::<VestMotion>().frame_yaw = frame_yaw(f);
-                schedule.run(&mut world);
-
+                let clock = run_frame(&mut world, &mut schedule, f, &z);
                 motion.frame_yaw = frame_yaw(f);
                 stage.step(&params, &mut motion, clock.t_s(), DT, &z, &[], &mut tracks);
                 if stabilise {
@@ -1252,18 +1257,7 @@ mod tests {
             schedule.add_systems((track, publish_tracks).chain());
             let mut frames = Vec::new();
             for f in 0..60 {
-                let old = std::mem::take(&mut world.resource_mut::<ClusterSet>().entities);
-                for e in old {
-                    world.despawn(e);
-                }
-                let spawned: Vec<Entity> =
-                    detections(f).iter().map(|&z| world.spawn(DetectedCluster::at(z)).id()).collect();
-                world.resource_mut::<ClusterSet>().entities = spawned;
-                let t = f as f64 * DT;
-                *world.resource_mut::<FrameClock>() =
-                    FrameClock { index: f as u64, t_ns: (t * 1e9).round() as u64, dt_s: DT };
-                world.resource_mut::<VestMotion>().frame_yaw = frame_yaw(f);
-                schedule.run(&mut world);
+                run_frame(&mut world, &mut schedule, f, &detections(f));
                 let u = world.resource::<TrackStage>().walking.speed_mps;
                 let w = TrackStage::turn_rate(&params, world.resource::<VestMotion>());
                 let mut q = world.query::<(&TrackId, &ObjectState, &TrackMotion)>();
