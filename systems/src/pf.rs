@@ -44,6 +44,10 @@ pub struct ParticleParams {
     pub meas_sigma_per_m2: f64,
     /// σ of a new track's velocity, m/s.
     pub init_speed_sigma: f64,
+    /// A new track's velocity is drawn around its detection's velocity where
+    /// the detection has one (the Stabilise stage's detections are tracks),
+    /// instead of around zero.
+    pub inherit_velocity: bool,
     /// Hits that confirm a track.
     pub confirm_hits: u32,
     /// Misses after which a track ends.
@@ -69,6 +73,7 @@ impl Default for ParticleParams {
             meas_sigma0_m: 0.05,
             meas_sigma_per_m2: 0.01,
             init_speed_sigma: 1.5,
+            inherit_velocity: false,
             confirm_hits: 3,
             max_misses: 5,
             hold: UnseenHold::PARTICLE,
@@ -181,10 +186,12 @@ pub struct ParticleFilterBank {
     resample: ParticleSet,
     cdf: Vec<f64>,
     valid: Vec<DVec2>,
+    /// The velocity of each of `valid` (NaN: none), for births.
+    valid_v: Vec<DVec2>,
     // Per-frame buffers, reused: births, the association of one track, the
     // merge's means and flags, and the particle sets of deleted tracks
     // (kept for the next births, at most `SPARE_SETS`).
-    births: Vec<DVec2>,
+    births: Vec<(DVec2, DVec2)>,
     assoc: Vec<(usize, f64, f64)>,
     means: Vec<(DVec2, DVec2)>,
     confirmed: Vec<bool>,
@@ -228,6 +235,7 @@ impl ParticleFilterBank {
             resample: ParticleSet::default(),
             cdf: Vec::new(),
             valid: Vec::new(),
+            valid_v: Vec::new(),
             births: Vec::new(),
             assoc: Vec::new(),
             means: Vec::new(),
@@ -291,9 +299,26 @@ impl ParticleFilterBank {
     /// The first phase of a frame: every particle moved on by `dt`, and
     /// this frame's finite `detections` kept for the others.
     pub fn predict(&mut self, tracks: &mut impl TrackStore<ParticleTrack>, dt: f64, detections: &[DVec2]) {
+        self.predict_with_velocities(tracks, dt, detections, &[]);
+    }
+
+    /// [`Self::predict`] with each detection's velocity (`velocities[j]`
+    /// for `detections[j]`; missing or non-finite: none), which a track born
+    /// from it starts around when `inherit_velocity` is set.
+    pub fn predict_with_velocities(
+        &mut self,
+        tracks: &mut impl TrackStore<ParticleTrack>,
+        dt: f64,
+        detections: &[DVec2],
+        velocities: &[DVec2],
+    ) {
         let dt = if dt.is_finite() && dt >= 0.0 { dt.min(5.0) } else { 0.0 };
         self.valid.clear();
-        self.valid.extend(detections.iter().copied().filter(|z| z.is_finite()));
+        self.valid_v.clear();
+        for (j, z) in detections.iter().enumerate().filter(|(_, z)| z.is_finite()) {
+            self.valid.push(*z);
+            self.valid_v.push(velocities.get(j).copied().filter(|v| v.is_finite()).unwrap_or(DVec2::NAN));
+        }
         self.associated = false;
         self.dt = dt;
         self.move_particles(tracks, dt);
@@ -329,13 +354,15 @@ impl ParticleFilterBank {
         let mut births = std::mem::take(&mut self.births);
         births.clear();
         births.extend(
-            (0..m).filter(|&j| (0..t).map(|i| self.beta[i * (m + 1) + 1 + j]).sum::<f64>() < 0.2).map(|j| valid[j]),
+            (0..m)
+                .filter(|&j| (0..t).map(|i| self.beta[i * (m + 1) + 1 + j]).sum::<f64>() < 0.2)
+                .map(|j| (valid[j], self.valid_v.get(j).copied().unwrap_or(DVec2::NAN))),
         );
         let (max_misses, hold) = (self.params.max_misses, self.params.hold);
         Self::delete_tracks(&mut self.spare, tracks, |_, t| hold.keeps(t.confirmed, t.misses, t.unseen_s, max_misses));
         self.merge(tracks);
-        for &z in &births {
-            self.spawn(tracks, z);
+        for &(z, v) in &births {
+            self.spawn(tracks, z, v);
         }
         self.births = births;
         self.valid = valid;
@@ -485,10 +512,13 @@ impl ParticleFilterBank {
         Self::delete_tracks(&mut self.spare, tracks, |k, _| !gone[k]);
     }
 
-    fn spawn(&mut self, tracks: &mut impl TrackStore<ParticleTrack>, z: DVec2) {
+    /// A new track at `z`, its velocities around `v` where it is finite and
+    /// `inherit_velocity` is set, around zero otherwise.
+    fn spawn(&mut self, tracks: &mut impl TrackStore<ParticleTrack>, z: DVec2, v: DVec2) {
         let n = self.params.particles.max(1);
         let r = self.sigma(z);
         let sv = self.params.init_speed_sigma;
+        let v0 = if self.params.inherit_velocity && v.is_finite() { v } else { DVec2::ZERO };
         let mut set = self.spare.pop().unwrap_or_default();
         for v in [&mut set.px, &mut set.py, &mut set.vx, &mut set.vy] {
             v.clear();
@@ -505,8 +535,8 @@ impl ParticleFilterBank {
             );
             set.px.push(z.x + r * a);
             set.py.push(z.y + r * b);
-            set.vx.push(sv * c);
-            set.vy.push(sv * d);
+            set.vx.push(v0.x + sv * c);
+            set.vy.push(v0.y + sv * d);
         }
         tracks.push(ParticleTrack {
             id: self.next_id,
@@ -689,6 +719,30 @@ mod tests {
             last = nearest;
         }
         first != last
+    }
+
+    #[test]
+    fn a_track_born_from_a_moving_detection_starts_around_its_velocity() {
+        let v = DVec2::new(-1.2, 0.5);
+        // The non-finite detection is dropped with its velocity, so the
+        // second velocity goes with the second detection.
+        let (z, vs) = ([DVec2::NAN, DVec2::new(3.0, 1.0)], [DVec2::new(9.0, 9.0), v]);
+        for (inherit, velocities, expected) in
+            [(false, &vs[..], DVec2::ZERO), (true, &vs[..], v), (true, &[DVec2::ZERO, DVec2::NAN][..], DVec2::ZERO)]
+        {
+            let mut bank =
+                ParticleFilterBank::new(ParticleParams { inherit_velocity: inherit, ..ParticleParams::default() });
+            let mut tracks: Vec<ParticleTrack> = Vec::new();
+            bank.predict_with_velocities(&mut tracks, DT, &z, velocities);
+            bank.associate(&tracks);
+            bank.update(&mut tracks);
+            assert_eq!(tracks.len(), 1);
+            let (p, mean_v) = tracks[0].set.mean();
+            assert!(p.distance(z[1]) < 0.05, "{p}");
+            // The mean of n draws of σ: within 4σ/√n of where they start.
+            let bound = 4.0 * bank.params.init_speed_sigma / (bank.params.particles as f64).sqrt();
+            assert!(mean_v.distance(expected) < bound, "inherit {inherit}: {mean_v} against {expected}");
+        }
     }
 
     #[test]

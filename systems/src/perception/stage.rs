@@ -157,6 +157,7 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.particle.meas_sigma0_m", "σ0 of a detection's position, m", particle.meas_sigma0_m).above(0.0).unit("m"),
         real_param!("perception.particle.meas_sigma_per_m2", "k of σ(r) = σ0 + k·r², 1/m", particle.meas_sigma_per_m2).min(0.0),
         real_param!("perception.particle.init_speed_sigma", "σ of a new track's velocity, m/s", particle.init_speed_sigma).above(0.0),
+        Param::<Self>::other("perception.particle.inherit_velocity", ParamKind::Flag, "a new track's velocities start around its detection's velocity where it has one (the Stabilise stage's detections are the Track stage's tracks), not around zero"),
         integer_param!("perception.particle.confirm_hits", "hits (1 − β_i0 ≥ 0.5) before a track is reported", particle.confirm_hits).min(1.0).max(1000.0),
         integer_param!("perception.particle.max_misses", "consecutive misses before a confirmed track is deleted", particle.max_misses).min(0.0).max(1000.0),
         real_param!("perception.particle.hold.unseen_s", "a confirmed track predicted outside the cameras' view coasts this long without counting misses, s (0: off)", particle.hold.unseen_s).min(0.0).max(60.0).unit("s"),
@@ -954,6 +955,7 @@ pub struct Stabiliser {
     /// The re-tracking filter.
     pub bank: ParticleFilterBank,
     positions: Vec<DVec2>,
+    velocities: Vec<DVec2>,
 }
 
 /// The Stabilise stage's first system (`perception.stabilise`): the Track
@@ -992,7 +994,7 @@ pub fn stabilising(params: Res<PerceptionParams>) -> bool {
 impl Stabiliser {
     /// The re-tracking filter started with `params`, before any frame.
     pub fn new(params: &PerceptionParams) -> Self {
-        Self { bank: ParticleFilterBank::new(params.particle), positions: Vec::new() }
+        Self { bank: ParticleFilterBank::new(params.particle), positions: Vec::new(), velocities: Vec::new() }
     }
 
     /// One frame: the Track stage's confirmed object tracks' positions
@@ -1012,24 +1014,37 @@ impl Stabiliser {
     /// outlived its object: experiment 5's Hyst+JPDAF Risk 72.2 with both,
     /// 74.5 with this filter's hold alone).
     pub fn predict(&mut self, params: &PerceptionParams, frame_yaw: f64, dt: f64, tracks: &mut impl StageTracks) {
-        fn confirmed_positions<T>(tracks: &impl TrackStore<T>, p: impl Fn(&T) -> Option<DVec2>, out: &mut Vec<DVec2>) {
-            out.extend((0..tracks.len()).filter_map(|i| tracks.get(i)).filter_map(p));
+        fn confirmed_states<T>(
+            tracks: &impl TrackStore<T>,
+            s: impl Fn(&T) -> Option<(DVec2, DVec2)>,
+            positions: &mut Vec<DVec2>,
+            velocities: &mut Vec<DVec2>,
+        ) {
+            for (p, v) in (0..tracks.len()).filter_map(|i| tracks.get(i)).filter_map(s) {
+                positions.push(p);
+                velocities.push(v);
+            }
         }
         self.positions.clear();
-        let out = &mut self.positions;
+        self.velocities.clear();
+        let out = (&mut self.positions, &mut self.velocities);
         match params.tracking {
-            TrackerKind::Kalman => {
-                confirmed_positions(&tracks.kalman(), |t| (t.confirmed && t.unseen_s == 0.0).then_some(t.p), out)
-            }
-            TrackerKind::Particle => confirmed_positions(
+            TrackerKind::Kalman => confirmed_states(
+                &tracks.kalman(),
+                |t| (t.confirmed && t.unseen_s == 0.0).then_some((t.p, t.v)),
+                out.0,
+                out.1,
+            ),
+            TrackerKind::Particle => confirmed_states(
                 &tracks.particles(),
-                |t| (t.confirmed && t.unseen_s == 0.0).then(|| t.state().p),
-                out,
+                |t| (t.confirmed && t.unseen_s == 0.0).then(|| (t.state().p, t.state().v)),
+                out.0,
+                out.1,
             ),
         }
         let mut stabilised = tracks.stabilised();
         ParticleFilterBank::rotate_frame(&mut stabilised, frame_yaw);
-        self.bank.predict(&mut stabilised, dt, &self.positions);
+        self.bank.predict_with_velocities(&mut stabilised, dt, &self.positions, &self.velocities);
     }
 }
 
