@@ -1037,7 +1037,7 @@ impl Stabiliser {
             ),
             TrackerKind::Particle => confirmed_states(
                 &tracks.particles(),
-                |t| (t.confirmed && t.unseen_s == 0.0).then(|| (t.state().p, t.state().v)),
+                |t| (t.confirmed && t.unseen_s == 0.0).then(|| t.state()).map(|s| (s.p, s.v)),
                 out.0,
                 out.1,
             ),
