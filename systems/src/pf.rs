@@ -186,7 +186,7 @@ pub struct ParticleFilterBank {
     resample: ParticleSet,
     cdf: Vec<f64>,
     valid: Vec<DVec2>,
-    /// The velocity of each of `valid` (NaN: none), for births.
+    /// The velocity of each of `valid` (not finite: none), for births.
     valid_v: Vec<DVec2>,
     // Per-frame buffers, reused: births, the association of one track, the
     // merge's means and flags, and the particle sets of deleted tracks
@@ -317,7 +317,7 @@ impl ParticleFilterBank {
         self.valid_v.clear();
         for (j, z) in detections.iter().enumerate().filter(|(_, z)| z.is_finite()) {
             self.valid.push(*z);
-            self.valid_v.push(velocities.get(j).copied().filter(|v| v.is_finite()).unwrap_or(DVec2::NAN));
+            self.valid_v.push(velocities.get(j).copied().unwrap_or(DVec2::NAN));
         }
         self.associated = false;
         self.dt = dt;
@@ -356,7 +356,7 @@ impl ParticleFilterBank {
         births.extend(
             (0..m)
                 .filter(|&j| (0..t).map(|i| self.beta[i * (m + 1) + 1 + j]).sum::<f64>() < 0.2)
-                .map(|j| (valid[j], self.valid_v.get(j).copied().unwrap_or(DVec2::NAN))),
+                .map(|j| (valid[j], self.valid_v[j])),
         );
         let (max_misses, hold) = (self.params.max_misses, self.params.hold);
         Self::delete_tracks(&mut self.spare, tracks, |_, t| hold.keeps(t.confirmed, t.misses, t.unseen_s, max_misses));

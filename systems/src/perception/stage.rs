@@ -997,9 +997,10 @@ impl Stabiliser {
         Self { bank: ParticleFilterBank::new(params.particle), positions: Vec::new(), velocities: Vec::new() }
     }
 
-    /// One frame: the Track stage's confirmed object tracks' positions
-    /// re-tracked after the vest turned by `frame_yaw`, `dt` s after the
-    /// last (the three systems' work in one call).
+    /// One frame: the Track stage's confirmed object tracks (positions,
+    /// and velocities for births) re-tracked after the vest turned by
+    /// `frame_yaw`, `dt` s after the last (the three systems' work in one
+    /// call).
     pub fn step(&mut self, params: &PerceptionParams, frame_yaw: f64, dt: f64, tracks: &mut impl StageTracks) {
         self.predict(params, frame_yaw, dt, tracks);
         self.bank.associate(&tracks.stabilised());
@@ -1027,19 +1028,19 @@ impl Stabiliser {
         }
         self.positions.clear();
         self.velocities.clear();
-        let out = (&mut self.positions, &mut self.velocities);
+        let (positions, velocities) = (&mut self.positions, &mut self.velocities);
         match params.tracking {
             TrackerKind::Kalman => confirmed_states(
                 &tracks.kalman(),
                 |t| (t.confirmed && t.unseen_s == 0.0).then_some((t.p, t.v)),
-                out.0,
-                out.1,
+                positions,
+                velocities,
             ),
             TrackerKind::Particle => confirmed_states(
                 &tracks.particles(),
                 |t| (t.confirmed && t.unseen_s == 0.0).then(|| t.state()).map(|s| (s.p, s.v)),
-                out.0,
-                out.1,
+                positions,
+                velocities,
             ),
         }
         let mut stabilised = tracks.stabilised();
