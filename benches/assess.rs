@@ -104,18 +104,25 @@ fn risk_model(c: &mut Criterion) {
 }
 
 /// The predictors on one observed window: constant velocity, constant turn
-/// and the learned ridge model (weights of the right size; their values do
-/// not change the cost).
+/// and the learned ridge models (weights of the right size; their values do
+/// not change the cost), the one with neighbours among 50 walkers (the
+/// nearest two of them read).
 fn predictors(c: &mut Criterion) {
-    use pedrisk_systems::predict::{FEATURES, LinearModel, OBSERVED, OUTPUTS, Predictor};
+    use pedrisk_systems::predict::{FEATURES, LinearModel, Neighbour, OBSERVED, OUTPUTS, Predictor, SOCIAL_FEATURES};
     let obs: [glam::DVec2; OBSERVED] = std::array::from_fn(|k| glam::DVec2::new(0.5 * k as f64, 0.02 * (k * k) as f64));
-    let learned = LinearModel { weights: (0..FEATURES * OUTPUTS).map(|i| (i as f64 * 0.37).sin() * 0.01).collect() };
+    let weights = |n: usize| (0..n * OUTPUTS).map(|i| (i as f64 * 0.37).sin() * 0.01).collect();
+    let learned = LinearModel { weights: weights(FEATURES) };
+    let social = LinearModel { weights: weights(SOCIAL_FEATURES) };
+    let walkers: Vec<Neighbour> = objects(50).iter().map(|s| Neighbour { p: s.p, v: s.v }).collect();
     for (name, p) in [
         ("constant_velocity", Predictor::ConstantVelocity),
         ("constant_turn", Predictor::ConstantTurn { damping: 0.8 }),
         ("learned", Predictor::Learned(learned)),
+        ("learned_neighbours", Predictor::Learned(social)),
     ] {
-        c.bench_function(&format!("predict/{name}_one_object"), |b| b.iter(|| black_box(p.predict(black_box(&obs)))));
+        c.bench_function(&format!("predict/{name}_one_object"), |b| {
+            b.iter(|| black_box(p.predict_among(black_box(&obs), black_box(&walkers))))
+        });
     }
 }
 

@@ -14,6 +14,11 @@ Kalman pass) and on clean states. `students003_sgan` (the same people as
 `students003`) is not used.
 
     python3 scripts/predictors_real.py target/release/pedrisk OUT_DIR [--config BASE.toml] [--quick]
+        [--predictors linear,turn,learned,neighbours]
+
+`neighbours` is the learned predictor that also reads the two nearest
+neighbours (`predict --save-model --neighbours`); through the tracker those
+are the other tracks and the wearer.
 
 BASE.toml's parameters are kept and only `[risk] predictor` changes (for
 example assets/config/real_motion.toml, the held-out choice of
@@ -31,7 +36,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import select_real  # noqa: E402  (the same runs, cached the same way)
 
 LOCATIONS = select_real.LOCATIONS
-PREDICTORS = ["linear", "turn", "learned"]
+PREDICTORS = ["linear", "turn", "learned", "neighbours"]
 
 
 def with_predictor(base, predictor, model):
@@ -57,10 +62,12 @@ def evaluate(binary, out, name, text, files, noise):
     return select_real.run(binary, out, "run", name, text, files, noise)
 
 
-def fit(binary, out, name, files):
-    path = os.path.join(out, f"model_{name}.json")
+def fit(binary, out, name, files, neighbours=False):
+    """The learned model fitted on `files` (with `--neighbours`: the one that reads the nearest neighbours)."""
+    path = os.path.join(out, f"model_{name}{'_neighbours' if neighbours else ''}.json")
     if not os.path.exists(path):
-        subprocess.run([binary, "predict", "--trajectories", *files, "--save-model", path], check=True,
+        extra = ["--neighbours"] if neighbours else []
+        subprocess.run([binary, "predict", "--trajectories", *files, "--save-model", path, *extra], check=True,
                        stdout=subprocess.DEVNULL)
     return path
 
@@ -90,11 +97,18 @@ def iou(c):
 
 
 def main():
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    flags_with_value = {"--config", "--predictors"}
+    args = [a for i, a in enumerate(sys.argv[1:], 1) if not a.startswith("--") and sys.argv[i - 1] not in flags_with_value]
     if len(args) < 2:
         raise SystemExit(__doc__)
     binary, out = args[0], args[1]
     quick = "--quick" in sys.argv
+    predictors = PREDICTORS
+    if "--predictors" in sys.argv:
+        predictors = sys.argv[sys.argv.index("--predictors") + 1].split(",")
+        unknown = [p for p in predictors if p not in PREDICTORS]
+        if unknown:
+            raise SystemExit(f"predictors_real: unknown predictors {unknown} (known: {PREDICTORS})")
     base = ""
     if "--config" in sys.argv:
         with open(sys.argv[sys.argv.index("--config") + 1]) as f:
@@ -106,15 +120,22 @@ def main():
     csv = lambda stems: [os.path.join(ped, s + ".csv") for s in stems]
     all_eth = [s for stems in LOCATIONS.values() for s in stems]
     citr = [os.path.join(ped, "citr", "front_interaction_01.csv")] if quick else [os.path.join(ped, "citr")]
-    models = {L: fit(binary, out, L, csv([s for M, st in LOCATIONS.items() if M != L for s in st])) for L in locations}
-    models["CITR"] = models["ZARA"] if quick else fit(binary, out, "all_eth_ucy", csv(all_eth))
+    models = {}
+    for kind, neighbours in [("learned", False), ("neighbours", True)]:
+        if kind not in predictors:
+            continue
+        m = {L: fit(binary, out, L, csv([s for M, st in LOCATIONS.items() if M != L for s in st]), neighbours)
+             for L in locations}
+        m["CITR"] = m["ZARA"] if quick else fit(binary, out, "all_eth_ucy", csv(all_eth), neighbours)
+        models[kind] = m
     result = {}
     for condition, noise in [("noisy", 0.1), ("clean", 0.0)]:
         result[condition] = {}
-        for p in PREDICTORS:
-            if p == "learned":
+        for p in predictors:
+            if p in models:
                 eth = [
-                    (evaluate(binary, out, f"{condition}_{p}_{L}", with_predictor(base, p, models[L]), csv(st), noise), s)
+                    (evaluate(binary, out, f"{condition}_{p}_{L}", with_predictor(base, "learned", models[p][L]),
+                              csv(st), noise), s)
                     for L, st in locations.items()
                     for s in st
                 ]
@@ -122,16 +143,17 @@ def main():
                 stems = [s for st in locations.values() for s in st]
                 t = evaluate(binary, out, f"{condition}_{p}_eth", with_predictor(base, p, None), csv(stems), noise)
                 eth = [(t, s) for s in stems]
-            c = evaluate(binary, out, f"{condition}_{p}_citr", with_predictor(base, p, models["CITR"] if p == "learned" else None),
+            model = models[p]["CITR"] if p in models else None
+            c = evaluate(binary, out, f"{condition}_{p}_citr", with_predictor(base, "learned" if model else p, model),
                          citr, noise)
             result[condition][p] = {"eth_ucy": pooled(eth), "citr": pooled([(c, "")])}
     print("IoU %, held out (learned: fitted on the other locations; CITR: on all of ETH/UCY)")
-    print(f"{'condition':9} | {'predictor':9} | ETH/UCY Risk plain | Risk hyst | TTC hyst | CITR Risk plain | Risk hyst | TTC hyst")
+    print(f"{'condition':9} | {'predictor':10} | ETH/UCY Risk plain | Risk hyst | TTC hyst | CITR Risk plain | Risk hyst | TTC hyst")
     for condition, per in result.items():
         for p, r in per.items():
             e, c = r["eth_ucy"], r["citr"]
             print(
-                f"{condition:9} | {p:9} | {iou(e[('risk', 'plain')]):18.2f} | {iou(e[('risk', 'hysteresis')]):9.2f} |"
+                f"{condition:9} | {p:10} | {iou(e[('risk', 'plain')]):18.2f} | {iou(e[('risk', 'hysteresis')]):9.2f} |"
                 f" {iou(e[('ttc', 'hysteresis')]):8.2f} | {iou(c[('risk', 'plain')]):15.2f} |"
                 f" {iou(c[('risk', 'hysteresis')]):9.2f} | {iou(c[('ttc', 'hysteresis')]):8.2f}"
             )

@@ -62,6 +62,7 @@ fn predict_scores_every_scene_and_learned_is_below_constant_velocity() {
         trajectories: vec![data.join("pedestrians")],
         out: None,
         save_model: None,
+        neighbours: false,
         run: Default::default(),
     };
     let text = pedrisk_lab::predict::predict(&args).unwrap();
@@ -71,7 +72,7 @@ fn predict_scores_every_scene_and_learned_is_below_constant_velocity() {
     // The mean row: ADE / FDE of constant velocity, constant turn, learned.
     let mean = text.lines().find(|l| l.starts_with("mean")).unwrap();
     let nums: Vec<f64> = mean.split(['|', '/']).skip(2).filter_map(|x| x.trim().parse().ok()).collect();
-    assert_eq!(nums.len(), 6, "{mean}");
+    assert_eq!(nums.len(), 8, "{mean}");
     let (cv_ade, learned_ade) = (nums[0], nums[4]);
     assert!(learned_ade < cv_ade, "learned {learned_ade} vs constant velocity {cv_ade}\n{text}");
     // Sane magnitudes for 4.8 s ahead on ETH/UCY.
@@ -94,15 +95,22 @@ fn risk_model_runs_each_predictor_on_real_motion() {
         trajectories: vec![ped.join("seq_eth.csv"), ped.join("seq_hotel.csv")],
         out: None,
         save_model: Some(model.clone()),
+        neighbours: false,
         run: Default::default(),
     };
     let said = pedrisk_lab::predict::predict(&fit).unwrap();
     assert!(said.contains("fitted on ETH, HOTEL"), "{said}");
     let read = pedrisk_lab::predict::load_model(&model).unwrap();
     assert_eq!(read.trained_on, ["ETH", "HOTEL"]);
-    let run = |predictor: &str| {
-        let config = dir.path().join(format!("{predictor}.toml"));
-        std::fs::write(&config, format!("[risk]\npredictor = \"{predictor}\"\n[predictor]\nmodel = \"ridge.json\"\n"))
+    // The same fit with neighbours (`--neighbours`): a larger model.
+    let social = dir.path().join("social.json");
+    let fit_social = pedrisk_lab::predict::PredictArgs { save_model: Some(social.clone()), neighbours: true, ..fit };
+    assert!(pedrisk_lab::predict::predict(&fit_social).unwrap().contains("with neighbours fitted on ETH, HOTEL"));
+    assert!(pedrisk_lab::predict::load_model(&social).unwrap().model.reads_neighbours());
+    assert!(!read.model.reads_neighbours());
+    let run_with = |predictor: &str, model: &str| {
+        let config = dir.path().join(format!("{predictor}_{model}.toml"));
+        std::fs::write(&config, format!("[risk]\npredictor = \"{predictor}\"\n[predictor]\nmodel = \"{model}\"\n"))
             .unwrap();
         let args = EvaluateArgs {
             trajectories: vec![ped.join("zara01.csv")],
@@ -113,10 +121,14 @@ fn risk_model_runs_each_predictor_on_real_motion() {
         };
         evaluate(&args).unwrap()
     };
+    let run = |predictor: &str| run_with(predictor, "ridge.json");
     let (linear, turn, learned) = (run("linear"), run("turn"), run("learned"));
     assert_ne!(linear, turn, "the turn predictor changed nothing");
     assert_ne!(linear, learned, "the learned predictor changed nothing");
     assert_eq!(learned, run("learned"), "not deterministic");
+    let with_neighbours = run_with("learned", "social.json");
+    assert_ne!(with_neighbours, learned, "the neighbours changed nothing");
+    assert_eq!(with_neighbours, run_with("learned", "social.json"), "not deterministic");
     // Without a model file the learned predictor is refused, naming the key.
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[risk]\npredictor = \"learned\"\n").unwrap();

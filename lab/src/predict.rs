@@ -30,7 +30,8 @@ use faer::{Mat, Par};
 use glam::DVec2;
 use pedrisk_scenes::TrajectorySet;
 use pedrisk_systems::predict::{
-    FEATURES, LinearModel, OBSERVED, OUTPUTS, PREDICTED, Predictor, STEP_S, displacement_errors, features, targets,
+    FEATURES, LinearModel, NEIGHBOUR_RANGE_M, NEIGHBOURS, Neighbour, OBSERVED, OUTPUTS, PREDICTED, Predictor,
+    SOCIAL_FEATURES, STEP_S, displacement_errors, features, social_features, targets,
 };
 use rayon::prelude::*;
 
@@ -54,17 +55,39 @@ pub struct PredictArgs {
     /// `[risk] predictor = "learned"`. Fit it on training data only.
     #[arg(long, value_name = "FILE")]
     pub save_model: Option<PathBuf>,
+    /// With `--save-model`: save the learned predictor that also reads
+    /// the two nearest neighbours (the table's last column).
+    #[arg(long)]
+    pub neighbours: bool,
     #[command(flatten)]
     pub run: crate::batch::RunSetup,
 }
 
-/// One window: observed and future positions, m.
+/// One window: observed and future positions, m, and the walkers near
+/// the last observed one.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Window {
     /// The observed positions, oldest first.
     pub obs: [DVec2; OBSERVED],
     /// The positions to predict.
     pub future: [DVec2; PREDICTED],
+    /// The nearest other walkers within [`NEIGHBOUR_RANGE_M`] at the last
+    /// observed position's time (the first `neighbour_count`, nearest first).
+    pub neighbours: [Neighbour; NEIGHBOURS],
+    /// How many of `neighbours` there are.
+    pub neighbour_count: usize,
+}
+
+impl Window {
+    /// A window with no neighbours.
+    pub fn alone(obs: [DVec2; OBSERVED], future: [DVec2; PREDICTED]) -> Self {
+        Self { obs, future, neighbours: [Neighbour::default(); NEIGHBOURS], neighbour_count: 0 }
+    }
+
+    /// Its neighbours.
+    pub fn neighbours(&self) -> &[Neighbour] {
+        &self.neighbours[..self.neighbour_count]
+    }
 }
 
 /// A scene: its name and every window of its files.
@@ -88,11 +111,38 @@ pub fn scene_of(stem: &str) -> String {
     }
 }
 
+/// The walkers of `set` other than segment `own`'s at time `t`, nearest to
+/// `at` first, within [`NEIGHBOUR_RANGE_M`]: each one's position at `t`
+/// and its velocity over the step before (as a tracker at 2.5 Hz would
+/// difference it; a walker seen for less than a step has none and is left
+/// out).
+fn neighbours_at(set: &TrajectorySet, own: usize, t: f64, at: DVec2) -> ([Neighbour; NEIGHBOURS], usize) {
+    let mut near: [(f64, Neighbour); NEIGHBOURS] = [(f64::INFINITY, Neighbour::default()); NEIGHBOURS];
+    let id = set.segments[own].id;
+    for seg in &set.segments {
+        if seg.id == id || !seg.covers(t) || !seg.covers(t - STEP_S) {
+            continue;
+        }
+        let p = seg.sample(t).0;
+        let v = (p - seg.sample(t - STEP_S).0) / STEP_S;
+        let d = (p - at).length();
+        if d > NEIGHBOUR_RANGE_M {
+            continue;
+        }
+        if let Some(k) = near.iter().position(|(e, _)| d < *e) {
+            near[k..].rotate_right(1);
+            near[k] = (d, Neighbour { p, v });
+        }
+    }
+    let count = near.iter().filter(|(d, _)| d.is_finite()).count();
+    (near.map(|(_, n)| n), count)
+}
+
 /// Every window of a trajectory set, at 0.4 s.
 pub fn windows(set: &TrajectorySet) -> Vec<Window> {
     let n = OBSERVED + PREDICTED;
     let mut out = Vec::new();
-    for seg in &set.segments {
+    for (own, seg) in set.segments.iter().enumerate() {
         let at_rate = (seg.dt - STEP_S).abs() < 1e-6;
         let points: Vec<DVec2> = if at_rate {
             seg.points.clone()
@@ -100,8 +150,15 @@ pub fn windows(set: &TrajectorySet) -> Vec<Window> {
             let steps = ((seg.t_end() - seg.t0) / STEP_S + 1e-9).floor() as usize + 1;
             (0..steps).map(|k| seg.sample(seg.t0 + k as f64 * STEP_S).0).collect()
         };
-        for w in points.windows(n) {
-            out.push(Window { obs: std::array::from_fn(|k| w[k]), future: std::array::from_fn(|k| w[OBSERVED + k]) });
+        for (start, w) in points.windows(n).enumerate() {
+            let t_now = seg.t0 + (start + OBSERVED - 1) as f64 * STEP_S;
+            let (neighbours, neighbour_count) = neighbours_at(set, own, t_now, w[OBSERVED - 1]);
+            out.push(Window {
+                obs: std::array::from_fn(|k| w[k]),
+                future: std::array::from_fn(|k| w[OBSERVED + k]),
+                neighbours,
+                neighbour_count,
+            });
         }
     }
     out
@@ -130,20 +187,53 @@ pub fn load_scenes(files: &[PathBuf]) -> Result<Vec<PredictScene>, EngineError> 
     Ok(scenes)
 }
 
+/// Which learned predictor: own history only, or with neighbours.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Design {
+    /// [`features`]: the observed steps and a constant.
+    History,
+    /// [`social_features`]: those and the nearest neighbours.
+    WithNeighbours,
+}
+
+impl Design {
+    /// Features per window (the constant last).
+    pub fn features(self) -> usize {
+        match self {
+            Design::History => FEATURES,
+            Design::WithNeighbours => SOCIAL_FEATURES,
+        }
+    }
+
+    /// A window's feature row (the first [`Design::features`] entries).
+    pub fn row(self, w: &Window) -> [f64; SOCIAL_FEATURES] {
+        match self {
+            Design::History => {
+                let mut r = [0.0; SOCIAL_FEATURES];
+                r[..FEATURES].copy_from_slice(&features(&w.obs));
+                r
+            }
+            Design::WithNeighbours => social_features(&w.obs, w.neighbours()),
+        }
+    }
+}
+
 /// XᵀX and XᵀY of windows, accumulated in f64.
 struct NormalEquations {
+    design: Design,
     xtx: Mat<f64>,
     xty: Mat<f64>,
 }
 
-fn normal_equations<'a>(windows: impl Iterator<Item = &'a Window>) -> NormalEquations {
-    let mut xtx = Mat::<f64>::zeros(FEATURES, FEATURES);
-    let mut xty = Mat::<f64>::zeros(FEATURES, OUTPUTS);
+fn normal_equations<'a>(design: Design, windows: impl Iterator<Item = &'a Window>) -> NormalEquations {
+    let n = design.features();
+    let mut xtx = Mat::<f64>::zeros(n, n);
+    let mut xty = Mat::<f64>::zeros(n, OUTPUTS);
     for w in windows {
-        let f = features(&w.obs);
+        let f = design.row(w);
         let t = targets(&w.obs, &w.future);
-        for i in 0..FEATURES {
-            for j in 0..FEATURES {
+        for i in 0..n {
+            for j in 0..n {
                 xtx[(i, j)] += f[i] * f[j];
             }
             for o in 0..OUTPUTS {
@@ -151,18 +241,19 @@ fn normal_equations<'a>(windows: impl Iterator<Item = &'a Window>) -> NormalEqua
             }
         }
     }
-    NormalEquations { xtx, xty }
+    NormalEquations { design, xtx, xty }
 }
 
 /// Solves (XᵀX + λ·D)·W = XᵀY by Cholesky (D: identity but for the
 /// constant feature, which is not shrunk).
 fn solve_ridge(eq: &NormalEquations, lambda: f64) -> Result<LinearModel, EngineError> {
+    let n = eq.design.features();
     let mut a = eq.xtx.clone();
-    for i in 0..FEATURES - 1 {
+    for i in 0..n - 1 {
         a[(i, i)] += lambda;
     }
     let par = Par::Seq;
-    let mut mem = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(FEATURES, par, Default::default()));
+    let mut mem = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(n, par, Default::default()));
     llt::factor::cholesky_in_place(a.as_mut(), Default::default(), par, MemStack::new(&mut mem), Default::default())
         .map_err(|_| {
             EngineError::Usage(
@@ -170,10 +261,10 @@ fn solve_ridge(eq: &NormalEquations, lambda: f64) -> Result<LinearModel, EngineE
             )
         })?;
     let mut w = eq.xty.clone();
-    let mut mem = MemBuffer::new(llt::solve::solve_in_place_scratch::<f64>(FEATURES, OUTPUTS, par));
+    let mut mem = MemBuffer::new(llt::solve::solve_in_place_scratch::<f64>(n, OUTPUTS, par));
     llt::solve::solve_in_place(a.as_ref(), w.as_mut(), par, MemStack::new(&mut mem));
-    let mut weights = vec![0.0; FEATURES * OUTPUTS];
-    for i in 0..FEATURES {
+    let mut weights = vec![0.0; n * OUTPUTS];
+    for i in 0..n {
         for o in 0..OUTPUTS {
             weights[i * OUTPUTS + o] = w[(i, o)];
         }
@@ -185,15 +276,15 @@ fn solve_ridge(eq: &NormalEquations, lambda: f64) -> Result<LinearModel, EngineE
 }
 
 /// Fits the learned predictor on `train` with a given λ.
-pub fn fit(train: &[&Window], lambda: f64) -> Result<LinearModel, EngineError> {
-    solve_ridge(&normal_equations(train.iter().copied()), lambda)
+pub fn fit(design: Design, train: &[&Window], lambda: f64) -> Result<LinearModel, EngineError> {
+    solve_ridge(&normal_equations(design, train.iter().copied()), lambda)
 }
 
 /// Mean ADE and FDE of `predictor` over `windows`.
 pub fn score<'a>(predictor: &Predictor, windows: impl IntoIterator<Item = &'a Window>) -> (f64, f64, usize) {
     let (mut ade, mut fde, mut n) = (0.0, 0.0, 0);
     for w in windows {
-        let (a, f) = displacement_errors(&predictor.predict(&w.obs), &w.future);
+        let (a, f) = displacement_errors(&predictor.predict_among(&w.obs, w.neighbours()), &w.future);
         ade += a;
         fde += f;
         n += 1;
@@ -208,13 +299,17 @@ fn training_windows(scenes: &[PredictScene], held_out: usize) -> Vec<&Window> {
 
 /// The learned predictor for held-out scene `held_out`: λ chosen on every
 /// fifth training window by ADE, then refitted on all training windows.
-pub fn fit_leave_one_out(scenes: &[PredictScene], held_out: usize) -> Result<(LinearModel, f64), EngineError> {
+pub fn fit_leave_one_out(
+    design: Design,
+    scenes: &[PredictScene],
+    held_out: usize,
+) -> Result<(LinearModel, f64), EngineError> {
     let train = training_windows(scenes, held_out);
     let fit_part: Vec<&Window> =
         train.iter().copied().enumerate().filter(|(i, _)| i % 5 != 4).map(|(_, w)| w).collect();
     let val_part: Vec<&Window> =
         train.iter().copied().enumerate().filter(|(i, _)| i % 5 == 4).map(|(_, w)| w).collect();
-    let eq = normal_equations(fit_part.iter().copied());
+    let eq = normal_equations(design, fit_part.iter().copied());
     let mut best = (f64::INFINITY, LAMBDA_GRID[0]);
     for &lambda in &LAMBDA_GRID {
         let model = solve_ridge(&eq, lambda)?;
@@ -223,7 +318,7 @@ pub fn fit_leave_one_out(scenes: &[PredictScene], held_out: usize) -> Result<(Li
             best = (ade, lambda);
         }
     }
-    Ok((fit(&train, best.1)?, best.1))
+    Ok((fit(design, &train, best.1)?, best.1))
 }
 
 /// The `format` of a learned-predictor file.
@@ -239,7 +334,8 @@ pub struct ModelFile {
     pub lambda: f64,
     /// The scenes it was fitted on.
     pub trained_on: Vec<String>,
-    /// The weights (`FEATURES` × `OUTPUTS`, row-major).
+    /// The weights (`FEATURES` × `OUTPUTS`, or `SOCIAL_FEATURES` ×
+    /// `OUTPUTS` with neighbours, row-major).
     #[serde(flatten)]
     pub model: LinearModel,
 }
@@ -256,23 +352,27 @@ pub fn load_model(path: &Path) -> Result<ModelFile, EngineError> {
     }
     if !file.model.is_valid() {
         return Err(bad(format!(
-            "needs {} finite weights ({FEATURES} features × {OUTPUTS} outputs), has {}",
+            "needs {} finite weights ({FEATURES} features × {OUTPUTS} outputs; {} with neighbours), has {}",
             FEATURES * OUTPUTS,
+            SOCIAL_FEATURES * OUTPUTS,
             file.model.weights.len()
         )));
     }
     Ok(file)
 }
 
+/// The table's predictors, in column order.
+pub const COLUMNS: [&str; 4] = ["constant velocity", "constant turn", "learned (ridge)", "learned + neighbours"];
+
 /// One row of the table.
 #[derive(Clone, Debug)]
 pub struct PredictRow {
     pub scene: String,
     pub windows: usize,
-    /// (ADE, FDE) of constant velocity, constant turn, learned.
-    pub errors: [(f64, f64); 3],
-    /// λ of the learned predictor.
-    pub lambda: f64,
+    /// (ADE, FDE) of the [`COLUMNS`].
+    pub errors: [(f64, f64); 4],
+    /// λ of the learned predictors (history only, with neighbours).
+    pub lambda: [f64; 2],
     /// γ of the turn predictor.
     pub damping: f64,
 }
@@ -305,6 +405,9 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
     } else {
         args.trajectories.clone()
     };
+    if args.neighbours && args.save_model.is_none() {
+        return Err(EngineError::Usage("predict: --neighbours chooses the model --save-model writes".into()));
+    }
     let files = crate::inputs::trajectory_files(&paths)?;
     let scenes = load_scenes(&files)?;
     if scenes.len() < 2 {
@@ -318,23 +421,34 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
         (0..scenes.len())
             .into_par_iter()
             .map(|i| {
-                let (model, lambda) = fit_leave_one_out(&scenes, i)?;
+                let (model, lambda) = fit_leave_one_out(Design::History, &scenes, i)?;
+                let (social, lambda_social) = fit_leave_one_out(Design::WithNeighbours, &scenes, i)?;
                 let damping = choose_damping(&scenes, i);
                 let w = &scenes[i].windows;
-                let errors =
-                    [Predictor::ConstantVelocity, Predictor::ConstantTurn { damping }, Predictor::Learned(model)].map(
-                        |p| {
-                            let (a, f, _) = score(&p, w);
-                            (a, f)
-                        },
-                    );
-                Ok(PredictRow { scene: scenes[i].name.clone(), windows: w.len(), errors, lambda, damping })
+                let errors = [
+                    Predictor::ConstantVelocity,
+                    Predictor::ConstantTurn { damping },
+                    Predictor::Learned(model),
+                    Predictor::Learned(social),
+                ]
+                .map(|p| {
+                    let (a, f, _) = score(&p, w);
+                    (a, f)
+                });
+                Ok(PredictRow {
+                    scene: scenes[i].name.clone(),
+                    windows: w.len(),
+                    errors,
+                    lambda: [lambda, lambda_social],
+                    damping,
+                })
             })
             .collect::<Result<_, EngineError>>()
     })?;
     let mut text = render(&rows);
     if let Some(path) = &args.save_model {
-        let (model, lambda) = fit_leave_one_out(&scenes, usize::MAX)?;
+        let design = if args.neighbours { Design::WithNeighbours } else { Design::History };
+        let (model, lambda) = fit_leave_one_out(design, &scenes, usize::MAX)?;
         let names: Vec<&str> = scenes.iter().map(|s| s.name.as_str()).collect();
         let file = ModelFile {
             format: MODEL_FORMAT.into(),
@@ -345,14 +459,15 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
         let json = serde_json::to_string_pretty(&file).map_err(|e| EngineError::Usage(format!("predict: {e}")))?;
         crate::optimize::write_atomic(path, json.as_bytes())?;
         text.push_str(&format!(
-            "learned predictor fitted on {} (λ = {lambda}) written to {}\n",
+            "learned predictor{} fitted on {} (λ = {lambda}) written to {}\n",
+            if args.neighbours { " with neighbours" } else { "" },
             names.join(", "),
             path.display()
         ));
     }
     if let Some(out) = &args.out {
         let mut csv = String::from("scene,predictor,windows,ade_m,fde_m\n");
-        let names = ["constant_velocity", "constant_turn", "learned"];
+        let names = ["constant_velocity", "constant_turn", "learned", "learned_neighbours"];
         for r in &rows {
             for (name, (a, f)) in names.iter().zip(r.errors) {
                 csv.push_str(&format!("{},{name},{},{a:.6},{f:.6}\n", r.scene, r.windows));
@@ -366,19 +481,19 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
 /// The table: per scene and averaged over scenes (each scene counts once).
 pub fn render(rows: &[PredictRow]) -> String {
     let mut s = String::from(
-        "ADE / FDE, m (8 observed, 12 predicted at 2.5 Hz; learned and turn damping: fitted on the other scenes)\n\
-         scene  | windows | constant velocity | constant turn | learned (ridge) | λ | γ\n",
+        "ADE / FDE, m (8 observed, 12 predicted at 2.5 Hz; learned and turn damping: fitted on the other scenes)\n",
     );
+    s.push_str(&format!("scene  | windows | {} | λ | λ (neighbours) | γ\n", COLUMNS.join(" | ")));
     for r in rows {
         s.push_str(&format!("{:6} | {:7} |", r.scene, r.windows));
         for (a, f) in r.errors {
             s.push_str(&format!("  {a:.3} / {f:.3}  |"));
         }
-        s.push_str(&format!(" {} | {}\n", r.lambda, r.damping));
+        s.push_str(&format!(" {} | {} | {}\n", r.lambda[0], r.lambda[1], r.damping));
     }
     let n = rows.len().max(1) as f64;
     s.push_str(&format!("{:6} | {:7} |", "mean", rows.iter().map(|r| r.windows).sum::<usize>()));
-    for k in 0..3 {
+    for k in 0..COLUMNS.len() {
         let a = rows.iter().map(|r| r.errors[k].0).sum::<f64>() / n;
         let f = rows.iter().map(|r| r.errors[k].1).sum::<f64>() / n;
         s.push_str(&format!("  {a:.3} / {f:.3}  |"));
@@ -408,7 +523,7 @@ mod tests {
                         p + DVec2::new(rng.random_range(-0.02..0.02), rng.random_range(-0.02..0.02))
                     })
                     .collect();
-                Window { obs: std::array::from_fn(|k| pts[k]), future: std::array::from_fn(|k| pts[OBSERVED + k]) }
+                Window::alone(std::array::from_fn(|k| pts[k]), std::array::from_fn(|k| pts[OBSERVED + k]))
             })
             .collect()
     }
@@ -416,19 +531,20 @@ mod tests {
     /// The least-squares reference: modified Gram–Schmidt QR of the
     /// stacked [X; √λ·D] and back substitution, independent of the normal
     /// equations and of faer.
-    fn reference(windows: &[Window], lambda: f64) -> Vec<f64> {
-        let mut rows: Vec<[f64; FEATURES]> = windows.iter().map(|w| features(&w.obs)).collect();
+    fn reference(design: Design, windows: &[Window], lambda: f64) -> Vec<f64> {
+        let n = design.features();
+        let mut rows: Vec<[f64; SOCIAL_FEATURES]> = windows.iter().map(|w| design.row(w)).collect();
         let mut ys: Vec<[f64; OUTPUTS]> = windows.iter().map(|w| targets(&w.obs, &w.future)).collect();
-        for i in 0..FEATURES - 1 {
-            let mut r = [0.0; FEATURES];
+        for i in 0..n - 1 {
+            let mut r = [0.0; SOCIAL_FEATURES];
             r[i] = lambda.sqrt();
             rows.push(r);
             ys.push([0.0; OUTPUTS]);
         }
         let m = rows.len();
-        let mut q: Vec<Vec<f64>> = (0..FEATURES).map(|j| (0..m).map(|i| rows[i][j]).collect()).collect();
-        let mut r = [[0.0; FEATURES]; FEATURES];
-        for j in 0..FEATURES {
+        let mut q: Vec<Vec<f64>> = (0..n).map(|j| (0..m).map(|i| rows[i][j]).collect()).collect();
+        let mut r = [[0.0; SOCIAL_FEATURES]; SOCIAL_FEATURES];
+        for j in 0..n {
             for k in 0..j {
                 let d: f64 = (0..m).map(|i| q[k][i] * q[j][i]).sum();
                 r[k][j] = d;
@@ -443,36 +559,91 @@ mod tests {
                 *x /= norm;
             }
         }
-        let mut w = vec![0.0; FEATURES * OUTPUTS];
+        let mut w = vec![0.0; n * OUTPUTS];
         for o in 0..OUTPUTS {
-            let qty: Vec<f64> = (0..FEATURES).map(|j| (0..m).map(|i| q[j][i] * ys[i][o]).sum()).collect();
-            for j in (0..FEATURES).rev() {
-                let s: f64 = (j + 1..FEATURES).map(|k| r[j][k] * w[k * OUTPUTS + o]).sum();
+            let qty: Vec<f64> = (0..n).map(|j| (0..m).map(|i| q[j][i] * ys[i][o]).sum()).collect();
+            for j in (0..n).rev() {
+                let s: f64 = (j + 1..n).map(|k| r[j][k] * w[k * OUTPUTS + o]).sum();
                 w[j * OUTPUTS + o] = (qty[j] - s) / r[j][j];
             }
         }
         w
     }
 
+    /// `synthetic` windows with one or two walkers placed near each
+    /// (some farther than the range), so every neighbour feature varies.
+    fn with_neighbours(seed: u64, n: usize) -> Vec<Window> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        synthetic(seed + 100, n)
+            .into_iter()
+            .map(|mut w| {
+                let now = w.obs[OBSERVED - 1];
+                w.neighbour_count = rng.random_range(0..=NEIGHBOURS);
+                for k in 0..w.neighbour_count {
+                    let off =
+                        DVec2::from_angle(rng.random_range(0.0..std::f64::consts::TAU)) * rng.random_range(0.3..7.0);
+                    let v = DVec2::new(rng.random_range(-1.5..1.5), rng.random_range(-1.5..1.5));
+                    w.neighbours[k] = Neighbour { p: now + off, v };
+                }
+                w
+            })
+            .collect()
+    }
+
     #[test]
     fn ridge_fit_equals_reference_least_squares() {
-        let windows = synthetic(1, 400);
-        let refs: Vec<&Window> = windows.iter().collect();
-        for lambda in [0.0, 0.5] {
-            let model = fit(&refs, lambda).unwrap();
-            let want = reference(&windows, lambda);
-            let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            for (a, b) in model.weights.iter().zip(&want) {
-                assert!((a - b).abs() <= 1e-9 * scale.max(1.0), "λ = {lambda}: {a} vs {b}");
+        for (design, windows) in
+            [(Design::History, synthetic(1, 400)), (Design::WithNeighbours, with_neighbours(1, 600))]
+        {
+            let refs: Vec<&Window> = windows.iter().collect();
+            for lambda in [0.0, 0.5] {
+                let model = fit(design, &refs, lambda).unwrap();
+                assert_eq!(model.weights.len(), design.features() * OUTPUTS);
+                assert_eq!(model.reads_neighbours(), design == Design::WithNeighbours);
+                let want = reference(design, &windows, lambda);
+                let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                for (a, b) in model.weights.iter().zip(&want) {
+                    assert!((a - b).abs() <= 1e-9 * scale.max(1.0), "{design:?}, λ = {lambda}: {a} vs {b}");
+                }
             }
         }
+    }
+
+    /// Two walkers of a file meet: each window's neighbour is the other
+    /// one, at its position then and with its velocity over the step
+    /// before; a third walker 10 m away is out of range.
+    #[test]
+    fn windows_carry_the_other_walkers_at_the_window_s_time() {
+        let mut csv = String::from("t_s,id,x_m,y_m\n");
+        for k in 0..30 {
+            let t = k as f64 * STEP_S;
+            csv.push_str(&format!("{t:.1},1,{:.3},0\n", 1.2 * t));
+            csv.push_str(&format!("{t:.1},2,{:.3},1.5\n", 15.0 - 0.8 * t));
+            csv.push_str(&format!("{t:.1},3,{:.3},11.5\n", 1.2 * t));
+        }
+        let set = TrajectorySet::parse("mem", "meet", &csv).unwrap();
+        let w = windows(&set);
+        assert_eq!(w.len(), 3 * (30 - OBSERVED - PREDICTED + 1));
+        let mut seen = 0;
+        for win in &w {
+            let now = win.obs[OBSERVED - 1];
+            for n in win.neighbours() {
+                assert!((n.p - now).length() <= NEIGHBOUR_RANGE_M);
+                assert!((n.p.y - now.y).abs() == 1.5, "the walker 10 m away is not a neighbour: {n:?} at {now:?}");
+                let want_v = if n.p.y == 1.5 { DVec2::new(-0.8, 0.0) } else { DVec2::new(1.2, 0.0) };
+                assert!((n.v - want_v).length() < 1e-9, "{n:?}");
+                seen += 1;
+            }
+            assert!(win.neighbour_count <= 1);
+        }
+        assert!(seen > 0, "the two walkers never met within range");
     }
 
     #[test]
     fn learned_beats_constant_velocity_on_curving_walkers() {
         let train = synthetic(2, 2000);
         let test = synthetic(3, 500);
-        let model = fit(&train.iter().collect::<Vec<_>>(), 1e-3).unwrap();
+        let model = fit(Design::History, &train.iter().collect::<Vec<_>>(), 1e-3).unwrap();
         let (cv, _, _) = score(&Predictor::ConstantVelocity, &test);
         let (learned, _, _) = score(&Predictor::Learned(model), &test);
         assert!(learned < cv, "learned ADE {learned} vs constant velocity {cv}");

@@ -12,8 +12,10 @@
 //!   turns), γ = 1 is the pure coordinated turn.
 //! * [`Predictor::Learned`]: a linear (ridge) correction of the constant
 //!   velocity prediction, from the observed steps in the walker's own frame
-//!   (x along the last step). Fitted offline (`pedrisk_lab::predict`, with
-//!   faer); applying it is a 15 × 24 matrix–vector product.
+//!   (x along the last step), and optionally its [`NEIGHBOURS`] nearest
+//!   neighbours' positions and velocities relative to it. Fitted offline
+//!   (`pedrisk_lab::predict`, with faer); applying it is a 15 × 24 (25 × 24
+//!   with neighbours) matrix–vector product.
 //!
 //! Nothing here allocates: windows and outputs are fixed-size arrays.
 
@@ -40,6 +42,30 @@ pub const FEATURES: usize = 2 * (OBSERVED - 1) + 1;
 /// Outputs of the learned predictor: 12 positions (x, y) in the walker's
 /// frame, as corrections of the constant-velocity prediction.
 pub const OUTPUTS: usize = 2 * PREDICTED;
+/// Neighbours the learned predictor with neighbours reads: the nearest
+/// ones within [`NEIGHBOUR_RANGE_M`] now.
+pub const NEIGHBOURS: usize = 2;
+/// Features per neighbour (see [`social_features`]).
+pub const NEIGHBOUR_FEATURES: usize = 8;
+/// Features of the learned predictor with neighbours: the 14 of the
+/// history, 5 per neighbour, and the constant (last, as in [`features`]).
+pub const SOCIAL_FEATURES: usize = FEATURES + NEIGHBOURS * NEIGHBOUR_FEATURES;
+/// Farther neighbours are not read, m.
+pub const NEIGHBOUR_RANGE_M: f64 = 6.0;
+/// Length over which a neighbour's weight falls by e, m: a walker reacts
+/// to the people near it, and a linear model needs its neighbour terms to
+/// fade with distance to express that.
+pub const NEIGHBOUR_SCALE_M: f64 = 1.5;
+
+/// Another walker, now, in the frame of the observed window: position, m,
+/// and velocity, m/s.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Neighbour {
+    /// Position, m.
+    pub p: DVec2,
+    /// Velocity, m/s.
+    pub v: DVec2,
+}
 
 /// A trajectory predictor.
 #[derive(Clone, Debug, PartialEq)]
@@ -55,7 +81,8 @@ pub enum Predictor {
     Learned(LinearModel),
 }
 
-/// The learned predictor's weights: `FEATURES` × `OUTPUTS`, row-major.
+/// The learned predictor's weights: `FEATURES` × `OUTPUTS` (or
+/// `SOCIAL_FEATURES` × `OUTPUTS` with neighbours), row-major.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LinearModel {
     /// W[f·OUTPUTS + o].
@@ -74,10 +101,16 @@ impl Predictor {
 
     /// The next `PREDICTED` positions after `obs` (oldest first).
     pub fn predict(&self, obs: &[DVec2; OBSERVED]) -> [DVec2; PREDICTED] {
+        self.predict_among(obs, &[])
+    }
+
+    /// [`Predictor::predict`] among other walkers (in the frame of `obs`,
+    /// now); only a learned model with neighbours reads them.
+    pub fn predict_among(&self, obs: &[DVec2; OBSERVED], neighbours: &[Neighbour]) -> [DVec2; PREDICTED] {
         match self {
             Predictor::ConstantVelocity => constant_velocity(obs),
             Predictor::ConstantTurn { damping } => constant_turn(obs, *damping),
-            Predictor::Learned(m) => m.predict(obs),
+            Predictor::Learned(m) => m.predict_among(obs, neighbours),
         }
     }
 }
@@ -143,6 +176,66 @@ pub fn features(obs: &[DVec2; OBSERVED]) -> [f64; FEATURES] {
     f
 }
 
+/// The learned predictor's features with neighbours: those of
+/// [`features`] (the constant moved to the end), then for each of the
+/// [`NEIGHBOURS`] nearest neighbours within [`NEIGHBOUR_RANGE_M`] (nearest
+/// first; missing ones all zero), in the walker's frame, with weight
+/// w = exp(−d / [`NEIGHBOUR_SCALE_M`]) at distance d: w, w·(its direction
+/// from the walker) and w·(its velocity relative to the walker's last
+/// step, in m per step). Non-finite neighbours are skipped.
+pub fn social_features(obs: &[DVec2; OBSERVED], neighbours: &[Neighbour]) -> [f64; SOCIAL_FEATURES] {
+    let own = features(obs);
+    let mut f = [0.0; SOCIAL_FEATURES];
+    f[..FEATURES - 1].copy_from_slice(&own[..FEATURES - 1]);
+    f[SOCIAL_FEATURES - 1] = 1.0;
+    let now = obs[OBSERVED - 1];
+    let step = now - obs[OBSERVED - 2];
+    // The nearest few by insertion into a fixed array: no allocation, and
+    // ties keep the input order, so the features are deterministic.
+    let mut nearest: [(f64, Neighbour); NEIGHBOURS] = [(f64::INFINITY, Neighbour::default()); NEIGHBOURS];
+    for n in neighbours {
+        let d = (n.p - now).length();
+        if !(d.is_finite() && n.v.is_finite() && d <= NEIGHBOUR_RANGE_M) {
+            continue;
+        }
+        if let Some(k) = nearest.iter().position(|(e, _)| d < *e) {
+            nearest[k..].rotate_right(1);
+            nearest[k] = (d, *n);
+        }
+    }
+    let to_walker = walker_frame(obs);
+    for (slot, (d, n)) in nearest.iter().enumerate() {
+        if !d.is_finite() {
+            break;
+        }
+        let w = (-d / NEIGHBOUR_SCALE_M).exp();
+        let dir = if *d > 1e-9 { to_walker.rotate((n.p - now) / *d) } else { DVec2::ZERO };
+        let rel = to_walker.rotate(n.v * STEP_S - step);
+        let base = FEATURES - 1 + slot * NEIGHBOUR_FEATURES;
+        // Closest approach over the prediction horizon at today's relative
+        // velocity: a walker swerves from whom it is about to meet.
+        let r = to_walker.rotate(n.p - now);
+        let u = rel / STEP_S;
+        let uu = u.length_squared();
+        let tau = if uu > 1e-9 { (-r.dot(u) / uu).clamp(0.0, PREDICTED as f64 * STEP_S) } else { 0.0 };
+        let miss = r + u * tau;
+        let m = miss.length();
+        let c = if tau > 0.0 { (-m / NEIGHBOUR_SCALE_M).exp() * (-tau / 2.4).exp() } else { 0.0 };
+        let mdir = if m > 1e-9 { miss / m } else { DVec2::ZERO };
+        f[base..base + NEIGHBOUR_FEATURES].copy_from_slice(&[
+            w,
+            w * dir.x,
+            w * dir.y,
+            w * rel.x,
+            w * rel.y,
+            c,
+            c * mdir.x,
+            c * mdir.y,
+        ]);
+    }
+    f
+}
+
 /// The learned predictor's targets: the future minus the constant-velocity
 /// prediction, in the walker's frame.
 pub fn targets(obs: &[DVec2; OBSERVED], future: &[DVec2; PREDICTED]) -> [f64; OUTPUTS] {
@@ -160,7 +253,25 @@ pub fn targets(obs: &[DVec2; OBSERVED], future: &[DVec2; PREDICTED]) -> [f64; OU
 impl LinearModel {
     /// The constant-velocity prediction plus the model's correction.
     pub fn predict(&self, obs: &[DVec2; OBSERVED]) -> [DVec2; PREDICTED] {
-        let f = features(obs);
+        self.predict_among(obs, &[])
+    }
+
+    /// Whether the model reads neighbours (it has [`SOCIAL_FEATURES`] rows).
+    pub fn reads_neighbours(&self) -> bool {
+        self.weights.len() == SOCIAL_FEATURES * OUTPUTS
+    }
+
+    /// [`LinearModel::predict`] among other walkers (ignored by a model
+    /// without neighbour features).
+    pub fn predict_among(&self, obs: &[DVec2; OBSERVED], neighbours: &[Neighbour]) -> [DVec2; PREDICTED] {
+        let mut buf = [0.0; SOCIAL_FEATURES];
+        let f: &[f64] = if self.reads_neighbours() {
+            buf = social_features(obs, neighbours);
+            &buf
+        } else {
+            buf[..FEATURES].copy_from_slice(&features(obs));
+            &buf[..FEATURES]
+        };
         let mut out = [0.0; OUTPUTS];
         for (fi, &x) in f.iter().enumerate() {
             let row = &self.weights[fi * OUTPUTS..(fi + 1) * OUTPUTS];
@@ -187,9 +298,11 @@ impl LinearModel {
 pub struct LearnedPredictor(pub LinearModel);
 
 impl LinearModel {
-    /// Whether it has `FEATURES × OUTPUTS` finite weights.
+    /// Whether it has `FEATURES × OUTPUTS` (or, with neighbours,
+    /// `SOCIAL_FEATURES × OUTPUTS`) finite weights.
     pub fn is_valid(&self) -> bool {
-        self.weights.len() == FEATURES * OUTPUTS && self.weights.iter().all(|w| w.is_finite())
+        (self.weights.len() == FEATURES * OUTPUTS || self.reads_neighbours())
+            && self.weights.iter().all(|w| w.is_finite())
     }
 }
 
@@ -260,6 +373,64 @@ mod tests {
         for (p, f) in m.predict(&obs).iter().zip(&future) {
             assert!((*p - *f).length() < 1e-12);
         }
+    }
+
+    #[test]
+    fn neighbour_features_do_not_depend_on_the_world_frame_or_far_walkers() {
+        let obs: [DVec2; OBSERVED] = std::array::from_fn(|k| DVec2::new(0.5 * k as f64, 0.1 * (k * k) as f64));
+        let now = obs[OBSERVED - 1];
+        let near = [
+            Neighbour { p: now + DVec2::new(2.0, 1.0), v: DVec2::new(-1.0, 0.2) },
+            Neighbour { p: now + DVec2::new(-0.5, 3.0), v: DVec2::new(0.0, -1.1) },
+        ];
+        let f = social_features(&obs, &near);
+        assert_eq!(f[..FEATURES - 1], features(&obs)[..FEATURES - 1]);
+        assert_eq!(f[SOCIAL_FEATURES - 1], 1.0);
+        // Nearest first: the closer walker's weight is the first neighbour's.
+        let d0 = (near[0].p - now).length();
+        assert!((f[FEATURES - 1] - (-d0 / NEIGHBOUR_SCALE_M).exp()).abs() < 1e-12);
+        // Order, far, non-finite walkers and a third one past the nearest two change nothing.
+        let mut more = vec![
+            near[1],
+            Neighbour { p: now + DVec2::new(NEIGHBOUR_RANGE_M + 0.1, 0.0), v: DVec2::ZERO },
+            Neighbour { p: DVec2::NAN, v: DVec2::ZERO },
+            near[0],
+            Neighbour { p: now + DVec2::new(0.0, -4.0), v: DVec2::ONE },
+        ];
+        assert_eq!(social_features(&obs, &more), f);
+        more.clear();
+        let alone = social_features(&obs, &more);
+        assert!(alone[FEATURES - 1..SOCIAL_FEATURES - 1].iter().all(|x| *x == 0.0));
+        // Rotating and moving the world (positions and velocities) changes nothing.
+        let r = DVec2::from_angle(-0.7);
+        let shift = DVec2::new(-4.0, 9.0);
+        let moved: [DVec2; OBSERVED] = std::array::from_fn(|k| r.rotate(obs[k]) + shift);
+        let moved_near = near.map(|n| Neighbour { p: r.rotate(n.p) + shift, v: r.rotate(n.v) });
+        for (a, b) in f.iter().zip(social_features(&moved, &moved_near)) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn a_model_with_neighbours_reads_them_and_one_without_does_not() {
+        let obs: [DVec2; OBSERVED] = std::array::from_fn(|k| DVec2::new(0.4 * k as f64, 0.0));
+        let now = obs[OBSERVED - 1];
+        let ahead = [Neighbour { p: now + DVec2::new(1.5, 0.2), v: DVec2::new(-1.0, 0.0) }];
+        let plain = LinearModel::zero();
+        assert!(!plain.reads_neighbours() && plain.is_valid());
+        assert_eq!(plain.predict_among(&obs, &ahead), plain.predict(&obs));
+        // Weight on the first neighbour's direction y: the walker moves against it.
+        let mut social = LinearModel { weights: vec![0.0; SOCIAL_FEATURES * OUTPUTS] };
+        assert!(social.reads_neighbours() && social.is_valid());
+        for k in 0..PREDICTED {
+            social.weights[(FEATURES - 1 + 2) * OUTPUTS + 2 * k + 1] = -1.0;
+        }
+        let cv = constant_velocity(&obs);
+        assert_eq!(social.predict(&obs), cv);
+        let swerve = social.predict_among(&obs, &ahead);
+        assert!(swerve.iter().zip(&cv).all(|(p, c)| p.y < c.y && (p.x - c.x).abs() < 1e-12), "{swerve:?}");
+        let wrong = LinearModel { weights: vec![0.0; (SOCIAL_FEATURES + 1) * OUTPUTS] };
+        assert!(!wrong.is_valid());
     }
 
     #[test]

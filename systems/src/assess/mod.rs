@@ -12,7 +12,7 @@ use pedrisk_components::{
     RiskAssessment, RiskParams, StateCovariance, TrackId, TtcAssessment, TtcParams,
 };
 
-use crate::predict::{LearnedPredictor, OBSERVED, STEP_S, bent_path, constant_turn};
+use crate::predict::{LearnedPredictor, Neighbour, OBSERVED, STEP_S, bent_path, constant_turn};
 
 pub use risk::RiskScratch;
 
@@ -76,7 +76,10 @@ impl OraclePaths {
 /// states are gathered first (into reused scratch), assessed together, and
 /// written back in the same query order. With a non-linear predictor each
 /// object track with 2.8 s of history gets its predicted path (structure
-/// tracks stay linear: their nearest point slides along the wall).
+/// tracks stay linear: their nearest point slides along the wall). A
+/// learned model with neighbours reads the other object tracks and the
+/// wearer (at the origin, still: the states are relative) as its
+/// neighbours, so an object is predicted to give way as walkers do.
 #[allow(clippy::type_complexity, reason = "a system's query is what it reads and writes")]
 pub fn assess_risk(
     params: Res<RiskParams>,
@@ -95,21 +98,43 @@ pub fn assess_risk(
     scratch.paths.clear();
     let model = learned.as_deref().map(|m| &m.0);
     let damping = params.turn_damping;
-    let predict = |obs: &[DVec2; OBSERVED]| match params.predictor {
-        PathPredictor::Linear => None,
-        PathPredictor::Turn => Some(constant_turn(obs, damping)),
-        PathPredictor::Learned => model.map(|m| m.predict(obs)),
-    };
     if let Some(oracle) = oracle.as_deref() {
         scratch.paths.extend(tracks.iter().map(|(.., id, _, _)| id.and_then(|id| oracle.get(id.0))));
     } else if params.predictor != PathPredictor::Linear {
         let t = clock.t_s();
-        scratch.paths.extend(tracks.iter().map(|(s, _, id, history, _)| {
+        let social = params.predictor == PathPredictor::Learned && model.is_some_and(|m| m.reads_neighbours());
+        scratch.walkers.clear();
+        if social {
+            scratch.walkers.extend(tracks.iter().map(|(s, _, id, ..)| {
+                if id.is_some_and(|id| id.is_structure()) {
+                    Neighbour { p: DVec2::NAN, v: DVec2::NAN }
+                } else {
+                    Neighbour { p: s.p, v: s.v }
+                }
+            }));
+        }
+        let (walkers, others) = (&scratch.walkers, &mut scratch.others);
+        scratch.paths.extend(tracks.iter().enumerate().map(|(i, (s, _, id, history, _))| {
             if id.is_some_and(|id| id.is_structure()) {
                 return None;
             }
             let obs = observed_window(history, *heading, t, s.p)?;
-            predict(&obs).map(|pred| bent_path(&pred, &obs, s.p, s.v))
+            let pred = match params.predictor {
+                PathPredictor::Linear => return None,
+                PathPredictor::Turn => constant_turn(&obs, damping),
+                PathPredictor::Learned => {
+                    let m = model?;
+                    others.clear();
+                    if let (Some(before), Some(after)) = (walkers.get(..i), walkers.get(i + 1..)) {
+                        others.extend_from_slice(before);
+                        others.extend_from_slice(after);
+                        // The wearer: the origin of the relative states, still.
+                        others.push(Neighbour::default());
+                    }
+                    m.predict_among(&obs, others)
+                }
+            };
+            Some(bent_path(&pred, &obs, s.p, s.v))
         }));
     }
     risk::assess_all(&params, scratch);

@@ -99,6 +99,13 @@ pub struct RiskScratch {
     pub paths: Vec<Option<PredictedPath>>,
     /// Risks written by [`assess_all`], one per state.
     pub risks: Vec<f64>,
+    /// Every track as a neighbour for a learned predictor with neighbours,
+    /// one per state (structure not finite, so never read); the ECS system
+    /// fills it.
+    pub walkers: Vec<crate::predict::Neighbour>,
+    /// The neighbours of the object being predicted: the other walkers and
+    /// the wearer.
+    pub others: Vec<crate::predict::Neighbour>,
 }
 
 /// An object's predicted positions every [`crate::predict::STEP_S`] after
