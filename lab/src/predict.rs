@@ -30,8 +30,8 @@ use faer::{Mat, Par};
 use glam::DVec2;
 use pedrisk_scenes::TrajectorySet;
 use pedrisk_systems::predict::{
-    FEATURES, LinearModel, NEIGHBOUR_RANGE_M, NEIGHBOURS, Neighbour, OBSERVED, OUTPUTS, PREDICTED, Predictor,
-    SOCIAL_FEATURES, STEP_S, displacement_errors, features, social_features, targets,
+    FEATURES, LinearModel, NEIGHBOURS, Nearest, Neighbour, OBSERVED, OUTPUTS, PREDICTED, Predictor, SOCIAL_FEATURES,
+    STEP_S, displacement_errors, features, social_features, targets,
 };
 use rayon::prelude::*;
 
@@ -71,7 +71,7 @@ pub struct Window {
     pub obs: [DVec2; OBSERVED],
     /// The positions to predict.
     pub future: [DVec2; PREDICTED],
-    /// The nearest other walkers within [`NEIGHBOUR_RANGE_M`] at the last
+    /// The nearest other walkers within [`NEIGHBOUR_RANGE_M`](pedrisk_systems::predict::NEIGHBOUR_RANGE_M) at the last
     /// observed position's time (the first `neighbour_count`, nearest first).
     pub neighbours: [Neighbour; NEIGHBOURS],
     /// How many of `neighbours` there are.
@@ -112,12 +112,12 @@ pub fn scene_of(stem: &str) -> String {
 }
 
 /// The walkers of `set` other than segment `own`'s at time `t`, nearest to
-/// `at` first, within [`NEIGHBOUR_RANGE_M`]: each one's position at `t`
+/// `at` first, within [`NEIGHBOUR_RANGE_M`](pedrisk_systems::predict::NEIGHBOUR_RANGE_M): each one's position at `t`
 /// and its velocity over the step before (as a tracker at 2.5 Hz would
 /// difference it; a walker seen for less than a step has none and is left
 /// out).
 fn neighbours_at(set: &TrajectorySet, own: usize, t: f64, at: DVec2) -> ([Neighbour; NEIGHBOURS], usize) {
-    let mut near: [(f64, Neighbour); NEIGHBOURS] = [(f64::INFINITY, Neighbour::default()); NEIGHBOURS];
+    let mut near = Nearest::default();
     let id = set.segments[own].id;
     for seg in &set.segments {
         if seg.id == id || !seg.covers(t) || !seg.covers(t - STEP_S) {
@@ -125,17 +125,9 @@ fn neighbours_at(set: &TrajectorySet, own: usize, t: f64, at: DVec2) -> ([Neighb
         }
         let p = seg.sample(t).0;
         let v = (p - seg.sample(t - STEP_S).0) / STEP_S;
-        let d = (p - at).length();
-        if d > NEIGHBOUR_RANGE_M {
-            continue;
-        }
-        if let Some(k) = near.iter().position(|(e, _)| d < *e) {
-            near[k..].rotate_right(1);
-            near[k] = (d, Neighbour { p, v });
-        }
+        near.offer((p - at).length(), Neighbour { p, v });
     }
-    let count = near.iter().filter(|(d, _)| d.is_finite()).count();
-    (near.map(|(_, n)| n), count)
+    (near.0.map(|(_, n)| n), near.count())
 }
 
 /// Every window of a trajectory set, at 0.4 s.
@@ -505,6 +497,7 @@ pub fn render(rows: &[PredictRow]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pedrisk_systems::predict::NEIGHBOUR_RANGE_M;
     use rand::{Rng, SeedableRng};
 
     /// Windows of noisy walkers that curve gently.

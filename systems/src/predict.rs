@@ -176,6 +176,38 @@ pub fn features(obs: &[DVec2; OBSERVED]) -> [f64; FEATURES] {
     f
 }
 
+/// The [`NEIGHBOURS`] nearest walkers offered, nearest first, with their
+/// distances (infinite in the slots not filled). Kept by insertion into a
+/// fixed array: no allocation, and ties keep the order of offering, so
+/// what it keeps is deterministic.
+#[derive(Clone, Copy, Debug)]
+pub struct Nearest(pub [(f64, Neighbour); NEIGHBOURS]);
+
+impl Default for Nearest {
+    fn default() -> Self {
+        Self([(f64::INFINITY, Neighbour::default()); NEIGHBOURS])
+    }
+}
+
+impl Nearest {
+    /// Keeps `n` at distance `d` if it is finite, within
+    /// [`NEIGHBOUR_RANGE_M`] and nearer than one kept.
+    pub fn offer(&mut self, d: f64, n: Neighbour) {
+        if !(d.is_finite() && n.p.is_finite() && n.v.is_finite() && d <= NEIGHBOUR_RANGE_M) {
+            return;
+        }
+        if let Some(k) = self.0.iter().position(|(e, _)| d < *e) {
+            self.0[k..].rotate_right(1);
+            self.0[k] = (d, n);
+        }
+    }
+
+    /// How many are kept.
+    pub fn count(&self) -> usize {
+        self.0.iter().filter(|(d, _)| d.is_finite()).count()
+    }
+}
+
 /// The learned predictor's features with neighbours: those of
 /// [`features`] (the constant moved to the end), then for each of the
 /// [`NEIGHBOURS`] nearest neighbours within [`NEIGHBOUR_RANGE_M`] (nearest
@@ -190,19 +222,11 @@ pub fn social_features(obs: &[DVec2; OBSERVED], neighbours: &[Neighbour]) -> [f6
     f[SOCIAL_FEATURES - 1] = 1.0;
     let now = obs[OBSERVED - 1];
     let step = now - obs[OBSERVED - 2];
-    // The nearest few by insertion into a fixed array: no allocation, and
-    // ties keep the input order, so the features are deterministic.
-    let mut nearest: [(f64, Neighbour); NEIGHBOURS] = [(f64::INFINITY, Neighbour::default()); NEIGHBOURS];
+    let mut nearest = Nearest::default();
     for n in neighbours {
-        let d = (n.p - now).length();
-        if !(d.is_finite() && n.v.is_finite() && d <= NEIGHBOUR_RANGE_M) {
-            continue;
-        }
-        if let Some(k) = nearest.iter().position(|(e, _)| d < *e) {
-            nearest[k..].rotate_right(1);
-            nearest[k] = (d, *n);
-        }
+        nearest.offer((n.p - now).length(), *n);
     }
+    let nearest = nearest.0;
     let to_walker = walker_frame(obs);
     for (slot, (d, n)) in nearest.iter().enumerate() {
         if !d.is_finite() {
