@@ -18,7 +18,8 @@ Kalman pass) and on clean states. `students003_sgan` (the same people as
 
 `neighbours` is the learned predictor that also reads the two nearest
 neighbours (`predict --save-model --neighbours`); through the tracker those
-are the other tracks and the wearer.
+are the other tracks and the wearer. `relative` and `relative_neighbours`
+are the same two fitted on paths relative to each wearer (`--relative`).
 
 BASE.toml's parameters are kept and only `[risk] predictor` changes (for
 example assets/config/real_motion.toml, the held-out choice of
@@ -36,7 +37,10 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import select_real  # noqa: E402  (the same runs, cached the same way)
 
 LOCATIONS = select_real.LOCATIONS
-PREDICTORS = ["linear", "turn", "learned", "neighbours"]
+PREDICTORS = ["linear", "turn", "learned", "neighbours", "relative", "relative_neighbours"]
+# The learned kinds and the `predict --save-model` flags that fit them.
+LEARNED = {"learned": [], "neighbours": ["--neighbours"], "relative": ["--relative"],
+           "relative_neighbours": ["--relative", "--neighbours"]}
 
 
 def with_predictor(base, predictor, model):
@@ -62,13 +66,12 @@ def evaluate(binary, out, name, text, files, noise):
     return select_real.run(binary, out, "run", name, text, files, noise)
 
 
-def fit(binary, out, name, files, neighbours=False):
-    """The learned model fitted on `files` (with `--neighbours`: the one that reads the nearest neighbours)."""
-    path = os.path.join(out, f"model_{name}{'_neighbours' if neighbours else ''}.json")
+def fit(binary, out, name, files, kind):
+    """The learned model of `kind` (a key of LEARNED) fitted on `files`."""
+    path = os.path.join(out, f"model_{name}{'' if kind == 'learned' else '_' + kind}.json")
     if not os.path.exists(path):
-        extra = ["--neighbours"] if neighbours else []
-        subprocess.run([binary, "predict", "--trajectories", *files, "--save-model", path, *extra], check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run([binary, "predict", "--trajectories", *files, "--save-model", path, *LEARNED[kind]],
+                       check=True, stdout=subprocess.DEVNULL)
     return path
 
 
@@ -121,12 +124,12 @@ def main():
     all_eth = [s for stems in LOCATIONS.values() for s in stems]
     citr = [os.path.join(ped, "citr", "front_interaction_01.csv")] if quick else [os.path.join(ped, "citr")]
     models = {}
-    for kind, neighbours in [("learned", False), ("neighbours", True)]:
+    for kind in LEARNED:
         if kind not in predictors:
             continue
-        m = {L: fit(binary, out, L, csv([s for M, st in LOCATIONS.items() if M != L for s in st]), neighbours)
+        m = {L: fit(binary, out, L, csv([s for M, st in LOCATIONS.items() if M != L for s in st]), kind)
              for L in locations}
-        m["CITR"] = m["ZARA"] if quick else fit(binary, out, "all_eth_ucy", csv(all_eth), neighbours)
+        m["CITR"] = m["ZARA"] if quick else fit(binary, out, "all_eth_ucy", csv(all_eth), kind)
         models[kind] = m
     result = {}
     for condition, noise in [("noisy", 0.1), ("clean", 0.0)]:
@@ -148,12 +151,12 @@ def main():
                          citr, noise)
             result[condition][p] = {"eth_ucy": pooled(eth), "citr": pooled([(c, "")])}
     print("IoU %, held out (learned: fitted on the other locations; CITR: on all of ETH/UCY)")
-    print(f"{'condition':9} | {'predictor':10} | ETH/UCY Risk plain | Risk hyst | TTC hyst | CITR Risk plain | Risk hyst | TTC hyst")
+    print(f"{'condition':9} | {'predictor':19} | ETH/UCY Risk plain | Risk hyst | TTC hyst | CITR Risk plain | Risk hyst | TTC hyst")
     for condition, per in result.items():
         for p, r in per.items():
             e, c = r["eth_ucy"], r["citr"]
             print(
-                f"{condition:9} | {p:10} | {iou(e[('risk', 'plain')]):18.2f} | {iou(e[('risk', 'hysteresis')]):9.2f} |"
+                f"{condition:9} | {p:19} | {iou(e[('risk', 'plain')]):18.2f} | {iou(e[('risk', 'hysteresis')]):9.2f} |"
                 f" {iou(e[('ttc', 'hysteresis')]):8.2f} | {iou(c[('risk', 'plain')]):15.2f} |"
                 f" {iou(c[('risk', 'hysteresis')]):9.2f} | {iou(c[('ttc', 'hysteresis')]):8.2f}"
             )

@@ -63,6 +63,7 @@ fn predict_scores_every_scene_and_learned_is_below_constant_velocity() {
         out: None,
         save_model: None,
         neighbours: false,
+        relative: false,
         run: Default::default(),
     };
     let text = pedrisk_lab::predict::predict(&args).unwrap();
@@ -96,6 +97,7 @@ fn risk_model_runs_each_predictor_on_real_motion() {
         out: None,
         save_model: Some(model.clone()),
         neighbours: false,
+        relative: false,
         run: Default::default(),
     };
     let said = pedrisk_lab::predict::predict(&fit).unwrap();
@@ -104,10 +106,29 @@ fn risk_model_runs_each_predictor_on_real_motion() {
     assert_eq!(read.trained_on, ["ETH", "HOTEL"]);
     // The same fit with neighbours (`--neighbours`): a larger model.
     let social = dir.path().join("social.json");
-    let fit_social = pedrisk_lab::predict::PredictArgs { save_model: Some(social.clone()), neighbours: true, ..fit };
+    let fit_social = pedrisk_lab::predict::PredictArgs {
+        save_model: Some(social.clone()),
+        neighbours: true,
+        trajectories: fit.trajectories.clone(),
+        out: None,
+        relative: false,
+        run: Default::default(),
+    };
     assert!(pedrisk_lab::predict::predict(&fit_social).unwrap().contains("with neighbours fitted on ETH, HOTEL"));
     assert!(pedrisk_lab::predict::load_model(&social).unwrap().model.reads_neighbours());
-    assert!(!read.model.reads_neighbours());
+    assert!(!read.model.reads_neighbours() && !read.relative);
+    // And on paths relative to each wearer (`--relative`).
+    let relative = dir.path().join("relative.json");
+    let fit_relative = pedrisk_lab::predict::PredictArgs {
+        save_model: Some(relative.clone()),
+        neighbours: false,
+        relative: true,
+        ..fit
+    };
+    let said = pedrisk_lab::predict::predict(&fit_relative).unwrap();
+    assert!(said.contains("on relative paths fitted on ETH, HOTEL") && said.starts_with("paths relative"), "{said}");
+    let read_relative = pedrisk_lab::predict::load_model(&relative).unwrap();
+    assert!(read_relative.relative && !read_relative.model.reads_neighbours());
     let run_with = |predictor: &str, model: &str| {
         let config = dir.path().join(format!("{predictor}_{model}.toml"));
         std::fs::write(&config, format!("[risk]\npredictor = \"{predictor}\"\n[predictor]\nmodel = \"{model}\"\n"))
@@ -129,6 +150,7 @@ fn risk_model_runs_each_predictor_on_real_motion() {
     let with_neighbours = run_with("learned", "social.json");
     assert_ne!(with_neighbours, learned, "the neighbours changed nothing");
     assert_eq!(with_neighbours, run_with("learned", "social.json"), "not deterministic");
+    assert_ne!(run_with("learned", "relative.json"), learned, "the relative fit changed nothing");
     // Without a model file the learned predictor is refused, naming the key.
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[risk]\npredictor = \"learned\"\n").unwrap();

@@ -59,6 +59,12 @@ pub struct PredictArgs {
     /// the two nearest neighbours (the table's last column).
     #[arg(long)]
     pub neighbours: bool,
+    /// Score and fit on paths relative to each wearer instead of each
+    /// track's own (every object within 8 m of a wearer; neighbours
+    /// relative to the wearer, the wearer among them): what the risk
+    /// model's predictor sees on the device. Not the benchmark's protocol.
+    #[arg(long)]
+    pub relative: bool,
     #[command(flatten)]
     pub run: crate::batch::RunSetup,
 }
@@ -156,8 +162,80 @@ pub fn windows(set: &TrajectorySet) -> Vec<Window> {
     out
 }
 
-/// Loads the files and groups their windows by scene (in order of first appearance).
-pub fn load_scenes(files: &[PathBuf]) -> Result<Vec<PredictScene>, EngineError> {
+/// Objects farther than this from the wearer at the last observed time
+/// give no relative window, m (the range the device tracks at).
+pub const RELATIVE_RANGE_M: f64 = 8.0;
+
+/// Every window of every object's path relative to every wearer of `set`
+/// (its `users`, as `evaluate` picks them): the object's position minus
+/// the wearer's at each of the 20 times, in the world's orientation (the
+/// heading-fixed frame the risk model's histories are in), for objects
+/// within [`RELATIVE_RANGE_M`] of the wearer at the last observed time.
+/// The neighbours are the other walkers relative to the wearer (position
+/// and velocity over the step before, minus the wearer's) and the wearer
+/// itself at the origin, still: what the device sees, so a model fitted
+/// on these windows learns how relative paths bend, the wearer's own
+/// walk and the walkers' giving way to each other included.
+pub fn relative_windows(set: &TrajectorySet) -> Vec<Window> {
+    let n = OBSERVED + PREDICTED;
+    let mut out = Vec::new();
+    let mut others: Vec<(u32, Neighbour)> = Vec::new();
+    for &u in &set.users {
+        let wearer = &set.segments[u];
+        let steps = ((wearer.t_end() - wearer.t0) / STEP_S + 1e-9).floor() as usize + 1;
+        if steps < n {
+            continue;
+        }
+        let at = |t: f64| wearer.sample(t).0;
+        for start in 0..=steps - n {
+            let t0 = wearer.t0 + start as f64 * STEP_S;
+            let t_now = t0 + (OBSERVED - 1) as f64 * STEP_S;
+            let t_last = t0 + (n - 1) as f64 * STEP_S;
+            let (w_now, w_v) = (at(t_now), (at(t_now) - at(t_now - STEP_S)) / STEP_S);
+            others.clear();
+            for seg in &set.segments {
+                if seg.id != wearer.id && seg.covers(t_now) && seg.covers(t_now - STEP_S) {
+                    let p = seg.sample(t_now).0;
+                    let v = (p - seg.sample(t_now - STEP_S).0) / STEP_S;
+                    others.push((seg.id, Neighbour { p: p - w_now, v: v - w_v }));
+                }
+            }
+            for seg in &set.segments {
+                if seg.id == wearer.id || !seg.covers(t0) || !seg.covers(t_last) {
+                    continue;
+                }
+                let rel = |k: usize| {
+                    let t = t0 + k as f64 * STEP_S;
+                    seg.sample(t).0 - at(t)
+                };
+                let obs: [DVec2; OBSERVED] = std::array::from_fn(rel);
+                let now = obs[OBSERVED - 1];
+                if now.length() > RELATIVE_RANGE_M {
+                    continue;
+                }
+                let mut near = Nearest::default();
+                for (id, nb) in &others {
+                    if *id != seg.id {
+                        near.offer((nb.p - now).length(), *nb);
+                    }
+                }
+                near.offer(now.length(), Neighbour::default());
+                out.push(Window {
+                    obs,
+                    future: std::array::from_fn(|k| rel(OBSERVED + k)),
+                    neighbours: near.0.map(|(_, nb)| nb),
+                    neighbour_count: near.count(),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Loads the files and groups their windows by scene (in order of first
+/// appearance): each track's own windows, or with `relative` the windows
+/// of [`relative_windows`].
+pub fn load_scenes(files: &[PathBuf], relative: bool) -> Result<Vec<PredictScene>, EngineError> {
     let stems: Vec<String> =
         files.iter().map(|f| f.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned())).collect();
     let has_students003 = stems.iter().any(|s| s == "students003");
@@ -168,7 +246,7 @@ pub fn load_scenes(files: &[PathBuf]) -> Result<Vec<PredictScene>, EngineError> 
             continue;
         }
         let set = TrajectorySet::load(file)?;
-        let w = windows(&set);
+        let w = if relative { relative_windows(&set) } else { windows(&set) };
         let name = scene_of(stem);
         match scenes.iter_mut().find(|s| s.name == name) {
             Some(s) => s.windows.extend(w),
@@ -326,6 +404,9 @@ pub struct ModelFile {
     pub lambda: f64,
     /// The scenes it was fitted on.
     pub trained_on: Vec<String>,
+    /// Fitted on paths relative to each wearer (`predict --relative`).
+    #[serde(default)]
+    pub relative: bool,
     /// The weights (`FEATURES` × `OUTPUTS`, or `SOCIAL_FEATURES` ×
     /// `OUTPUTS` with neighbours, row-major).
     #[serde(flatten)]
@@ -401,7 +482,7 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
         return Err(EngineError::Usage("predict: --neighbours chooses the model --save-model writes".into()));
     }
     let files = crate::inputs::trajectory_files(&paths)?;
-    let scenes = load_scenes(&files)?;
+    let scenes = load_scenes(&files, args.relative)?;
     if scenes.len() < 2 {
         return Err(EngineError::Usage(
             "predict: leave-one-scene-out needs windows from at least two scenes (files of 20+ positions at 0.4 s)"
@@ -437,7 +518,11 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
             })
             .collect::<Result<_, EngineError>>()
     })?;
-    let mut text = render(&rows);
+    let mut text = String::new();
+    if args.relative {
+        text.push_str("paths relative to each wearer (objects within 8 m), not the benchmark's own paths\n");
+    }
+    text.push_str(&render(&rows));
     if let Some(path) = &args.save_model {
         let design = if args.neighbours { Design::WithNeighbours } else { Design::History };
         let (model, lambda) = fit_leave_one_out(design, &scenes, usize::MAX)?;
@@ -446,13 +531,15 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
             format: MODEL_FORMAT.into(),
             lambda,
             trained_on: names.iter().map(|n| n.to_string()).collect(),
+            relative: args.relative,
             model,
         };
         let json = serde_json::to_string_pretty(&file).map_err(|e| EngineError::Usage(format!("predict: {e}")))?;
         crate::optimize::write_atomic(path, json.as_bytes())?;
         text.push_str(&format!(
-            "learned predictor{} fitted on {} (λ = {lambda}) written to {}\n",
+            "learned predictor{}{} fitted on {} (λ = {lambda}) written to {}\n",
             if args.neighbours { " with neighbours" } else { "" },
+            if args.relative { " on relative paths" } else { "" },
             names.join(", "),
             path.display()
         ));
@@ -602,19 +689,29 @@ mod tests {
         }
     }
 
+    /// A walker's position (x, y), m, at time t, s.
+    type Walk = fn(f64) -> (f64, f64);
+
+    /// A trajectory file of walkers with ids 1, 2, … on these walks, 30
+    /// samples at 2.5 Hz.
+    fn walkers(paths: &[Walk]) -> TrajectorySet {
+        let mut csv = String::from("t_s,id,x_m,y_m\n");
+        for k in 0..30 {
+            let t = k as f64 * STEP_S;
+            for (id, path) in paths.iter().enumerate() {
+                let (x, y) = path(t);
+                csv.push_str(&format!("{t:.1},{},{x:.3},{y:.3}\n", id + 1));
+            }
+        }
+        TrajectorySet::parse("mem", "walkers", &csv).unwrap()
+    }
+
     /// Two walkers of a file meet: each window's neighbour is the other
     /// one, at its position then and with its velocity over the step
     /// before; a third walker 10 m away is out of range.
     #[test]
     fn windows_carry_the_other_walkers_at_the_window_s_time() {
-        let mut csv = String::from("t_s,id,x_m,y_m\n");
-        for k in 0..30 {
-            let t = k as f64 * STEP_S;
-            csv.push_str(&format!("{t:.1},1,{:.3},0\n", 1.2 * t));
-            csv.push_str(&format!("{t:.1},2,{:.3},1.5\n", 15.0 - 0.8 * t));
-            csv.push_str(&format!("{t:.1},3,{:.3},11.5\n", 1.2 * t));
-        }
-        let set = TrajectorySet::parse("mem", "meet", &csv).unwrap();
+        let set = walkers(&[|t| (1.2 * t, 0.0), |t| (15.0 - 0.8 * t, 1.5), |t| (1.2 * t, 11.5)]);
         let w = windows(&set);
         assert_eq!(w.len(), 3 * (30 - OBSERVED - PREDICTED + 1));
         let mut seen = 0;
@@ -640,6 +737,42 @@ mod tests {
         let (cv, _, _) = score(&Predictor::ConstantVelocity, &test);
         let (learned, _, _) = score(&Predictor::Learned(model), &test);
         assert!(learned < cv, "learned ADE {learned} vs constant velocity {cv}");
+    }
+
+    /// A wearer walking past a person standing still and a walker who
+    /// walks beside the wearer: the relative windows are the differences
+    /// of the paths, the wearer is a neighbour at the origin, still, and
+    /// the other walker's relative velocity is its velocity minus the
+    /// wearer's; people beyond 8 m give no window.
+    #[test]
+    fn relative_windows_are_what_the_wearer_sees() {
+        let set = walkers(&[|t| (1.2 * t, 0.0), |_| (9.0, 1.0), |t| (1.0 + t, -2.0), |_| (0.0, 40.0)]);
+        let wearers: Vec<u32> = set.users.iter().map(|&u| set.segments[u].id).collect();
+        assert_eq!(wearers, [1, 3], "the two walkers are the wearers");
+        let w = relative_windows(&set);
+        assert!(!w.is_empty());
+        let (mut standing, mut beside) = (0, 0);
+        for win in &w {
+            let now = win.obs[OBSERVED - 1];
+            assert!(now.length() <= RELATIVE_RANGE_M, "{now:?}");
+            // The wearer is among the neighbours (within their range), at the origin and still.
+            let wearer = win.neighbours().iter().any(|n| n.p == DVec2::ZERO && n.v == DVec2::ZERO);
+            assert_eq!(wearer, now.length() <= NEIGHBOUR_RANGE_M, "{win:?}");
+            if (now.y - 1.0).abs() < 1e-9 {
+                // The standing person seen by wearer 1: it comes at −1.2 m/s.
+                standing += 1;
+                for k in 1..OBSERVED {
+                    assert!((win.obs[k] - win.obs[k - 1] - DVec2::new(-1.2 * STEP_S, 0.0)).length() < 1e-9);
+                }
+                // Walker 3, once within 6 m of the standing person.
+                if let Some(walker) = win.neighbours().iter().find(|n| n.p != DVec2::ZERO) {
+                    assert!((walker.v - DVec2::new(-0.2, 0.0)).length() < 1e-9, "{walker:?}");
+                    assert!((walker.p.y + 2.0).abs() < 1e-9);
+                    beside += 1;
+                }
+            }
+        }
+        assert!(standing > 0 && beside > 0, "{standing} {beside}");
     }
 
     #[test]
