@@ -111,6 +111,7 @@ fn predict_and_generated_scenes_refuse_what_they_cannot_use() {
     std::fs::write(&f, "t_s,id,x_m,y_m\n0,1,0,0\n0.4,1,0.5,0\n0.8,1,1.0,0\n").unwrap();
     expect_input_error(&["predict", "--trajectories", f.to_str().unwrap()], "at least two scenes");
     expect_input_error(&["predict", "--trajectories", "/no/such/dir"], "no such");
+    expect_input_error(&["predict", "--neighbours"], "--neighbours chooses the model --save-model writes");
     // An empty directory of scene files, and a corpus without its splits.
     let empty = dir.path().join("empty");
     std::fs::create_dir(&empty).unwrap();

@@ -466,6 +466,9 @@ pub fn choose_damping(scenes: &[PredictScene], held_out: usize) -> f64 {
 
 /// Runs `predict` and returns what it prints.
 pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
+    if args.neighbours && args.save_model.is_none() {
+        return Err(EngineError::Usage("predict: --neighbours chooses the model --save-model writes".into()));
+    }
     let paths = if args.trajectories.is_empty() {
         let d = crate::inputs::shared_data_dir(&Path::new(env!("CARGO_MANIFEST_DIR")).join("..")).join("pedestrians");
         if !d.is_dir() {
@@ -478,9 +481,6 @@ pub fn predict(args: &PredictArgs) -> Result<String, EngineError> {
     } else {
         args.trajectories.clone()
     };
-    if args.neighbours && args.save_model.is_none() {
-        return Err(EngineError::Usage("predict: --neighbours chooses the model --save-model writes".into()));
-    }
     let files = crate::inputs::trajectory_files(&paths)?;
     let scenes = load_scenes(&files, args.relative)?;
     if scenes.len() < 2 {
