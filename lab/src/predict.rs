@@ -28,7 +28,7 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::{Mat, Par};
 use glam::DVec2;
-use pedrisk_scenes::TrajectorySet;
+use pedrisk_scenes::{TrackSegment, TrajectorySet};
 use pedrisk_systems::predict::{
     FEATURES, LinearModel, NEIGHBOURS, Nearest, Neighbour, OBSERVED, OUTPUTS, PREDICTED, Predictor, SOCIAL_FEATURES,
     STEP_S, displacement_errors, features, social_features, targets,
@@ -117,6 +117,17 @@ pub fn scene_of(stem: &str) -> String {
     }
 }
 
+/// A walker at time `t`: its position and its velocity over the step
+/// before (as a tracker at 2.5 Hz would difference it); none unless the
+/// segment covers that whole step.
+fn walker_at(seg: &TrackSegment, t: f64) -> Option<Neighbour> {
+    if !seg.covers(t) || !seg.covers(t - STEP_S) {
+        return None;
+    }
+    let p = seg.sample(t).0;
+    Some(Neighbour { p, v: (p - seg.sample(t - STEP_S).0) / STEP_S })
+}
+
 /// The walkers of `set` other than segment `own`'s at time `t`, nearest to
 /// `at` first, within [`NEIGHBOUR_RANGE_M`](pedrisk_systems::predict::NEIGHBOUR_RANGE_M): each one's position at `t`
 /// and its velocity over the step before (as a tracker at 2.5 Hz would
@@ -125,13 +136,10 @@ pub fn scene_of(stem: &str) -> String {
 fn neighbours_at(set: &TrajectorySet, own: usize, t: f64, at: DVec2) -> ([Neighbour; NEIGHBOURS], usize) {
     let mut near = Nearest::default();
     let id = set.segments[own].id;
-    for seg in &set.segments {
-        if seg.id == id || !seg.covers(t) || !seg.covers(t - STEP_S) {
-            continue;
+    for seg in set.segments.iter().filter(|seg| seg.id != id) {
+        if let Some(n) = walker_at(seg, t) {
+            near.offer((n.p - at).length(), n);
         }
-        let p = seg.sample(t).0;
-        let v = (p - seg.sample(t - STEP_S).0) / STEP_S;
-        near.offer((p - at).length(), Neighbour { p, v });
     }
     (near.0.map(|(_, n)| n), near.count())
 }
@@ -191,13 +199,11 @@ pub fn relative_windows(set: &TrajectorySet) -> Vec<Window> {
             let t0 = wearer.t0 + start as f64 * STEP_S;
             let t_now = t0 + (OBSERVED - 1) as f64 * STEP_S;
             let t_last = t0 + (n - 1) as f64 * STEP_S;
-            let (w_now, w_v) = (at(t_now), (at(t_now) - at(t_now - STEP_S)) / STEP_S);
+            let Some(me) = walker_at(wearer, t_now) else { continue };
             others.clear();
-            for seg in &set.segments {
-                if seg.id != wearer.id && seg.covers(t_now) && seg.covers(t_now - STEP_S) {
-                    let p = seg.sample(t_now).0;
-                    let v = (p - seg.sample(t_now - STEP_S).0) / STEP_S;
-                    others.push((seg.id, Neighbour { p: p - w_now, v: v - w_v }));
+            for seg in set.segments.iter().filter(|seg| seg.id != wearer.id) {
+                if let Some(n) = walker_at(seg, t_now) {
+                    others.push((seg.id, Neighbour { p: n.p - me.p, v: n.v - me.v }));
                 }
             }
             for seg in &set.segments {

@@ -48,7 +48,8 @@ pub const NEIGHBOURS: usize = 2;
 /// Features per neighbour (see [`social_features`]).
 pub const NEIGHBOUR_FEATURES: usize = 8;
 /// Features of the learned predictor with neighbours: the 14 of the
-/// history, 5 per neighbour, and the constant (last, as in [`features`]).
+/// history, [`NEIGHBOUR_FEATURES`] per neighbour, and the constant (last,
+/// as in [`features`]).
 pub const SOCIAL_FEATURES: usize = FEATURES + NEIGHBOURS * NEIGHBOUR_FEATURES;
 /// Farther neighbours are not read, m.
 pub const NEIGHBOUR_RANGE_M: f64 = 6.0;
@@ -56,6 +57,9 @@ pub const NEIGHBOUR_RANGE_M: f64 = 6.0;
 /// to the people near it, and a linear model needs its neighbour terms to
 /// fade with distance to express that.
 pub const NEIGHBOUR_SCALE_M: f64 = 1.5;
+/// Time over which a closest approach's weight falls by e, s: a meeting
+/// soon matters more than one at the end of the horizon.
+pub const MEETING_SCALE_S: f64 = 2.4;
 
 /// Another walker, now, in the frame of the observed window: position, m,
 /// and velocity, m/s.
@@ -214,7 +218,10 @@ impl Nearest {
 /// first; missing ones all zero), in the walker's frame, with weight
 /// w = exp(−d / [`NEIGHBOUR_SCALE_M`]) at distance d: w, w·(its direction
 /// from the walker) and w·(its velocity relative to the walker's last
-/// step, in m per step). Non-finite neighbours are skipped.
+/// step, in m per step); then, for the closest approach within the
+/// horizon at that relative velocity (time τ > 0, miss distance m),
+/// c = exp(−m / [`NEIGHBOUR_SCALE_M`])·exp(−τ / [`MEETING_SCALE_S`]) and
+/// c·(the miss direction). Non-finite neighbours are skipped.
 pub fn social_features(obs: &[DVec2; OBSERVED], neighbours: &[Neighbour]) -> [f64; SOCIAL_FEATURES] {
     let own = features(obs);
     let mut f = [0.0; SOCIAL_FEATURES];
@@ -233,18 +240,18 @@ pub fn social_features(obs: &[DVec2; OBSERVED], neighbours: &[Neighbour]) -> [f6
             break;
         }
         let w = (-d / NEIGHBOUR_SCALE_M).exp();
-        let dir = if *d > 1e-9 { to_walker.rotate((n.p - now) / *d) } else { DVec2::ZERO };
+        let r = to_walker.rotate(n.p - now);
+        let dir = if *d > 1e-9 { r / *d } else { DVec2::ZERO };
         let rel = to_walker.rotate(n.v * STEP_S - step);
         let base = FEATURES - 1 + slot * NEIGHBOUR_FEATURES;
         // Closest approach over the prediction horizon at today's relative
         // velocity: a walker swerves from whom it is about to meet.
-        let r = to_walker.rotate(n.p - now);
         let u = rel / STEP_S;
         let uu = u.length_squared();
         let tau = if uu > 1e-9 { (-r.dot(u) / uu).clamp(0.0, PREDICTED as f64 * STEP_S) } else { 0.0 };
         let miss = r + u * tau;
         let m = miss.length();
-        let c = if tau > 0.0 { (-m / NEIGHBOUR_SCALE_M).exp() * (-tau / 2.4).exp() } else { 0.0 };
+        let c = if tau > 0.0 { (-m / NEIGHBOUR_SCALE_M).exp() * (-tau / MEETING_SCALE_S).exp() } else { 0.0 };
         let mdir = if m > 1e-9 { miss / m } else { DVec2::ZERO };
         f[base..base + NEIGHBOUR_FEATURES].copy_from_slice(&[
             w,

@@ -125,9 +125,8 @@ pub fn assess_risk(
                 PathPredictor::Learned => {
                     let m = model?;
                     others.clear();
-                    if let (Some(before), Some(after)) = (walkers.get(..i), walkers.get(i + 1..)) {
-                        others.extend_from_slice(before);
-                        others.extend_from_slice(after);
+                    if social {
+                        others.extend(walkers.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, w)| *w));
                         // The wearer: the origin of the relative states, still.
                         others.push(Neighbour::default());
                     }
