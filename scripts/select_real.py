@@ -23,7 +23,21 @@ docs/evaluation.md's numbers come from the full grid. `--grid release` runs
 the grid of the release distance instead (`[hysteresis] release_m` 0, 1.5,
 2 m × uncertainty fixed / track × five (risk threshold, TTC time threshold)
 pairs, the counts at their defaults; and the same with the risk horizon at
-2 s instead of 3, R at 0 or 2 m).
+2 s instead of 3, R at 0 or 2 m). `--grid focused` runs the part of the
+release grid that its folds chose from on 2026-12-18 (uncertainty track, R 0
+or 2 m, horizon 3 or 2 s, risk threshold 0.035, 0.05 or 0.075 with the TTC
+time threshold at 3 s: 12 points): a grid informed by an earlier run on the
+same data, so its held-out numbers are a little optimistic, which the docs
+say where they use it.
+
+`--predictor KIND` (learned, neighbours, relative, relative_neighbours: the
+kinds of scripts/predictors_real.py) runs every configuration with the
+learned predictor of that kind, held out too: for the fold of location L
+the model is fitted on the three other locations (`pedrisk predict
+--save-model`), and both the choice (on those three) and L's counts come
+from runs with that model; CITR's model is fitted on all of ETH/UCY. So each
+configuration runs four times over ETH/UCY. Through the tracker only (the
+clean states are not run).
 """
 
 import itertools
@@ -60,10 +74,28 @@ def release_grid():
     return out
 
 
+def focused_grid():
+    """`--grid focused`: the release grid's points with track covariance,
+    R 0 or 2 m and the three middle thresholds (see the docstring)."""
+    keep = lambda name: (name.startswith("track_") and any(f"_thr{t}_" in name for t in (0.035, 0.05, 0.075))
+                         and ("_rel0.0" in name or "_rel2.0" in name))
+    return [(n, t) for n, t in release_grid() if keep(n)]
+
+
+def option(flag):
+    """The value after `flag` on the command line, or None."""
+    return sys.argv[sys.argv.index(flag) + 1] if flag in sys.argv[:-1] else None
+
+
 def grid(quick):
     """The configurations: (name, pedrisk.toml text)."""
-    if ("--grid", "release") in zip(sys.argv, sys.argv[1:]):
+    which = option("--grid")
+    if which == "focused":
+        return focused_grid()[:2] if quick else focused_grid()
+    if which == "release":
         return release_grid()[:2] if quick else release_grid()
+    if which is not None:
+        raise SystemExit(f"select_real: unknown --grid {which} (known: release, focused)")
     out = []
     combos = itertools.product(["fixed", "track"], [1, 2], [4, 8], [(0.02, 3.5), (0.035, 3.0)])
     for unc, on, off, (thr, ttc_t) in combos:
@@ -115,7 +147,7 @@ def run(binary, out, condition, name, text, files, noise, extra=()):
 def arguments(doc):
     """(binary, out_dir, quick, pedestrians_dir) from the command line of a
     script of this kind; makes out_dir."""
-    if len(sys.argv) < 3:
+    if len(sys.argv) < 3 or sys.argv[1].startswith("--") or sys.argv[2].startswith("--"):
         raise SystemExit(doc)
     binary, out = sys.argv[1], sys.argv[2]
     data = os.environ.get("PEDRISK_DATA", os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data"))
@@ -130,18 +162,33 @@ def main():
     if quick:
         citr = os.path.join(citr, "front_interaction_01.csv")
     configs = grid(quick)
+    kind = option("--predictor")
+    models = fold_models(binary, out, ped, kind) if kind else None
     result = {}
-    for condition, noise in [("noisy", 0.1)] + ([] if quick else [("clean", 0.0)]):
-        eth = {n: run(binary, out, f"eth_{condition}", n, t, eth_files, noise) for n, t in configs}
-        cit = {n: run(binary, out, f"citr_{condition}", n, t, [citr], noise) for n, t in configs}
-        # Per config: location -> (method, variant) -> counts.
-        loc = {
+    conditions = [("noisy", 0.1)] + ([] if quick or kind else [("clean", 0.0)])
+    for condition, noise in conditions:
+        if models:
+            # The run of each configuration with fold L's model, per fold.
+            eth = {n: {L: run(binary, out, f"eth_{condition}_{kind}_{L}", n, with_model(t, models[L]), eth_files,
+                              noise) for L in LOCATIONS} for n, t in configs}
+            cit = {n: run(binary, out, f"citr_{condition}_{kind}", n, with_model(t, models["CITR"]), [citr], noise)
+                   for n, t in configs}
+        else:
+            one = {n: run(binary, out, f"eth_{condition}", n, t, eth_files, noise) for n, t in configs}
+            eth = {n: {L: one[n] for L in LOCATIONS} for n, _ in configs}
+            cit = {n: run(binary, out, f"citr_{condition}", n, t, [citr], noise) for n, t in configs}
+        # Per config and fold: location -> (method, variant) -> counts, from
+        # the fold's run (the same run for every fold without a predictor).
+        fold_loc = {
             n: {
-                L: {
-                    mv: tuple(sum(counts(eth[n], s)[mv][k] for s in stems) for k in range(3))
-                    for mv in itertools.product(METHODS, VARIANTS)
+                F: {
+                    L: {
+                        mv: tuple(sum(counts(eth[n][F], s)[mv][k] for s in stems) for k in range(3))
+                        for mv in itertools.product(METHODS, VARIANTS)
+                    }
+                    for L, stems in LOCATIONS.items()
                 }
-                for L, stems in LOCATIONS.items()
+                for F in LOCATIONS
             }
             for n, _ in configs
         }
@@ -155,13 +202,16 @@ def main():
             for L in LOCATIONS:
                 train = [M for M in LOCATIONS if M != L]
                 score = lambda n: iou(
-                    (lambda cs: tuple(sum(c[k] for c in cs) for k in range(3)))([loc[n][M][mv] for M in train])
+                    (lambda cs: tuple(sum(c[k] for c in cs) for k in range(3)))([fold_loc[n][L][M][mv] for M in train])
                 )
                 best = max(names, key=lambda n: (score(n), -names.index(n)))
                 chosen[L] = best
-                held = add(held, loc[best][L][mv])
+                held = add(held, fold_loc[best][L][L][mv])
+            # All of ETH/UCY, for CITR's choice and the default's row: each
+            # location from its own fold's run (with a predictor, its
+            # held-out model).
             all_eth = lambda n: iou(
-                (lambda cs: tuple(sum(c[k] for c in cs) for k in range(3)))([loc[n][M][mv] for M in LOCATIONS])
+                (lambda cs: tuple(sum(c[k] for c in cs) for k in range(3)))([fold_loc[n][M][M][mv] for M in LOCATIONS])
             )
             best_all = max(names, key=lambda n: (all_eth(n), -names.index(n)))
             citr_counts = counts_all(cit[best_all], mv)
@@ -185,6 +235,27 @@ def main():
             print(f"  {key}: folds {r['chosen_per_fold']}, CITR {r['citr_config']}")
     with open(os.path.join(out, "selection.json"), "w") as f:
         json.dump(result, f, indent=1, sort_keys=True)
+
+
+def fold_models(binary, out, ped, kind):
+    """Location (and "CITR") -> the learned model of `kind` fitted without it."""
+    import predictors_real  # the same fitting and model files
+
+    if kind not in predictors_real.LEARNED:
+        raise SystemExit(f"select_real: unknown --predictor {kind} (known: {', '.join(predictors_real.LEARNED)})")
+    csv = lambda stems: [os.path.join(ped, s + ".csv") for s in stems]
+    models = {L: predictors_real.fit(binary, out, L, csv([s for M, st in LOCATIONS.items() if M != L for s in st]), kind)
+              for L in LOCATIONS}
+    models["CITR"] = predictors_real.fit(binary, out, "all_eth_ucy", csv([s for st in LOCATIONS.values() for s in st]),
+                                         kind)
+    return models
+
+
+def with_model(text, model):
+    """A grid point's config with `[risk] predictor = "learned"` and its model."""
+    import predictors_real
+
+    return predictors_real.with_predictor(text, "learned", model)
 
 
 def counts_all(table, mv):
