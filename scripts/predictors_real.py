@@ -75,6 +75,18 @@ def fit(binary, out, name, files, kind):
     return path
 
 
+def fold_models(binary, out, ped, kind, locations=LOCATIONS, citr=True):
+    """Location of `locations` -> the learned model of `kind` fitted on the
+    other ETH/UCY locations, and with `citr` "CITR" -> the one fitted on all
+    of them."""
+    csv = lambda stems: [os.path.join(ped, s + ".csv") for s in stems]
+    models = {L: fit(binary, out, L, csv([s for M, st in LOCATIONS.items() if M != L for s in st]), kind)
+              for L in locations}
+    if citr:
+        models["CITR"] = fit(binary, out, "all_eth_ucy", csv([s for st in LOCATIONS.values() for s in st]), kind)
+    return models
+
+
 def row_counts(table, stem):
     """(method, variant) -> [tp, fp, fn] of file `stem`'s row, or of the pooled row."""
     rows = [r for r in table["rows"] if r["label"].startswith(f"1 {stem} (")]
@@ -127,10 +139,9 @@ def main():
     for kind in LEARNED:
         if kind not in predictors:
             continue
-        m = {L: fit(binary, out, L, csv([s for M, st in LOCATIONS.items() if M != L for s in st]), kind)
-             for L in locations}
-        m["CITR"] = m["ZARA"] if quick else fit(binary, out, "all_eth_ucy", csv(all_eth), kind)
-        models[kind] = m
+        models[kind] = fold_models(binary, out, ped, kind, locations, citr=not quick)
+        if quick:
+            models[kind]["CITR"] = models[kind]["ZARA"]
     result = {}
     for condition, noise in [("noisy", 0.1), ("clean", 0.0)]:
         result[condition] = {}

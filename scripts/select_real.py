@@ -120,6 +120,17 @@ def counts(table, stem):
     raise SystemExit(f"no row for {stem}")
 
 
+def location_counts(table):
+    """Location -> (method, variant) -> counts of one run, its files summed."""
+    return {
+        L: {
+            mv: tuple(sum(counts(table, s)[mv][k] for s in stems) for k in range(3))
+            for mv in itertools.product(METHODS, VARIANTS)
+        }
+        for L, stems in LOCATIONS.items()
+    }
+
+
 def iou(c):
     tp, fp, fn = c
     return tp / (tp + fp + fn) if tp + fp + fn else 0.0
@@ -167,31 +178,18 @@ def main():
     result = {}
     conditions = [("noisy", 0.1)] + ([] if quick or kind else [("clean", 0.0)])
     for condition, noise in conditions:
+        # Per config and fold: location -> (method, variant) -> counts, from
+        # the fold's run (the same run for every fold without a predictor).
         if models:
-            # The run of each configuration with fold L's model, per fold.
-            eth = {n: {L: run(binary, out, f"eth_{condition}_{kind}_{L}", n, with_model(t, models[L]), eth_files,
-                              noise) for L in LOCATIONS} for n, t in configs}
+            fold_loc = {n: {F: location_counts(run(binary, out, f"eth_{condition}_{kind}_{F}", n,
+                                                   with_model(t, models[F]), eth_files, noise))
+                            for F in LOCATIONS} for n, t in configs}
             cit = {n: run(binary, out, f"citr_{condition}_{kind}", n, with_model(t, models["CITR"]), [citr], noise)
                    for n, t in configs}
         else:
-            one = {n: run(binary, out, f"eth_{condition}", n, t, eth_files, noise) for n, t in configs}
-            eth = {n: {L: one[n] for L in LOCATIONS} for n, _ in configs}
+            one = {n: location_counts(run(binary, out, f"eth_{condition}", n, t, eth_files, noise)) for n, t in configs}
+            fold_loc = {n: {F: one[n] for F in LOCATIONS} for n, _ in configs}
             cit = {n: run(binary, out, f"citr_{condition}", n, t, [citr], noise) for n, t in configs}
-        # Per config and fold: location -> (method, variant) -> counts, from
-        # the fold's run (the same run for every fold without a predictor).
-        fold_loc = {
-            n: {
-                F: {
-                    L: {
-                        mv: tuple(sum(counts(eth[n][F], s)[mv][k] for s in stems) for k in range(3))
-                        for mv in itertools.product(METHODS, VARIANTS)
-                    }
-                    for L, stems in LOCATIONS.items()
-                }
-                for F in LOCATIONS
-            }
-            for n, _ in configs
-        }
         names = [n for n, _ in configs]
         defaults = [n for n in ("fixed_on2_off8_thr0.02", "fixed_thr0.02_ttc3.5_rel0.0") if n in names]
         default = names.index(defaults[0]) if defaults else 0
@@ -243,12 +241,7 @@ def fold_models(binary, out, ped, kind):
 
     if kind not in predictors_real.LEARNED:
         raise SystemExit(f"select_real: unknown --predictor {kind} (known: {', '.join(predictors_real.LEARNED)})")
-    csv = lambda stems: [os.path.join(ped, s + ".csv") for s in stems]
-    models = {L: predictors_real.fit(binary, out, L, csv([s for M, st in LOCATIONS.items() if M != L for s in st]), kind)
-              for L in LOCATIONS}
-    models["CITR"] = predictors_real.fit(binary, out, "all_eth_ucy", csv([s for st in LOCATIONS.values() for s in st]),
-                                         kind)
-    return models
+    return predictors_real.fold_models(binary, out, ped, kind)
 
 
 def with_model(text, model):
