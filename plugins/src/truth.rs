@@ -353,7 +353,7 @@ impl DeviceTracking {
         self.last_heading = heading;
         self.stage.step(&self.params, &mut self.motion, t, dt, &self.detections, &self.structure, &mut self.tracks);
         if let Some(st) = &mut self.stabiliser {
-            st.step(&self.params, self.motion.frame_yaw, self.stage.dt, &mut self.tracks);
+            st.step(&self.params, self.motion.frame_yaw, &self.stage, &mut self.tracks);
         }
         let (states, covariances) = (&mut self.states, &mut self.covariances);
         states.clear();

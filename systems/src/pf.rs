@@ -29,6 +29,7 @@ use crate::jpda::{JpdaParams, JpdaScratch, marginals};
 use crate::neighbours::{NeighbourGrid, gate_radius};
 use crate::track::UnseenHold;
 use crate::track_store::TrackStore;
+use crate::walking_speed::WalkingSpeed;
 
 /// The particle filter's motion and measurement models, track logic and JPDA.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -165,6 +166,8 @@ pub struct ParticleTrack {
     pub confirmed: bool,
     /// Time coasted outside the cameras' view since its last hit, s.
     pub unseen_s: f64,
+    /// Held in the walking frame ([`UnseenHold::static_s`]).
+    pub walking: bool,
 }
 
 /// The particle filter's state without its tracks: parameters, next id,
@@ -286,6 +289,27 @@ impl ParticleFilterBank {
         }
     }
 
+    /// Before a frame's prediction: the held tracks that go on in the
+    /// walking frame ([`UnseenHold::in_walking_frame`], classed by their
+    /// particles' mean velocity and its covariance) have every particle's
+    /// velocity set to the wearer's (−u, 0) from `speed`.
+    pub fn hold_in_walking_frame(&self, tracks: &mut impl TrackStore<ParticleTrack>, speed: &WalkingSpeed) {
+        let hold = self.params.hold;
+        let Some(u) = speed.speed_mps.filter(|_| hold.static_s > 0.0) else { return };
+        for i in 0..tracks.len() {
+            let Some(t) = tracks.get_mut(i) else { continue };
+            if t.unseen_s <= 0.0 {
+                continue;
+            }
+            let mean = t.set.mean();
+            if hold.in_walking_frame(t.unseen_s, t.walking, mean.1, t.set.covariance(mean).vv, speed) {
+                t.walking = true;
+                t.set.vx.fill(-u);
+                t.set.vy.fill(0.0);
+            }
+        }
+    }
+
     /// One frame: predict by `dt`, associate `detections` by JPDA, update
     /// and manage `tracks` (the three phases below, which the schedule
     /// runs as systems of their own). Non-finite detections are ignored; a
@@ -342,6 +366,7 @@ impl ParticleFilterBank {
                 tr.hits += 1;
                 tr.misses = 0;
                 tr.unseen_s = 0.0;
+                tr.walking = false;
                 tr.confirmed |= tr.hits >= self.params.confirm_hits;
             } else if self.params.hold.holds(tr.confirmed, tr.hits, tr.set.mean().0) {
                 tr.unseen_s += self.dt;
@@ -359,7 +384,9 @@ impl ParticleFilterBank {
                 .map(|j| (valid[j], self.valid_v[j])),
         );
         let (max_misses, hold) = (self.params.max_misses, self.params.hold);
-        Self::delete_tracks(&mut self.spare, tracks, |_, t| hold.keeps(t.confirmed, t.misses, t.unseen_s, max_misses));
+        Self::delete_tracks(&mut self.spare, tracks, |_, t| {
+            hold.keeps(t.confirmed, t.misses, t.unseen_s, t.walking, max_misses)
+        });
         self.merge(tracks);
         for &(z, v) in &births {
             self.spawn(tracks, z, v);
@@ -545,6 +572,7 @@ impl ParticleFilterBank {
             misses: 0,
             confirmed: self.params.confirm_hits <= 1,
             unseen_s: 0.0,
+            walking: false,
         });
         self.next_id = self.next_id.wrapping_add(1).max(1);
     }
@@ -778,6 +806,28 @@ mod tests {
         assert_eq!(ended_after_last_seen(UnseenHold::OFF), 5, "off: ends at the 6th miss");
         let hold = UnseenHold { unseen_s: 2.0, near_m: 0.0, ..UnseenHold::PARTICLE };
         assert_eq!(ended_after_last_seen(hold), 30, "held 2 s beside and behind the wearer");
+    }
+
+    /// The Kalman tracker's `static_tracks_are_held_in_the_walking_frame`
+    /// for the particle filter (`track::pass_a_pole_and_stop`): the held
+    /// track's particles stop with the wearer.
+    #[test]
+    fn static_tracks_are_held_in_the_walking_frame() {
+        let walk = |static_s: f64| {
+            let hold = UnseenHold { static_s, ..UnseenHold::PARTICLE };
+            let mut pf = ParticleTracker::new(ParticleParams { hold, ..ParticleParams::default() });
+            let (_, near) = crate::track::pass_a_pole_and_stop(200, |speed, z, pole| {
+                pf.bank.hold_in_walking_frame(&mut pf.tracks, speed);
+                pf.step(DT, z);
+                pf.confirmed().map(|(_, s)| s.p.distance(pole)).reduce(f64::min)
+            });
+            near.last().copied().flatten()
+        };
+        let own = walk(0.0);
+        assert!(own.is_none_or(|d| d > 1.0), "on its own velocity it leaves the pole: {own:?}");
+        let held = walk(20.0).expect("still held at the end");
+        assert!(held < 0.2, "held {held} m from the pole");
+        assert_eq!(walk(5.0), None, "ended after 5 s");
     }
 
     #[test]

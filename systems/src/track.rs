@@ -15,6 +15,7 @@ use pedrisk_components::{ObjectState, PosVelCovariance, StateCovariance};
 use crate::assign::{FORBIDDEN, SparseScratch, solve_sparse};
 use crate::neighbours::{NeighbourGrid, gate_radius};
 use crate::track_store::TrackStore;
+use crate::walking_speed::WalkingSpeed;
 
 /// The Kalman tracker's motion and measurement noise, gate and track logic.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -60,6 +61,11 @@ pub struct UnseenHold {
     /// Only tracks with at least this many hits are held (their velocity
     /// is what carries them).
     pub min_hits: u32,
+    /// A track classed static as it leaves the view is held in the walking
+    /// frame instead: it coasts at the wearer's walking velocity (−u, 0),
+    /// so that it stops when the wearer stops, for at most this long, s
+    /// (0: off, it coasts on its own velocity like any other).
+    pub static_s: f64,
 }
 
 impl UnseenHold {
@@ -67,7 +73,7 @@ impl UnseenHold {
     /// split (experiment 3 Risk + Hysteresis; docs/perception.md), and
     /// `min_hits` on a generated corpus's validation split (which the
     /// built-in training split could not tell).
-    pub const KALMAN: Self = Self { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9, min_hits: 6 };
+    pub const KALMAN: Self = Self { unseen_s: 2.0, half_angle_deg: 85.0, near_m: 0.9, min_hits: 6, static_s: 0.0 };
 
     /// The particle filter's, chosen the same way (experiment 5 Hyst+JPDAF
     /// Risk, with the Kalman tracker's hold on; `min_hits` 6 and 0 were the
@@ -75,7 +81,7 @@ impl UnseenHold {
     pub const PARTICLE: Self = Self { unseen_s: 3.0, min_hits: 0, ..Self::KALMAN };
 
     /// Off: misses count everywhere (a source that sees every direction).
-    pub const OFF: Self = Self { unseen_s: 0.0, half_angle_deg: 180.0, near_m: 0.0, min_hits: 0 };
+    pub const OFF: Self = Self { unseen_s: 0.0, half_angle_deg: 180.0, near_m: 0.0, min_hits: 0, static_s: 0.0 };
 
     /// Whether an unassigned confirmed track at `p` (ego frame, x ahead) is
     /// held instead of missing.
@@ -86,9 +92,23 @@ impl UnseenHold {
 
     /// Whether a track lives on after this frame's misses: a tentative one
     /// only while it has none, a confirmed one up to `max_misses` of them
-    /// and this hold's coast.
-    pub fn keeps(&self, confirmed: bool, misses: u32, unseen_s: f64, max_misses: u32) -> bool {
-        if confirmed { misses <= max_misses && unseen_s <= self.unseen_s } else { misses == 0 }
+    /// and this hold's coast (`static_s` for one held in the walking frame).
+    pub fn keeps(&self, confirmed: bool, misses: u32, unseen_s: f64, walking: bool, max_misses: u32) -> bool {
+        let coast = if walking { self.static_s } else { self.unseen_s };
+        if confirmed { misses <= max_misses && unseen_s <= coast } else { misses == 0 }
+    }
+
+    /// Whether a held track (`unseen_s` > 0) goes on in the walking frame:
+    /// it already does, or its own velocity `v` (without the turn's
+    /// apparent motion) with covariance `vv` is classed static now, as it
+    /// has just left the view. The caller then sets its velocity to
+    /// (−u, 0) for this frame's prediction; the frame's turn is applied to
+    /// the tracks apart (`rotate_frame`).
+    pub fn in_walking_frame(&self, unseen_s: f64, walking: bool, v: DVec2, vv: DMat2, speed: &WalkingSpeed) -> bool {
+        self.static_s > 0.0
+            && unseen_s > 0.0
+            && speed.speed_mps.is_some()
+            && (walking || speed.classify(v, vv) == pedrisk_components::TrackMotion::Static)
     }
 
     /// A config section's keys over `base` (the tracker's own default), so
@@ -101,6 +121,7 @@ impl UnseenHold {
             half_angle_deg: Option<f64>,
             near_m: Option<f64>,
             min_hits: Option<u32>,
+            static_s: Option<f64>,
         }
         let set = <Set as serde::Deserialize>::deserialize(d)?;
         Ok(Self {
@@ -108,6 +129,7 @@ impl UnseenHold {
             half_angle_deg: set.half_angle_deg.unwrap_or(base.half_angle_deg),
             near_m: set.near_m.unwrap_or(base.near_m),
             min_hits: set.min_hits.unwrap_or(base.min_hits),
+            static_s: set.static_s.unwrap_or(base.static_s),
         })
     }
 }
@@ -156,6 +178,8 @@ pub struct KalmanTrack {
     pub confirmed: bool,
     /// Time coasted outside the cameras' view since its last hit, s.
     pub unseen_s: f64,
+    /// Held in the walking frame ([`UnseenHold::static_s`]).
+    pub walking: bool,
 }
 
 impl KalmanTrack {
@@ -260,6 +284,21 @@ impl KalmanFilterBank {
         }
     }
 
+    /// Before a frame's [`Self::step`]: the held tracks that go on in the
+    /// walking frame ([`UnseenHold::in_walking_frame`]) take the wearer's
+    /// velocity (−u, 0) from `speed` for their prediction.
+    pub fn hold_in_walking_frame(&self, tracks: &mut impl TrackStore<KalmanTrack>, speed: &WalkingSpeed) {
+        let hold = self.params.hold;
+        let Some(u) = speed.speed_mps.filter(|_| hold.static_s > 0.0) else { return };
+        for i in 0..tracks.len() {
+            let Some(t) = tracks.get_mut(i) else { continue };
+            if hold.in_walking_frame(t.unseen_s, t.walking, t.v, t.cov_vv, speed) {
+                t.walking = true;
+                t.v = DVec2::new(-u, 0.0);
+            }
+        }
+    }
+
     /// One frame: predict by `dt`, assign `detections` (ground-plane
     /// positions), update, and manage `tracks`. Non-finite detections are
     /// ignored; a non-finite or negative `dt` only ages the tracks.
@@ -320,6 +359,7 @@ impl KalmanFilterBank {
                     t.hits += 1;
                     t.misses = 0;
                     t.unseen_s = 0.0;
+                    t.walking = false;
                     t.confirmed |= t.hits >= self.params.confirm_hits;
                     self.det_used[di] = true;
                 }
@@ -328,7 +368,7 @@ impl KalmanFilterBank {
             }
         }
         let (max_misses, hold) = (self.params.max_misses, self.params.hold);
-        tracks.retain(|_, t| hold.keeps(t.confirmed, t.misses, t.unseen_s, max_misses), |_| {});
+        tracks.retain(|_, t| hold.keeps(t.confirmed, t.misses, t.unseen_s, t.walking, max_misses), |_| {});
         for (di, z) in detections.iter().enumerate() {
             if self.det_used[di] || !z.is_finite() {
                 continue;
@@ -346,6 +386,7 @@ impl KalmanFilterBank {
                 misses: 0,
                 confirmed: self.params.confirm_hits <= 1,
                 unseen_s: 0.0,
+                walking: false,
             });
             self.next_id = self.next_id.wrapping_add(1).max(1);
         }
@@ -432,6 +473,34 @@ pub fn sync_track_entities(
             }
         }
     }
+}
+
+/// The walking-frame hold's test scene, shared by both trackers' tests: a
+/// pole 1 m to the left passed at 1 m/s by a wearer who stops 0.5 s after
+/// it has left the view (bearing beyond 85°), over `frames` frames at
+/// 15 Hz. `frame(speed, detections, pole)` steps a tracker on the frame's
+/// walking speed (as the Track stage would read it) and detections and
+/// returns its confirmed tracks' nearest distance to the pole. Returns the
+/// last frame the pole was seen and those distances, per frame.
+#[cfg(test)]
+pub(crate) fn pass_a_pole_and_stop(
+    frames: usize,
+    mut frame: impl FnMut(&WalkingSpeed, &[DVec2], DVec2) -> Option<f64>,
+) -> (usize, Vec<Option<f64>>) {
+    let mut speed = WalkingSpeed::default();
+    let (mut x, mut last_seen, mut near) = (3.0, None, Vec::with_capacity(frames));
+    for f in 0..frames {
+        let u = if last_seen.is_some_and(|s| f > s + 7) { 0.0 } else { 1.0 };
+        x -= u / 15.0;
+        let pole = DVec2::new(x, 1.0);
+        speed.speed_mps = Some(u);
+        let seen = pole.y.atan2(pole.x).to_degrees() <= 85.0;
+        near.push(frame(&speed, if seen { std::slice::from_ref(&pole) } else { &[] }, pole));
+        if seen {
+            last_seen = Some(f);
+        }
+    }
+    (last_seen.unwrap_or(0), near)
 }
 
 #[cfg(test)]
@@ -565,6 +634,44 @@ mod tests {
         assert!(!UnseenHold::OFF.holds(true, 6, DVec2::new(-1.0, 0.0)));
         let seasoned = UnseenHold { min_hits: 8, ..hold };
         assert!(!seasoned.holds(true, 7, DVec2::new(-1.0, 0.0)) && seasoned.holds(true, 8, DVec2::new(-1.0, 0.0)));
+    }
+
+    /// [`pass_a_pole_and_stop`] through the Kalman tracker: held in the
+    /// walking frame, the track stops with the wearer and stays on the pole
+    /// until `static_s` is up; held on its own velocity it goes on
+    /// backwards and leaves the pole.
+    #[test]
+    fn static_tracks_are_held_in_the_walking_frame() {
+        let walk = |static_s: f64| {
+            let hold = UnseenHold { static_s, ..UnseenHold::KALMAN };
+            let mut tr = Tracker::new(TrackerParams { hold, ..TrackerParams::default() });
+            let (seen, near) = pass_a_pole_and_stop(200, |speed, z, pole| {
+                tr.bank.hold_in_walking_frame(&mut tr.tracks, speed);
+                tr.step(DT, z);
+                tr.confirmed().map(|(_, s)| s.p.distance(pole)).reduce(f64::min)
+            });
+            let lost = (11..near.len()).find(|&f| near[f].is_none_or(|d| d >= 0.1));
+            (lost.map(|l| l - seen), tr.tracks.iter().any(|t| t.walking))
+        };
+        let (lost, _) = walk(0.0);
+        assert!(lost.unwrap() < 20, "on its own velocity it leaves the pole once the wearer stops: {lost:?}");
+        let (lost, walking) = walk(5.0);
+        assert_eq!(lost, Some(75), "held 5 s (75 frames) on the pole");
+        assert!(!walking, "ended");
+        let (lost, walking) = walk(20.0);
+        assert_eq!(lost, None, "still on the pole at the end");
+        assert!(walking);
+        // Only static tracks: one moving across the walking direction is not.
+        let hold = UnseenHold { static_s: 5.0, ..UnseenHold::KALMAN };
+        let mut speed = WalkingSpeed::default();
+        speed.speed_mps = Some(1.0);
+        let small = DMat2::IDENTITY * 0.01;
+        assert!(hold.in_walking_frame(0.1, false, DVec2::new(-1.0, 0.1), small, &speed));
+        assert!(!hold.in_walking_frame(0.1, false, DVec2::new(-1.0, 1.2), small, &speed));
+        assert!(!hold.in_walking_frame(0.0, false, DVec2::new(-1.0, 0.1), small, &speed), "not held");
+        assert!(!UnseenHold::KALMAN.in_walking_frame(0.1, false, DVec2::new(-1.0, 0.1), small, &speed), "off");
+        speed.speed_mps = None;
+        assert!(!hold.in_walking_frame(0.1, true, DVec2::new(-1.0, 0.1), small, &speed), "no walking speed");
     }
 
     #[test]

@@ -69,6 +69,13 @@ pub struct PerceptionParams {
     pub yaw_compensation: bool,
     /// Smallest hole region reported, across both ground axes, m.
     pub hole_min_m: f32,
+    /// Hole regions whose nearest point is nearer than this are not
+    /// tracked, m (0: all are). The ground is seen only beyond about 0.8 m,
+    /// so such a region is the visible rest of a hole the view's lower edge
+    /// cuts: its nearest point is that edge, which stands still in front of
+    /// the wearer while the hole itself passes below (drop_off's slab), and
+    /// it would hold the hole's track there.
+    pub hole_edge_m: f64,
     /// Time constant of the smoothed turn rate whose apparent motion is
     /// added to the tracks' velocities, s (0: none, the default: on the
     /// built-in scenes 0.5 / 1 / 2 s cost 2.5–5 IoU points, measured).
@@ -121,6 +128,7 @@ impl Default for PerceptionParams {
             surface_offset: 0.7,
             yaw_compensation: true,
             hole_min_m: 0.2,
+            hole_edge_m: 0.0,
             turn_tau_s: 0.0,
             ground: GroundParams::default(),
             cluster: ClusterParams::default(),
@@ -149,6 +157,7 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.surface_offset", "compact clusters move away by this × half their width (centroid of the visible side)", surface_offset).min(0.0).max(2.0),
         Param::<Self>::other("perception.yaw_compensation", ParamKind::Flag, "turn the tracks by the gyro's yaw between frames"),
         real_param!("perception.hole_min_m", "smallest hole region reported, across both ground axes, m", hole_min_m).above(0.0).max(10.0).unit("m"),
+        real_param!("perception.hole_edge_m", "hole regions whose nearest point is nearer than this are not tracked (the view's lower edge cuts them), m (0: all are)", hole_edge_m).min(0.0).max(10.0).unit("m"),
         real_param!("perception.turn_tau_s", "smoothing of the turn rate whose apparent motion enters velocities, s (0: none)", turn_tau_s).min(0.0).max(60.0).unit("s"),
         Param::<Self>::other("perception.tracking", ParamKind::Choice(&["kalman", "particle"]), "the Track stage's tracker: \"kalman\" or \"particle\" (particle filter + JPDA)"),
         Param::<Self>::other("perception.stabilise", ParamKind::Flag, "re-track the Track stage's output with the particle filter + JPDA (evaluate's jpdaf block sets it)"),
@@ -164,6 +173,7 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.particle.hold.half_angle_deg", "the cameras' view for that: within this angle of straight ahead, degrees", particle.hold.half_angle_deg).min(0.0).max(180.0).unit("degrees"),
         real_param!("perception.particle.hold.near_m", "...and at least this far from the wearer, m", particle.hold.near_m).min(0.0).max(10.0).unit("m"),
         integer_param!("perception.particle.hold.min_hits", "only tracks with at least this many hits are held", particle.hold.min_hits).min(0.0).max(1000.0),
+        real_param!("perception.particle.hold.static_s", "a track classed static as it leaves the view coasts at the wearer's walking velocity instead of its own, this long at most, s (0: off)", particle.hold.static_s).min(0.0).max(600.0).unit("s"),
         real_param!("perception.particle.merge_m", "confirmed tracks closer than this (and merge_mps) become one, m", particle.merge_m).min(0.0).unit("m"),
         real_param!("perception.particle.merge_mps", "...and whose velocities differ by less than this, m/s", particle.merge_mps).min(0.0).unit("m/s"),
         Param::<Self>::other("perception.particle.seed", ParamKind::Integer, "seed of the particle filter's sampling"),
@@ -209,6 +219,7 @@ impl ParamTable for PerceptionParams {
         real_param!("perception.tracker.hold.half_angle_deg", "the cameras' view for that: within this angle of straight ahead, degrees", tracker.hold.half_angle_deg).min(0.0).max(180.0).unit("degrees"),
         real_param!("perception.tracker.hold.near_m", "...and at least this far from the wearer, m", tracker.hold.near_m).min(0.0).max(10.0).unit("m"),
         integer_param!("perception.tracker.hold.min_hits", "only tracks with at least this many hits are held (behind the Stabilise stage every confirmed track is)", tracker.hold.min_hits).min(0.0).max(1000.0),
+        real_param!("perception.tracker.hold.static_s", "a track classed static as it leaves the view coasts at the wearer's walking velocity instead of its own, this long at most, s (0: off)", tracker.hold.static_s).min(0.0).max(600.0).unit("s"),
         real_param!("perception.motion.max_sigma_mps", "a track's velocity σ at most this to be classed static or moving, m/s", motion.max_sigma_mps).above(0.0).max(100.0).unit("m/s"),
         real_param!("perception.motion.lateral_mps", "a track that may stand still moves across the walking direction at most this fast, m/s", motion.lateral_mps).min(0.0).max(100.0).unit("m/s"),
         real_param!("perception.motion.max_speed_mps", "...and back along it at most this fast (a brisk walk), m/s", motion.max_speed_mps).min(0.0).max(100.0).unit("m/s"),
@@ -840,7 +851,12 @@ pub fn track(
     let mut detections = std::mem::take(&mut tracking.detections);
     detections.clear();
     detections.extend(
-        clusters.entities.iter().filter_map(|&e| detected.get(e).ok()).filter(|c| !c.structure).map(|c| c.detection),
+        clusters
+            .entities
+            .iter()
+            .filter_map(|&e| detected.get(e).ok())
+            .filter(|c| is_object_detection(c, params.hole_edge_m))
+            .map(|c| c.detection),
     );
     let mut structure = std::mem::take(&mut tracking.structure_detections);
     structure.clear();
@@ -851,6 +867,15 @@ pub fn track(
     heading.0 += motion.frame_yaw;
     tracking.detections = detections;
     tracking.structure_detections = structure;
+}
+
+/// Whether a cluster of the Cluster stage is a detection of the object
+/// tracker: not a piece of structure (the structure tracker's), and not a
+/// hole region cut by the view's lower edge (nearest point nearer than
+/// `hole_edge_m`, see [`PerceptionParams::hole_edge_m`]).
+pub fn is_object_detection(c: &DetectedCluster, hole_edge_m: f64) -> bool {
+    let cut = c.hole && c.detection.length() < hole_edge_m;
+    !(c.structure || cut)
 }
 
 impl TrackStage {
@@ -900,11 +925,13 @@ impl TrackStage {
             TrackerKind::Kalman => {
                 let mut tracks = tracks.kalman();
                 KalmanFilterBank::rotate_frame(&mut tracks, motion.frame_yaw);
+                self.kalman.hold_in_walking_frame(&mut tracks, &self.walking);
                 self.kalman.step(&mut tracks, dt, detections);
             }
             TrackerKind::Particle => {
                 let mut tracks = tracks.particles();
                 ParticleFilterBank::rotate_frame(&mut tracks, motion.frame_yaw);
+                self.particles.hold_in_walking_frame(&mut tracks, &self.walking);
                 self.particles.step(&mut tracks, dt, detections);
             }
         }
@@ -970,7 +997,7 @@ pub fn stabilise_predict(
     mut stabiliser: ResMut<Stabiliser>,
     mut entities: TrackEntityAccess,
 ) {
-    stabiliser.predict(&params, motion.frame_yaw, tracking.dt, &mut entities.tracks());
+    stabiliser.predict(&params, motion.frame_yaw, &tracking, &mut entities.tracks());
 }
 
 /// The Stabilise stage's JPDA: gathers the re-tracked tracks (gate
@@ -999,10 +1026,16 @@ impl Stabiliser {
 
     /// One frame: the Track stage's confirmed object tracks (positions,
     /// and velocities for births) re-tracked after the vest turned by
-    /// `frame_yaw`, `dt` s after the last (the three systems' work in one
-    /// call).
-    pub fn step(&mut self, params: &PerceptionParams, frame_yaw: f64, dt: f64, tracks: &mut impl StageTracks) {
-        self.predict(params, frame_yaw, dt, tracks);
+    /// `frame_yaw`, the Track stage's `dt` s after the last, with its
+    /// walking speed (the three systems' work in one call).
+    pub fn step(
+        &mut self,
+        params: &PerceptionParams,
+        frame_yaw: f64,
+        stage: &TrackStage,
+        tracks: &mut impl StageTracks,
+    ) {
+        self.predict(params, frame_yaw, stage, tracks);
         self.bank.associate(&tracks.stabilised());
         self.bank.update(&mut tracks.stabilised());
     }
@@ -1014,7 +1047,13 @@ impl Stabiliser {
     /// holds its own tracks; fed both, a held track was held twice and
     /// outlived its object: experiment 5's Hyst+JPDAF Risk 72.2 with both,
     /// 74.5 with this filter's hold alone).
-    pub fn predict(&mut self, params: &PerceptionParams, frame_yaw: f64, dt: f64, tracks: &mut impl StageTracks) {
+    pub fn predict(
+        &mut self,
+        params: &PerceptionParams,
+        frame_yaw: f64,
+        stage: &TrackStage,
+        tracks: &mut impl StageTracks,
+    ) {
         fn confirmed_states<T>(
             tracks: &impl TrackStore<T>,
             s: impl Fn(&T) -> Option<(DVec2, DVec2)>,
@@ -1045,7 +1084,8 @@ impl Stabiliser {
         }
         let mut stabilised = tracks.stabilised();
         ParticleFilterBank::rotate_frame(&mut stabilised, frame_yaw);
-        self.bank.predict_with_velocities(&mut stabilised, dt, &self.positions, &self.velocities);
+        self.bank.hold_in_walking_frame(&mut stabilised, &stage.walking);
+        self.bank.predict_with_velocities(&mut stabilised, stage.dt, &self.positions, &self.velocities);
     }
 }
 
@@ -1141,6 +1181,22 @@ mod tests {
 
     const DT: f64 = 1.0 / 15.0;
 
+    /// Hole regions cut by the view's lower edge are not detections when
+    /// `hole_edge_m` is set; objects that near, and structure, are as before.
+    #[test]
+    fn hole_regions_cut_by_the_view_are_not_object_detections() {
+        let at = |x: f64, hole: bool, structure: bool| DetectedCluster {
+            hole,
+            structure,
+            ..DetectedCluster::at(DVec2::new(x, -0.2))
+        };
+        assert!(is_object_detection(&at(0.85, true, false), 0.0), "off: every hole region");
+        assert!(!is_object_detection(&at(0.85, true, false), 1.0));
+        assert!(is_object_detection(&at(1.2, true, false), 1.0));
+        assert!(is_object_detection(&at(0.85, false, false), 1.0), "an object that near is seen whole");
+        assert!(!is_object_detection(&at(3.0, false, true), 0.0), "structure has its own tracker");
+    }
+
     /// Frame `f`'s detections: two walkers crossing, a pole, a walker who
     /// appears late and leaves early, and frames where one is missed.
     fn detections(f: usize) -> Vec<DVec2> {
@@ -1230,7 +1286,7 @@ mod tests {
                 motion.frame_yaw = frame_yaw(f);
                 stage.step(&params, &mut motion, clock.t_s(), DT, &z, &[], &mut tracks);
                 if stabilise {
-                    stabiliser.step(&params, motion.frame_yaw, stage.dt, &mut tracks);
+                    stabiliser.step(&params, motion.frame_yaw, &stage, &mut tracks);
                 }
                 let mut expected = Vec::new();
                 tracks.report(&params, TrackStage::turn_rate(&params, &motion), |id, s, c| expected.push((id, s, c)));
