@@ -38,6 +38,10 @@ the model is fitted on the three other locations (`pedrisk predict
 from runs with that model; CITR's model is fitted on all of ETH/UCY. So each
 configuration runs four times over ETH/UCY. Through the tracker only (the
 clean states are not run).
+
+`--entry M` adds `[hysteresis] entry_m = M` to every configuration: the
+release distance then holds only a warning whose object has come within
+M m since it went on (at 1 m, the ideal warning's own rule).
 """
 
 import itertools
@@ -87,8 +91,30 @@ def option(flag):
     return sys.argv[sys.argv.index(flag) + 1] if flag in sys.argv[:-1] else None
 
 
+def with_entry(configs, entry):
+    """`--entry M`: every configuration with `[hysteresis] entry_m = M` (the
+    release distance holds only warnings whose object came within M m),
+    named apart so that runs cached without it are not taken for it."""
+    if entry is None:
+        return configs
+    float(entry)  # a number, or the script stops here
+    out = []
+    for name, text in configs:
+        if "[hysteresis]\n" in text:
+            text = text.replace("[hysteresis]\n", f"[hysteresis]\nentry_m = {entry}\n")
+        else:
+            text += f"[hysteresis]\nentry_m = {entry}\n"
+        out.append((f"{name}_entry{entry}", text))
+    return out
+
+
 def grid(quick):
     """The configurations: (name, pedrisk.toml text)."""
+    return with_entry(grid_points(quick), option("--entry"))
+
+
+def grid_points(quick):
+    """The configurations of `--grid` (see the docstring)."""
     which = option("--grid")
     if which == "focused":
         return focused_grid()[:2] if quick else focused_grid()
@@ -191,7 +217,8 @@ def main():
             fold_loc = {n: {F: one[n] for F in LOCATIONS} for n, _ in configs}
             cit = {n: run(binary, out, f"citr_{condition}", n, t, [citr], noise) for n, t in configs}
         names = [n for n, _ in configs]
-        defaults = [n for n in ("fixed_on2_off8_thr0.02", "fixed_thr0.02_ttc3.5_rel0.0") if n in names]
+        suffix = "" if option("--entry") is None else f"_entry{option('--entry')}"
+        defaults = [n + suffix for n in ("fixed_on2_off8_thr0.02", "fixed_thr0.02_ttc3.5_rel0.0") if n + suffix in names]
         default = names.index(defaults[0]) if defaults else 0
         table = {}
         for mv in itertools.product(METHODS, VARIANTS):

@@ -271,6 +271,12 @@ pub struct HysteresisParams {
     /// policy of the device: on real motion most of every method's missed
     /// frames are that tail (docs/evaluation.md).
     pub release_m: f64,
+    /// With `release_m`: only a warning whose object has come within this
+    /// distance since it went on is held, m (0: every warning is). At the
+    /// ideal warning's bubble (1 m) the hold is the users' rule itself:
+    /// once something is inside the bubble, warn until it has left 2 m; a
+    /// warning on something that passes wide is not stretched.
+    pub entry_m: f64,
     /// N_on / N_off of the risk model's warnings.
     pub risk: HysteresisCounts,
     /// N_on / N_off of the TTC warnings.
@@ -301,7 +307,7 @@ fn distance_counts<'de, D: serde::Deserializer<'de>>(d: D) -> Result<HysteresisC
 impl Default for HysteresisParams {
     fn default() -> Self {
         let counts = |on_frames, off_frames| HysteresisCounts { on_frames, off_frames };
-        Self { release_m: 0.0, risk: counts(2, 8), ttc: counts(2, 8), distance: counts(2, 16) }
+        Self { release_m: 0.0, entry_m: 0.0, risk: counts(2, 8), ttc: counts(2, 8), distance: counts(2, 16) }
     }
 }
 
@@ -320,6 +326,7 @@ impl ParamTable for HysteresisParams {
     #[rustfmt::skip]
     const PARAMS: &'static [Param<Self>] = &[
         real_param!("hysteresis.release_m", "a warning that is on stays on while its object is at most this far, m (0: off)", release_m).min(0.0).max(100.0).unit("m"),
+        real_param!("hysteresis.entry_m", "with release_m: only a warning whose object has come this near since it went on is held, m (0: every warning)", entry_m).min(0.0).max(100.0).unit("m"),
         count_row!("hysteresis.risk.on_frames", "N_on: consecutive detections before the warning switches on", risk.on_frames, 10.0),
         count_row!("hysteresis.risk.off_frames", "N_off: consecutive clear frames before it switches off", risk.off_frames, 30.0),
         count_row!("hysteresis.ttc.on_frames", "N_on for TTC", ttc.on_frames, 10.0),

@@ -43,6 +43,9 @@ pub struct HysteresisCounter {
     pub on: bool,
     /// Consecutive raw frames disagreeing with `on` so far.
     pub run: u32,
+    /// Whether its object has come within `hysteresis.entry_m` since the
+    /// warning went on.
+    pub entered: bool,
 }
 
 /// The warning state of one track, per method (indexed by `Method::index`).

@@ -87,3 +87,20 @@ def test_without_a_predictor_every_fold_reads_the_one_run(tmp_path, monkeypatch)
     assert chosen["UNIV"] != "track_thr0.035_ttc3.0_rel0.0"
     assert all(chosen[F] == "track_thr0.035_ttc3.0_rel0.0" for F in FOLDS if F != "UNIV")
     assert set(result) == {"noisy", "clean"}
+
+
+def test_entry_goes_into_every_configuration_and_its_name():
+    """`--entry`: each configuration gets `entry_m` in its one [hysteresis]
+    section (added where it had none) and a name of its own, so that runs
+    cached without it are not reused; without it nothing changes."""
+    focused = select_real.focused_grid()
+    assert select_real.with_entry(focused, None) == focused
+    both = select_real.with_entry(focused + [("plain", "[risk]\nthreshold = 0.02\n")], "1.0")
+    import tomllib
+    for (name, text), (old, _) in zip(both, focused + [("plain", "")]):
+        assert name == f"{old}_entry1.0"
+        config = tomllib.loads(text)
+        assert config["hysteresis"]["entry_m"] == 1.0
+    assert tomllib.loads(both[0][1])["hysteresis"]["release_m"] == tomllib.loads(focused[0][1])["hysteresis"]["release_m"]
+    with pytest.raises(ValueError):
+        select_real.with_entry(focused, "one")

@@ -2,7 +2,8 @@
 //! decision: N_on consecutive detections switch a warning on, N_off
 //! consecutive clear frames switch it off. With a release distance
 //! (`hysteresis.release_m`), a warning that is on also stays on while its
-//! object is within that distance.
+//! object is within that distance (with `hysteresis.entry_m`, only once
+//! the object has come within the entry distance).
 
 use bevy_ecs::prelude::*;
 use pedrisk_components::{HysteresisCounter, HysteresisCounts, HysteresisParams, Method, ObjectState, Warning};
@@ -30,14 +31,17 @@ pub fn step(counter: &mut HysteresisCounter, raw: bool, counts: HysteresisCounts
 /// is within `release_m` stays on, one clear frame from off: once the
 /// object is beyond, the next clear frame ends it (holding it by resetting
 /// the count would add N_off frames beyond the release distance, where the
-/// ideal warning has ended).
+/// ideal warning has ended). With `entry_m`, only a warning whose object
+/// has come that near since it went on is held.
 pub fn apply_hysteresis(
     params: Res<HysteresisParams>,
     mut tracks: Query<(TrackAssessments, Option<&ObjectState>, &mut Warning)>,
 ) {
     for (a, state, mut w) in &mut tracks {
         // NaN positions are not within any distance.
-        let within = params.release_m > 0.0 && state.is_some_and(|s| s.p.length() <= params.release_m);
+        let d = state.map(|s| s.p.length());
+        let within = params.release_m > 0.0 && d.is_some_and(|d| d <= params.release_m);
+        let inside = d.is_some_and(|d| d <= params.entry_m);
         for m in Method::ALL {
             let raw = a.get(m).warn;
             w.raw[m.index()] = raw;
@@ -45,7 +49,10 @@ pub fn apply_hysteresis(
             let counts = params.for_method(m);
             let was_on = counter.on;
             step(counter, raw, counts);
-            if within && was_on && !counter.on {
+            // A warning that starts this frame starts without an entry.
+            counter.entered = (was_on && counter.entered) || ((was_on || counter.on) && inside);
+            let held = params.entry_m <= 0.0 || counter.entered;
+            if within && held && was_on && !counter.on {
                 counter.on = true;
                 counter.run = counts.off_frames.max(1) - 1;
             }
@@ -90,10 +97,10 @@ mod tests {
             (false, 2.6),
             (false, 3.0),
         ];
-        let filtered = |release_m: f64, frames: &[(bool, f64)]| -> String {
+        let filtered_entered = |release_m: f64, entry_m: f64, frames: &[(bool, f64)]| -> String {
             let mut world = World::new();
             let counts = HysteresisCounts { on_frames: 1, off_frames: 3 };
-            world.insert_resource(HysteresisParams { release_m, risk: counts, ..Default::default() });
+            world.insert_resource(HysteresisParams { release_m, entry_m, risk: counts, ..Default::default() });
             let e = world
                 .spawn((
                     RiskAssessment::default(),
@@ -116,6 +123,7 @@ mod tests {
             }
             out
         };
+        let filtered = |release_m: f64, frames: &[(bool, f64)]| filtered_entered(release_m, 0.0, frames);
         // N_off = 3 alone: off at the third clear frame.
         assert_eq!(filtered(0.0, &frames), "111100000");
         // Held within 2 m, and off at the first clear frame beyond it.
@@ -124,5 +132,25 @@ mod tests {
         // The release distance holds a warning; it does not start one.
         let never: Vec<(bool, f64)> = frames.iter().map(|&(_, d)| (false, d)).collect();
         assert_eq!(filtered(10.0, &never), "000000000");
+        // With the entry distance: the object came to 0.8 m while warned, so
+        // the warning is held as before; one warned at 3 m that passes at
+        // 1.2 m is not held, nor is one warned again after an entry that
+        // ended with the last warning.
+        assert_eq!(filtered_entered(2.0, 1.0, &frames), "111111000");
+        let wide: Vec<(bool, f64)> = frames.iter().map(|&(r, d)| (r, d.max(1.2))).collect();
+        assert_eq!(filtered_entered(2.0, 1.0, &wide), "111100000");
+        let again = [
+            (true, 0.8),
+            (false, 2.5),
+            (false, 2.5),
+            (false, 2.5),
+            (true, 1.5),
+            (false, 1.5),
+            (false, 1.5),
+            (false, 1.5),
+            (false, 1.5),
+        ];
+        assert_eq!(filtered_entered(2.0, 1.0, &again), "111011100");
+        assert_eq!(filtered(2.0, &again), "111011111");
     }
 }
