@@ -143,6 +143,15 @@ def main():
             f"{st['fuse']:.2f}, ground {st['ground']:.2f}, clusters {st['cluster']:.2f}); "
             f"**{open3d['ratio_one_thread']:.0f}× faster** (median of the rounds' ratios).",
         ]
+        if open3d.get("stages"):
+            sg = open3d["stages"]
+            lines[-1] += (
+                f" By stage, Open3D / pedrisk (medians of the rounds): voxel grid {sg['voxel']['open3d_ms']:.0f} / "
+                f"fuse {sg['voxel']['pedrisk_ms']:.2f} ms ({sg['voxel']['ratio']:.0f}×), RANSAC "
+                f"{sg['plane']['open3d_ms']:.0f} / ground {sg['plane']['pedrisk_ms']:.2f} ms "
+                f"({sg['plane']['ratio']:.0f}×), DBSCAN {sg['clusters']['open3d_ms']:.0f} / clusters "
+                f"{sg['clusters']['pedrisk_ms']:.2f} ms ({sg['clusters']['ratio']:.0f}×)."
+            )
     if memory:
         lines += [
             "",

@@ -8,7 +8,9 @@ plane (segment_plane) must agree with pedrisk's within 1° and 2 cm, and
 DBSCAN on the object points above Open3D's plane must find as many
 clusters of at least `cluster_min_points` points. Then it times Open3D's
 voxel grid + RANSAC + DBSCAN on the full cloud and prints it beside
-pedrisk's time (writes DIR/open3d.json).
+pedrisk's time, in all and (with `--pedrisk`) stage by stage: the voxel grid
+(with building the cloud) against Fuse, RANSAC against the ground fit, DBSCAN
+against the clustering (writes DIR/open3d.json).
 
 pedrisk's time is one thread's (`perceive` times its stages on one thread),
 so Open3D is timed on one thread too (OpenMP limited to one thread, in a
@@ -63,15 +65,32 @@ def clusters_above(points, n, d, band, top, eps, min_points):
     return int((sizes >= min_points).sum()), obj
 
 
-def open3d_once(full, prm, args):
-    """Wall time (ms) of Open3D's voxel grid + RANSAC + DBSCAN on the full cloud."""
+# Open3D's steps, paired with pedrisk's stages for the per-stage comparison:
+# the cloud built and voxelised against Fuse (which deprojects and voxelises),
+# RANSAC against the ground fit, DBSCAN against the clustering.
+STAGES = (("voxel", "fuse"), ("plane", "ground"), ("clusters", "cluster"))
+
+
+def open3d_stages(full, prm, args):
+    """Wall time (ms) of each of Open3D's steps on the full cloud, and their total."""
     t0 = time.perf_counter()
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(full))
+    t_build = time.perf_counter()
     down = cloud.voxel_down_sample(prm["voxel_m"])
+    t1 = time.perf_counter()
     n2, d2, _ = plane_of(down, prm["inlier_m"], args.iterations)
+    t2 = time.perf_counter()
     clusters_above(np.asarray(down.points), n2, d2, prm["ground_band_m"], prm["max_height_m"], args.eps,
                    prm["cluster_min_points"])
-    return (time.perf_counter() - t0) * 1e3
+    t3 = time.perf_counter()
+    ms = lambda a, b: (b - a) * 1e3  # noqa: E731
+    return {"build": ms(t0, t_build), "voxel": ms(t0, t1), "plane": ms(t1, t2), "clusters": ms(t2, t3),
+            "total": ms(t0, t3), "voxels": len(down.points)}
+
+
+def open3d_once(full, prm, args):
+    """Wall time (ms) of Open3D's voxel grid + RANSAC + DBSCAN on the full cloud."""
+    return open3d_stages(full, prm, args)["total"]
 
 
 def median(xs):
@@ -87,25 +106,26 @@ PEDRISK_REPEATS = 31
 
 
 def pedrisk_once(args, ours, tmp, voxels):
-    """`perceive`'s median total (ms) for the frame of DIR, re-run into tmp
-    (its voxel cloud must be `voxels`, DIR's bytes)."""
+    """`perceive`'s median times (ms: fuse, ground, cluster, total) for the
+    frame of DIR, re-run into tmp (its voxel cloud must be `voxels`, DIR's bytes)."""
     cmd = [args.pedrisk, "perceive", ours["scene"], "--frame", str(ours["frame"]), "--noise", ours["noise"],
            "--repeats", str(PEDRISK_REPEATS), "--out", tmp, "--force"]
     subprocess.run(cmd, check=True, capture_output=True)
     with open(os.path.join(tmp, "cloud_voxels.f32"), "rb") as f:
         if f.read() != voxels:
             sys.exit(f"check_open3d: FAIL: {' '.join(cmd)} gave another voxel cloud than {args.dir}'s")
-    return json.load(open(os.path.join(tmp, "perception.json")))["timing_ms"]["total"]
+    return json.load(open(os.path.join(tmp, "perception.json")))["timing_ms"]
 
 
 def time_interleaved(full, prm, args, ours):
-    """Rounds of Open3D once and pedrisk once: (Open3D ms, pedrisk ms) per round."""
+    """Rounds of Open3D once and pedrisk once: (Open3D's step times, pedrisk's
+    stage times) per round, in ms."""
     rounds = []
     with open(os.path.join(args.dir, "cloud_voxels.f32"), "rb") as f:
         voxels = f.read()
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeats):
-            o = open3d_once(full, prm, args)
+            o = open3d_stages(full, prm, args)
             rounds.append((o, pedrisk_once(args, ours, os.path.join(tmp, "run"), voxels)))
     return rounds
 
@@ -158,14 +178,34 @@ def main():
     one = subprocess.run(child, env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True,
                          check=True)
     timed = json.loads(one.stdout)
+    stages = None
     if args.pedrisk:
         rounds = timed["rounds"]
-        o3d_one_ms, our_ms = median([o for o, _ in rounds]), median([p for _, p in rounds])
-        ratio = median([o / p for o, p in rounds])
+        o3d_one_ms = median([o["total"] for o, _ in rounds])
+        our_ms = median([p["total"] for _, p in rounds])
+        ratio = median([o["total"] / p["total"] for o, p in rounds])
         how = f"interleaved, {len(rounds)} rounds: median ratio of the rounds"
         per_run = PEDRISK_REPEATS
         print("  rounds (Open3D one thread ms / pedrisk ms): "
-              + ", ".join(f"{o:.0f}/{p:.2f}" for o, p in rounds))
+              + ", ".join(f"{o['total']:.0f}/{p['total']:.2f}" for o, p in rounds))
+        # Stage by stage, each the median over the rounds of that stage's ratio.
+        stages = {}
+        for theirs, mine in STAGES:
+            stages[theirs] = {
+                "open3d_ms": median([o[theirs] for o, _ in rounds]),
+                "pedrisk_stage": mine,
+                "pedrisk_ms": median([p[mine] for _, p in rounds]),
+                "ratio": median([o[theirs] / p[mine] for o, p in rounds if p[mine] > 0]),
+            }
+        build = median([o["build"] for o, _ in rounds])
+        print(f"  by stage (Open3D one thread / pedrisk, median of the rounds): voxel grid "
+              f"{stages['voxel']['open3d_ms']:.0f} ms (of it {build:.0f} ms building the cloud from numpy; "
+              f"{rounds[0][0]['voxels']} voxels) / fuse {stages['voxel']['pedrisk_ms']:.2f} ms "
+              f"({len(load(os.path.join(args.dir, 'cloud_voxels.f32')))} voxels, from the depth images), "
+              f"{stages['voxel']['ratio']:.0f}×; RANSAC plane {stages['plane']['open3d_ms']:.0f} ms / ground "
+              f"{stages['plane']['pedrisk_ms']:.2f} ms, {stages['plane']['ratio']:.0f}×; DBSCAN "
+              f"{stages['clusters']['open3d_ms']:.0f} ms / clusters {stages['clusters']['pedrisk_ms']:.2f} ms, "
+              f"{stages['clusters']['ratio']:.0f}×")
     else:
         o3d_one_ms, our_ms = timed["open3d_ms"], ours["timing_ms"]["total"]
         ratio = o3d_one_ms / our_ms
@@ -179,7 +219,7 @@ def main():
     json.dump({"open3d_version": o3d.__version__, "angle_deg": angle, "offset_diff_m": dd, "clusters_open3d": count,
                "clusters_pedrisk": len(ours["clusters"]), "open3d_ms": o3d_ms, "open3d_one_thread_ms": o3d_one_ms,
                "pedrisk_ms": our_ms, "ratio_one_thread": ratio, "interleaved": bool(args.pedrisk),
-               "points_full": len(full), "agree": bool(ok)},
+               "points_full": len(full), "stages": stages, "agree": bool(ok)},
               open(os.path.join(args.dir, "open3d.json"), "w"), indent=2)
     if not ok:
         print("check_open3d: FAIL: the plane or the cluster count disagrees")
