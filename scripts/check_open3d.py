@@ -201,7 +201,7 @@ def main():
         print(f"  by stage (Open3D one thread / pedrisk, median of the rounds): voxel grid "
               f"{stages['voxel']['open3d_ms']:.0f} ms (of it {build:.0f} ms building the cloud from numpy; "
               f"{rounds[0][0]['voxels']} voxels) / fuse {stages['voxel']['pedrisk_ms']:.2f} ms "
-              f"({len(load(os.path.join(args.dir, 'cloud_voxels.f32')))} voxels, from the depth images), "
+              f"({len(voxels)} voxels, from the depth images), "
               f"{stages['voxel']['ratio']:.0f}×; RANSAC plane {stages['plane']['open3d_ms']:.0f} ms / ground "
               f"{stages['plane']['pedrisk_ms']:.2f} ms, {stages['plane']['ratio']:.0f}×; DBSCAN "
               f"{stages['clusters']['open3d_ms']:.0f} ms / clusters {stages['clusters']['pedrisk_ms']:.2f} ms, "

@@ -99,9 +99,8 @@ def aggregate(per_seed):
     """per_seed: [(seed, cells(table))]. Per row: each cell's values by seed and
     their spread; per variant the method leading on the mean and the seeds at
     which risk is ahead of TTC."""
-    labels = [label for label in per_seed[0][1]]
     result = {}
-    for label in labels:
+    for label in per_seed[0][1]:
         row = {"cells": {}, "blocks": {}}
         for m in METHODS:
             for v in VARIANTS:
